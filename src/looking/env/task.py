@@ -1,0 +1,200 @@
+"""The look-at task: reset randomization, action to camera-bot velocities, observation, info.
+
+Knows nothing of networks or of gymnasium (see :mod:`looking.env.gym`); all randomness
+comes from the generator passed to :meth:`LookAtTask.reset` and
+:meth:`LookAtTask.step`, so a seed fixes everything.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from looking.config import EnvConfig
+from looking.env.camera import CameraGeometry, SceneRenderer
+from looking.env.driver import PerlinDriver
+from looking.env.scene import (
+    CAMBOT_RANGES,
+    COLLISION_GROUP,
+    FLOOR_GROUP,
+    MARKER_GROUP,
+    PROP_GROUP,
+    VISUAL_GROUP,
+    build_scene,
+    set_box_size,
+)
+from looking.env.sensors import SensorNoise, SensorReader, build_registry, resolve
+
+#: Seconds of physics after a reset, with the hand holding its pose, so that the
+#: coupled finger joints and any contact with the box settle before the first frame.
+SETTLE_SECONDS = 0.05
+
+
+def _look_at_quat(position: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Quaternion of a frame at ``position`` whose +z faces ``target`` and +y is as up as possible."""
+    z = target - position
+    z /= np.linalg.norm(z)
+    up = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.99 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.stack([x, y, z], axis=1).reshape(-1))
+    return quat
+
+
+def spherical_to_cartesian(center: np.ndarray, azimuth: float, elevation: float, distance: float) -> np.ndarray:
+    """Point at ``distance`` from ``center``: azimuth about world z from +x, elevation
+    from the horizontal plane (0..pi passes over the top), the camera bot's convention."""
+    return center + distance * np.array(
+        [math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation)]
+    )
+
+
+class LookAtTask:
+    """Physics, hand driver, sensors and cameras of one camera world."""
+
+    def __init__(self, cfg: EnvConfig, fast_rendering: bool = True) -> None:
+        self.cfg = cfg
+        self.model, self.ids = build_scene(cfg, fast_rendering=fast_rendering)
+        self.data = mujoco.MjData(self.model)
+        self.registry = build_registry(self.model)
+        self.sensors = SensorReader(resolve(self.registry, cfg.target_sensors), self.model)
+        self.noise = SensorNoise(self.sensors.bounds, cfg.sensor_noise_alpha)
+        self.geometry = CameraGeometry.from_config(cfg.camera)
+        hand_ctrl_range = self.model.actuator_ctrlrange[self.ids.hand_actuators]
+        self.driver = PerlinDriver(hand_ctrl_range, cfg.hand_speed, cfg.hand_keypoint_dt, cfg.episode_seconds)
+        self._hand_act_joint = self.model.actuator_trnid[self.ids.hand_actuators, 0]
+        timestep = self.model.opt.timestep
+        self.substeps_per_control = max(1, int(round(cfg.hand_control_dt / timestep)))
+        self.controls_per_step = max(1, int(round(cfg.control_dt / (self.substeps_per_control * timestep))))
+        d = cfg.cambot_deadband
+        self._action_scale = np.asarray(cfg.cambot_max_velocity) / (1.0 - d)
+        self._renderer: SceneRenderer | None = None
+        self.agent_option = mujoco.MjvOption()
+        self.agent_option.geomgroup[:] = 0
+        self.agent_option.geomgroup[[PROP_GROUP, FLOOR_GROUP]] = 1
+        self.agent_option.geomgroup[COLLISION_GROUP if cfg.camera.render_geometry == "collision" else VISUAL_GROUP] = 1
+        self.agent_option.sitegroup[:] = 0  # the 92 touch pads are sites: never draw them
+        self.overview_option = mujoco.MjvOption()
+        self.overview_option.geomgroup[:] = 0
+        self.overview_option.geomgroup[[PROP_GROUP, FLOOR_GROUP, VISUAL_GROUP, MARKER_GROUP]] = 1
+        self.overview_option.sitegroup[:] = 0
+        self.target_index = 0
+        self.step_count = 0
+        self._light_dir0 = self.model.light_dir[self.ids.lights].copy()
+
+    # -- rendering ---------------------------------------------------------------
+
+    @property
+    def renderer(self) -> SceneRenderer:
+        """The lazily created offscreen renderer."""
+        if self._renderer is None:
+            self._renderer = SceneRenderer(self.model)
+        return self._renderer
+
+    def render_agent(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The agent's view, (N, R, R, 3) uint8."""
+        return self.renderer.render_scales(self.data, self.ids.camera, self.geometry, self.agent_option, out=out)
+
+    def render_overview(self, width: int = 480, height: int = 360) -> np.ndarray:
+        """Third-person view of the scene with the camera bot drawn; (H, W, 3) uint8."""
+        return self.renderer.render_view(self.data, self.ids.overview_camera, width, height, self.overview_option)
+
+    def close(self) -> None:
+        """Free rendering resources."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- dynamics ----------------------------------------------------------------
+
+    def reset(self, rng: np.random.Generator, target_index: int | None = None) -> None:
+        """Randomize hand, camera bot, box, lights, occluder and the target sensor."""
+        m, d, ids, cfg = self.model, self.data, self.ids, self.cfg
+        mujoco.mj_resetData(m, d)
+        lo, hi = ids.hand_joint_ranges[:, 0], ids.hand_joint_ranges[:, 1]
+        d.qpos[ids.hand_qpos] = rng.uniform(lo, hi)
+        d.qpos[ids.cambot_qpos] = [rng.uniform(a, b) for a, b in CAMBOT_RANGES]
+        # Box: above the palm and fingers, where curling fingers reach it.
+        c = ids.hand_center
+        box_pos = c + np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.07, 0.02), rng.uniform(0.05, 0.09)])
+        half = rng.uniform(*cfg.box_size_range, size=3)
+        set_box_size(m, ids.box_geom, half)
+        d.mocap_pos[ids.box_mocap] = box_pos
+        yaw = rng.uniform(-math.pi, math.pi)
+        d.mocap_quat[ids.box_mocap] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        if cfg.randomize_lighting:
+            for light in ids.lights:
+                direction = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), -rng.uniform(0.5, 1.5)])
+                m.light_dir[light] = direction / np.linalg.norm(direction)
+                m.light_diffuse[light] = rng.uniform(0.3, 0.7)
+        if ids.occluder_mocap >= 0:
+            self._place_occluder(rng)
+        self.target_index = int(rng.integers(len(cfg.target_sensors))) if target_index is None else int(target_index)
+        if not 0 <= self.target_index < len(cfg.target_sensors):
+            raise ValueError(f"target_index={self.target_index} is out of range; allowed [0, {len(cfg.target_sensors) - 1}]")
+        ctrl0 = d.qpos[m.jnt_qposadr[self._hand_act_joint]]
+        d.ctrl[ids.hand_actuators] = self.driver.reset(rng, ctrl0)
+        d.ctrl[ids.cambot_actuators] = 0.0
+        mujoco.mj_step(m, d, nstep=max(1, int(round(SETTLE_SECONDS / m.opt.timestep))))
+        d.qvel[ids.cambot_dof] = 0.0
+        d.time = 0.0
+        mujoco.mj_forward(m, d)
+        self.step_count = 0
+
+    def _place_occluder(self, rng: np.random.Generator) -> None:
+        """The board of paper 4.7: random size and colour, placed around the hand, facing it."""
+        m, d, ids, cfg = self.model, self.data, self.ids, self.cfg
+        width, height = rng.uniform(*cfg.occluder_size_range, size=2)
+        m.geom_size[ids.occluder_geom] = [width / 2, height / 2, 0.005]
+        m.geom_rbound[ids.occluder_geom] = float(np.linalg.norm(m.geom_size[ids.occluder_geom]))
+        m.geom_rgba[ids.occluder_geom] = np.concatenate([rng.uniform(0.0, 1.0, size=3), [1.0]])
+        az = rng.uniform(-math.pi, math.pi)
+        el = rng.uniform(0.0, math.pi)
+        dist = rng.uniform(*cfg.occluder_distance_range)
+        pos = spherical_to_cartesian(ids.hand_center, az, el, dist)
+        d.mocap_pos[ids.occluder_mocap] = pos
+        d.mocap_quat[ids.occluder_mocap] = _look_at_quat(pos, ids.hand_center)
+
+    def step(self, action: np.ndarray) -> None:
+        """Apply one agent action for ``control_dt`` seconds while the hand writhes."""
+        m, d, ids = self.model, self.data, self.ids
+        d.ctrl[ids.cambot_actuators] = np.clip(action, -1.0, 1.0) * self._action_scale
+        dt = self.substeps_per_control * m.opt.timestep
+        for _ in range(self.controls_per_step):
+            d.ctrl[ids.hand_actuators] = self.driver.step(dt)
+            mujoco.mj_step(m, d, nstep=self.substeps_per_control)
+        self.step_count += 1
+
+    # -- readings ----------------------------------------------------------------
+
+    def sensor_values(self) -> np.ndarray:
+        """(S,) noise-free readings of the configured sensors."""
+        return self.sensors.read(self.data)
+
+    def info(self, sensors: np.ndarray, sensors_true: np.ndarray) -> dict[str, Any]:
+        """Everything an analysis needs about the current state (never seen by the agent)."""
+        d, ids = self.data, self.ids
+        cam_pos = d.cam_xpos[ids.camera].copy()
+        cam_xmat = d.cam_xmat[ids.camera].copy()
+        target_loc = self.sensors.locations(d)[self.target_index]
+        uv, visible = self.geometry.project(cam_pos, cam_xmat, target_loc[None])
+        _, hand_vis = self.geometry.project(cam_pos, cam_xmat, d.xpos[ids.hand_key_bodies])
+        return {
+            "sensors": sensors.astype(np.float32),
+            "sensors_true": sensors_true.astype(np.float32),
+            "sensor_bounds": self.sensors.bounds.astype(np.float32),
+            "target_index": self.target_index,
+            "target_name": self.cfg.target_sensors[self.target_index],
+            "cambot_qpos": d.qpos[ids.cambot_qpos].astype(np.float32),
+            "camera_pos": cam_pos.astype(np.float32),
+            "camera_xmat": cam_xmat.astype(np.float32),
+            "target_uv": uv[:, 0].astype(np.float32),
+            "target_visible": visible[:, 0].copy(),
+            "hand_in_view": bool(hand_vis[0].any()),
+            "time": float(d.time),
+        }

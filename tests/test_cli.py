@@ -1,0 +1,48 @@
+"""Every entry point runs from the command line (CleanRL's smoke tests)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import imageio.v3 as iio
+import pytest
+
+from looking.cli import main
+
+
+def test_view_writes_png(tmp_path):
+    out = tmp_path / "fig" / "view.png"
+    main(["view", "--out", str(out), "--env.camera.kind", "conventional"])
+    img = iio.imread(out)
+    assert img.ndim == 3 and img.shape[0] > 400 and img.shape[1] > 800
+    assert not list(out.parent.glob("*.tmp.png"))  # written atomically
+
+
+def test_sensors_lists_paper_targets(capsys):
+    main(["sensors"])
+    text = capsys.readouterr().out
+    for name in ("little_finger_touch", "forefinger_root", "thumb_root", "wrist_flexion", "wrist_deviation", "touch:lftip_tip"):
+        assert name in text
+
+
+def test_bench_env_json():
+    proc = subprocess.run(
+        [sys.executable, "-m", "looking.cli", "bench", "env", "--steps", "20", "--naive-steps", "2"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
+    result = json.loads(proc.stdout)
+    for key in ("foveal_steps_per_s", "conventional_steps_per_s", "physics_steps_per_s", "naive_steps_per_s", "gl_renderer"):
+        assert key in result
+    assert result["foveal_steps_per_s"] > result["naive_steps_per_s"] > 0
+    assert "GL_RENDERER" in proc.stderr  # the renderer in use is logged
+
+
+def test_bad_flag_fails_cleanly():
+    with pytest.raises(SystemExit) as exc:
+        main(["view", "--env.camera.resolution", "0"])
+    assert exc.value.code != 0

@@ -1,0 +1,346 @@
+"""Property tests of the camera world (in the spirit of dm_control's suite tests)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import looking
+from looking.config import CameraConfig, EnvConfig
+from looking.env.camera import CameraGeometry
+from looking.env.driver import PerlinDriver
+from looking.env.gym import ENV_ID, LookAtEnv
+from looking.env.scene import CAMBOT_RANGES, PROP_GROUP
+from looking.env.sensors import SensorNoise
+from looking.env.task import LookAtTask
+
+CAMERAS = ["foveal", "conventional"]
+
+
+@pytest.fixture(scope="module", params=CAMERAS)
+def env(request):
+    e = LookAtEnv(EnvConfig(camera=CameraConfig(kind=request.param)))
+    yield e
+    e.close()
+
+
+def _rollout(env: LookAtEnv, seed: int, steps: int):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    frames, infos = [obs], [info]
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        frames.append(obs)
+        infos.append(info)
+    return frames, infos
+
+
+def test_determinism_bit_identical(env):
+    a_obs, a_info = _rollout(env, seed=3, steps=8)
+    b_obs, b_info = _rollout(env, seed=3, steps=8)
+    for oa, ob in zip(a_obs, b_obs):
+        assert np.array_equal(oa["image"], ob["image"]) and np.array_equal(oa["target"], ob["target"])
+    for ia, ib in zip(a_info, b_info):
+        for key in ia:
+            assert np.array_equal(np.asarray(ia[key]), np.asarray(ib[key])), key
+    c_obs, _ = _rollout(env, seed=4, steps=1)
+    assert not np.array_equal(a_obs[1]["image"], c_obs[1]["image"])
+
+
+def test_check_env_and_registry():
+    e = gymnasium.make(ENV_ID, camera="conventional")
+    check_env(e.unwrapped, skip_render_check=True)
+    e.close()
+    f = looking.make_env(EnvConfig())
+    check_env(f, skip_render_check=True)
+    f.close()
+
+
+def test_spec_conformance_and_truncation(env):
+    obs, info = env.reset(seed=0)
+    n = env.config.camera.scales
+    assert obs["image"].shape == (n, 21, 21, 3) and obs["image"].dtype == np.uint8
+    assert obs["target"].dtype == np.float32 and obs["target"].sum() == 1.0
+    assert set(obs) == {"image", "target"}  # the agent sees nothing else
+    for t in range(1, 61):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert reward == 0.0 and not terminated
+        assert truncated == (t == 60)
+    # Observations must not share memory with later ones.
+    img = obs["image"].copy()
+    env.reset(seed=1)
+    assert np.array_equal(img, obs["image"])
+    for key in (
+        "sensors",
+        "sensor_bounds",
+        "target_index",
+        "cambot_qpos",
+        "camera_pos",
+        "camera_xmat",
+        "target_uv",
+        "target_visible",
+        "hand_in_view",
+    ):
+        assert key in info
+    assert info["target_uv"].shape == (n, 2) and info["target_visible"].shape == (n,)
+    lo, hi = info["sensor_bounds"][:, 0], info["sensor_bounds"][:, 1]
+    assert np.all(info["sensors"] >= lo) and np.all(info["sensors"] <= hi)
+
+
+def test_reset_randomization():
+    task = LookAtTask(EnvConfig())
+    poses, boxes, targets, in_view = [], [], [], []
+    for seed in range(40):
+        task.reset(np.random.default_rng(seed))
+        poses.append(task.data.qpos[task.ids.cambot_qpos].copy())
+        boxes.append(task.model.geom_size[task.ids.box_geom].copy())
+        targets.append(task.target_index)
+        info = task.info(task.sensor_values(), task.sensor_values())
+        in_view.append(info["hand_in_view"])
+    poses = np.array(poses)
+    assert len({tuple(p) for p in poses.round(6)}) == 40
+    for j, (lo, hi) in enumerate(CAMBOT_RANGES):
+        assert poses[:, j].min() >= lo - 1e-3 and poses[:, j].max() <= hi + 1e-3
+        assert poses[:, j].max() - poses[:, j].min() > 0.5 * (hi - lo)  # covers the range
+    assert len({tuple(b) for b in np.array(boxes).round(6)}) == 40
+    assert set(targets) == set(range(5))
+    out_share = 1.0 - np.mean(in_view)
+    # The random yaw (and distance) put the hand out of view a large share of the time.
+    assert 0.3 <= out_share <= 0.9, out_share
+    task.close()
+
+
+def _step_many(task: LookAtTask, action: np.ndarray, steps: int) -> np.ndarray:
+    qs = []
+    for _ in range(steps):
+        task.step(action)
+        qs.append(task.data.qpos[task.ids.cambot_qpos].copy())
+    return np.array(qs)
+
+
+def test_azimuth_action_direction_and_limits():
+    task = LookAtTask(EnvConfig())
+    task.reset(np.random.default_rng(0))
+    task.data.qpos[task.ids.cambot_qpos] = [0.0, 1.0, 1.0, 0.0]
+    mujoco.mj_forward(task.model, task.data)
+    q = _step_many(task, np.array([1.0, 0.0, 0.0, 0.0]), 5)
+    assert q[-1, 0] > 0.5 and abs(q[-1, 1] - 1.0) < 0.05  # azimuth grew, elevation stayed
+    q = _step_many(task, np.array([-1.0, 0.0, 0.0, 0.0]), 10)
+    assert q[-1, 0] < q[0, 0]
+    # Saturating actions push every joint against both of its limits.
+    for sign in (1.0, -1.0):
+        q = _step_many(task, np.full(4, sign), 60)
+        for j, (lo, hi) in enumerate(CAMBOT_RANGES):
+            tol = 0.02 * (hi - lo)
+            assert q[:, j].min() >= lo - tol and q[:, j].max() <= hi + tol, (j, q[:, j].min(), q[:, j].max())
+            assert abs(q[-1, j] - (hi if sign > 0 else lo)) < 2 * tol  # it reached the limit
+    task.close()
+
+
+def test_small_random_actions_barely_move_the_camera():
+    task = LookAtTask(EnvConfig())
+    rng = np.random.default_rng(0)
+    moved_random, moved_full = [], []
+    for seed in range(4):
+        task.reset(np.random.default_rng(seed))
+        task.data.qpos[task.ids.cambot_qpos] = [0.0, 1.5, 1.0, 0.0]
+        q0 = task.data.qpos[task.ids.cambot_qpos].copy()
+        for _ in range(20):
+            task.step(np.clip(rng.normal(0, 0.3, 4), -1, 1))
+        moved_random.append(np.abs(task.data.qpos[task.ids.cambot_qpos] - q0))
+        task.data.qpos[task.ids.cambot_qpos] = q0
+        task.data.qvel[task.ids.cambot_dof] = 0
+        for _ in range(20):
+            task.step(np.array([1.0, 1.0, 1.0, 1.0]) * (1 if seed % 2 else -1))
+        moved_full.append(np.abs(task.data.qpos[task.ids.cambot_qpos] - q0))
+    ratio = np.mean(moved_random, axis=0) / np.mean(moved_full, axis=0)
+    assert np.all(ratio < 0.2), ratio
+    task.close()
+
+
+def test_foveal_scales_nest():
+    """Scale k equals scale k-1's central half at twice the resolution."""
+    res = 40
+    task = LookAtTask(EnvConfig(camera=CameraConfig(resolution=res)))
+    task.reset(np.random.default_rng(2))
+    task.data.qpos[task.ids.cambot_qpos] = [0.9, 0.6, 0.35, 0.0]
+    mujoco.mj_forward(task.model, task.data)
+    img = task.render_agent().astype(float)
+    q = res // 4
+    for k in range(1, img.shape[0]):
+        down = img[k].reshape(res // 2, 2, res // 2, 2, 3).mean(axis=(1, 3))
+        errs = np.array(
+            [
+                [np.abs(down - img[k - 1, q + dy : q + dy + res // 2, q + dx : q + dx + res // 2]).mean() for dx in range(-2, 3)]
+                for dy in range(-2, 3)
+            ]
+        )
+        contrast = np.abs(img[k - 1] - img[k - 1].mean()).mean()
+        # The best alignment is exactly the centre, and it is a close match (aliasing of
+        # the unfiltered floor texture keeps it from being exact).
+        assert np.unravel_index(errs.argmin(), errs.shape) == (2, 2), (k, errs.round(1))
+        assert errs[2, 2] < 0.5 * contrast, (k, errs[2, 2], contrast)
+    task.close()
+
+
+def test_fovea_offset_moves_narrow_scales():
+    geom = CameraGeometry.from_config(CameraConfig(fovea_offset=0.5))
+    assert geom.centers[0] == 0 and np.allclose(geom.centers[1:], 0.5 * geom.half_widths[0])
+    # A point straight ahead sits left of the shifted fovea's centre.
+    uv, vis = geom.project(np.zeros(3), np.eye(3), np.array([[0.0, 0.0, -1.0]]))
+    assert uv[0, 0, 0] == 0 and np.all(uv[1:, 0, 0] < 0)
+    assert vis[0, 0] and not vis[-1, 0]
+
+
+@pytest.mark.parametrize("kind,offset", [("foveal", 0.0), ("foveal", 0.5), ("conventional", 0.0)])
+def test_projection_matches_render(kind, offset):
+    """The projected location of a sensor agrees with where a marker there is drawn."""
+    res = 161
+    task = LookAtTask(
+        EnvConfig(camera=CameraConfig(kind=kind, resolution=res, num_scales=3, fovea_offset=offset), target_sensors=("wrist_flexion",))
+    )
+    task.reset(np.random.default_rng(5))
+    task.data.qpos[task.ids.cambot_qpos] = [0.7, 0.8, 0.6, 0.02]
+    mujoco.mj_forward(task.model, task.data)
+    point = task.sensors.locations(task.data)[0]
+    # Move the box (a prop) onto the sensor, small, and draw only the props.
+    task.model.geom_size[task.ids.box_geom] = [0.004, 0.004, 0.004]
+    task.data.mocap_pos[task.ids.box_mocap] = point
+    mujoco.mj_forward(task.model, task.data)
+    task.agent_option.geomgroup[:] = 0
+    task.agent_option.geomgroup[PROP_GROUP] = 1
+    img = task.render_agent().astype(float)
+    info = task.info(task.sensor_values(), task.sensor_values())
+    for k in range(img.shape[0]):
+        background = np.median(img[k].reshape(-1, 3), axis=0)
+        mask = np.abs(img[k] - background).sum(-1) > 30
+        if not info["target_visible"][k]:
+            continue
+        assert mask.sum() > 0, k
+        rows, cols = np.nonzero(mask)
+        u_px = (info["target_uv"][k, 0] + 1) / 2 * res
+        v_px = (info["target_uv"][k, 1] + 1) / 2 * res
+        assert abs(cols.mean() + 0.5 - u_px) < 2.0 and abs(rows.mean() + 0.5 - v_px) < 2.0, (
+            k,
+            cols.mean(),
+            u_px,
+            rows.mean(),
+            v_px,
+        )
+    assert info["target_visible"][0]
+    task.close()
+
+
+def test_noise_statistics():
+    bounds = np.array([[-1.0, 1.0], [0.0, 40.0]])
+    rng = np.random.default_rng(0)
+    for alpha in (0.05, 0.1, 0.2):
+        noise = SensorNoise(bounds, alpha)
+        values = np.array([0.0, 20.0])
+        samples = np.array([noise(values, rng) for _ in range(20000)])
+        expected = alpha * (bounds[:, 1] - bounds[:, 0]) / 2
+        assert np.allclose(samples.std(axis=0), expected, rtol=0.05)
+        assert np.allclose(samples.mean(axis=0), values, atol=4 * expected / math.sqrt(20000) + 1e-9)
+    clamped = np.array([SensorNoise(bounds, 1.0)(np.array([0.99, 39.0]), rng) for _ in range(2000)])
+    assert np.all(clamped >= bounds[:, 0]) and np.all(clamped <= bounds[:, 1])
+    assert np.array_equal(SensorNoise(bounds, 0.0)(np.array([0.3, 2.0]), rng), [0.3, 2.0])
+
+
+def test_env_noise_applies_within_bounds():
+    e = LookAtEnv(EnvConfig(sensor_noise_alpha=0.1))
+    _, info = e.reset(seed=0)
+    for _ in range(3):
+        _, _, _, _, info = e.step(np.zeros(4))
+    assert not np.allclose(info["sensors"], info["sensors_true"])
+    assert np.all(info["sensors"] >= info["sensor_bounds"][:, 0]) and np.all(info["sensors"] <= info["sensor_bounds"][:, 1])
+    e.close()
+
+
+def test_occluder_ranges_and_facing():
+    cfg = EnvConfig(occluder=True)
+    task = LookAtTask(cfg)
+    for seed in range(25):
+        task.reset(np.random.default_rng(seed))
+        pos = task.data.mocap_pos[task.ids.occluder_mocap]
+        offset = pos - task.ids.hand_center
+        dist = np.linalg.norm(offset)
+        assert cfg.occluder_distance_range[0] - 1e-9 <= dist <= cfg.occluder_distance_range[1] + 1e-9
+        assert offset[2] >= -1e-9  # elevation in [0, pi]: never below the hand
+        w, h = 2 * task.model.geom_size[task.ids.occluder_geom][:2]
+        assert 0.5 <= w <= 1.0 and 0.5 <= h <= 1.0
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, task.data.mocap_quat[task.ids.occluder_mocap])
+        normal = mat.reshape(3, 3)[:, 2]
+        assert np.dot(normal, -offset / dist) > 0.999  # the board faces the hand
+    task.close()
+
+
+def test_hand_writhes_and_touches():
+    task = LookAtTask(EnvConfig(target_sensors=("little_finger_touch", "wrist_flexion", "forefinger_root")))
+    readings = []
+    for seed in range(6):
+        task.reset(np.random.default_rng(seed))
+        for _ in range(60):
+            task.step(np.zeros(4))
+            readings.append(task.sensor_values())
+    r = np.array(readings)
+    assert (r[:, 0] > 0).mean() > 0.02  # the little finger sometimes touches the box
+    assert r[:, 1].std() > 0.1 and r[:, 2].std() > 0.2  # joints move over much of their range
+    task.close()
+
+
+def test_perlin_driver_interpolates_keypoints():
+    rng = np.random.default_rng(0)
+    drv = PerlinDriver(np.array([[-1.0, 1.0], [0.0, 2.0]]), speed=1.0, keypoint_dt=1.0, duration=5.0)
+    drv.reset(rng, np.array([0.0, 1.0]))
+    for k in range(5):
+        assert np.allclose(drv.velocity(float(k)), drv.keypoints[k + 1])  # passes through keypoints
+    # velocity is continuous across keypoints
+    assert np.allclose(drv.velocity(2.0 - 1e-6), drv.velocity(2.0 + 1e-6), atol=1e-4)
+    assert np.all(np.abs(drv.keypoints) <= drv.vmax)
+    for _ in range(300):
+        target = drv.step(0.02)
+        assert np.all(target >= [-1, 0]) and np.all(target <= [1, 2])
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        (dict(camera=dict(fov_deg=-10.0)), "fov_deg"),
+        (dict(camera=dict(resolution=0)), "resolution"),
+        (dict(camera=dict(kind="fisheye")), "kind"),
+        (dict(camera=dict(fovea_offset=1.5)), "fovea_offset"),
+        (dict(occluder_size_range=(0.0, 3.0)), "occluder_size_range"),
+        (dict(occluder_size_range=(1.0, 0.5)), "occluder_size_range"),
+        (dict(sensor_noise_alpha=-0.1), "sensor_noise_alpha"),
+        (dict(control_dt=0.0), "control_dt"),
+        (dict(target_sensors=()), "target_sensors"),
+    ],
+)
+def test_invalid_config_names_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        if "camera" in kwargs:
+            EnvConfig(camera=CameraConfig(**kwargs["camera"]))
+        else:
+            EnvConfig(**kwargs)
+
+
+def test_unknown_sensor_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown sensor name.*'elbow'"):
+        LookAtEnv(EnvConfig(target_sensors=("wrist_flexion", "elbow")))
+
+
+def test_bad_action_is_a_clear_error():
+    e = LookAtEnv(EnvConfig(camera=CameraConfig(kind="conventional")))
+    e.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        e.step(np.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        e.step(np.array([0, np.nan, 0, 0]))
+    e.close()
