@@ -98,13 +98,72 @@ def bench(
     print(json.dumps(result, indent=2, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
 
 
+TRAIN_HELP = """usage: looking train [--preset {presets}] [--run-dir DIR] [--resume RUN_DIR] [--no-progress] [CONFIG FLAGS]
+
+Train the predictor and the camera agent together in one process, writing a run directory
+(config.json, checkpoints/, tb/ for TensorBoard, metrics.jsonl, curves.png, summary.json).
+
+  --preset NAME      starting configuration: {presets} (default: smoke, under a minute on a CPU)
+  --run-dir DIR      where to write (default: runs/PRESET-YYYYmmdd-HHMMSS)
+  --resume RUN_DIR   continue RUN_DIR from its last checkpoint (config flags other than
+                     --total-env-steps are ignored: the saved config is used)
+  --no-progress      no progress bar
+
+Config flags (they override the preset) follow.
+"""
+
+
+def train_cli(argv: list[str]) -> dict:
+    """``looking train``: presets and run directories around :func:`looking.loop.train`."""
+    import argparse
+    import dataclasses
+    import time
+
+    from looking.config import PRESETS, RunConfig
+    from looking.loop import train
+
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--preset", default="smoke")
+    parser.add_argument("--run-dir", type=Path, default=None)
+    parser.add_argument("--resume", type=Path, default=None)
+    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("-h", "--help", action="store_true")
+    known, rest = parser.parse_known_args(argv)
+    names = ", ".join(PRESETS)
+    if known.help:
+        print(TRAIN_HELP.format(presets=names))
+        tyro.cli(RunConfig, default=PRESETS["smoke"], args=["--help"], prog="looking train")
+    if known.preset not in PRESETS:
+        raise SystemExit(f"looking train: unknown --preset {known.preset!r}; choose one of {names}")
+    base = PRESETS[known.preset]
+    cfg = tyro.cli(RunConfig, default=dataclasses.replace(base, preset=known.preset), args=rest, prog="looking train")
+    _setup_logging()
+    if known.resume is not None:
+        extend = cfg.total_env_steps if any(a.startswith("--total-env-steps") for a in rest) else None
+        summary = train(None, known.resume, resume=True, progress=not known.no_progress, total_env_steps=extend)
+    else:
+        run_dir = known.run_dir or Path("runs") / f"{known.preset}-{time.strftime('%Y%m%d-%H%M%S')}"
+        summary = train(cfg, run_dir, progress=not known.no_progress)
+    print(json.dumps(summary, indent=2))
+    return summary
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``looking`` console script."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args and args[0] == "train":
+        train_cli(args[1:])
+        return
     tyro.extras.subcommand_cli_from_dict(
-        {"view": view, "sensors": sensors, "bench": bench},
-        args=argv,
+        {"view": view, "sensors": sensors, "bench": bench, "train": _train_placeholder},
+        args=args,
         description="looking: a camera robot that learns where to look by self-prediction.",
     )
+
+
+def _train_placeholder() -> None:
+    """Train predictor and camera agent (``looking train --help`` for its flags)."""
+    train_cli([])
 
 
 if __name__ == "__main__":

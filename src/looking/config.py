@@ -24,6 +24,10 @@ PAPER_TARGETS: tuple[str, ...] = (
 )
 
 
+#: Camera bot joint ranges in action order: azimuth, elevation (rad), distance (m), yaw (rad).
+CAMBOT_RANGES: tuple[tuple[float, float], ...] = ((-math.pi, math.pi), (0.0, math.pi), (0.2, 2.0), (-math.pi, math.pi))
+
+
 def _check_range(obj: object, name: str, lo: float, hi: float, *, lo_open: bool = False) -> None:
     """Raise ValueError unless ``lo <(=) obj.name <= hi``; the message names the field."""
     value = getattr(obj, name)
@@ -123,6 +127,10 @@ class EnvConfig:
     """Distance range of the occluder from the hand, in metres (paper: U[0.4, 0.6])."""
     randomize_lighting: bool = True
     """Randomize light directions and intensities at every reset."""
+    camera_pose: tuple[float, float, float, float] | None = None
+    """Fixed camera bot pose (azimuth, elevation, distance, yaw) used at every reset
+    instead of a random one; with zero actions the camera then stays there (the Blind
+    and Oracle baselines, and predictor-only experiments). None: random."""
 
     @property
     def steps_per_episode(self) -> int:
@@ -154,7 +162,241 @@ class EnvConfig:
         _check_interval(self, "box_size_range", 0.005, 0.1)
         _check_interval(self, "occluder_size_range", 0.05, 2.0)
         _check_interval(self, "occluder_distance_range", 0.2, 2.0)
+        if self.camera_pose is not None:
+            if len(self.camera_pose) != 4:
+                raise ValueError(f"EnvConfig.camera_pose={self.camera_pose!r} must have 4 values (azimuth, elevation, distance, yaw)")
+            for value, (lo, hi), name in zip(self.camera_pose, CAMBOT_RANGES, ("azimuth", "elevation", "distance", "yaw")):
+                if not lo <= value <= hi:
+                    raise ValueError(f"EnvConfig.camera_pose {name}={value} is out of range; allowed [{lo:.4g}, {hi:.4g}]")
 
     def replace(self, **changes: object) -> EnvConfig:
         """A copy with ``changes`` applied (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    """The predictor: a multi-headed distributional GVF over the hand's sensors (paper 3.3)."""
+
+    num_atoms: int = 51
+    """Atoms of each sensor's return distribution."""
+    half_life_s: float = 0.1
+    """Half-life h of the predicted discounted sum; gamma_pred = 0.5 ** (control_dt / h)."""
+    torso_channels: tuple[int, ...] = (16, 32, 32)
+    """Channels of the IMPALA ResNet's groups."""
+    mlp: tuple[int, ...] = (512, 512, 256)
+    """Hidden sizes of the MLP after the torso."""
+    learning_rate: float = 1e-4
+    """Adam learning rate."""
+
+    def gamma_pred(self, control_dt: float) -> float:
+        """The predictor's discount for a frame period ``control_dt`` (0.25 by default)."""
+        return 0.5 ** (control_dt / self.half_life_s)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.num_atoms, int) or not 2 <= self.num_atoms <= 1001:
+            raise ValueError(f"PredictorConfig.num_atoms={self.num_atoms!r} is out of range; allowed [2, 1001]")
+        _check_range(self, "half_life_s", 0.0, 1e6, lo_open=True)
+        _check_range(self, "learning_rate", 0.0, 1.0)
+        if not self.torso_channels or any(c < 1 for c in self.torso_channels) or any(h < 1 for h in self.mlp):
+            raise ValueError("PredictorConfig.torso_channels and mlp must be non-empty positive sizes")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """The D4PG camera agent (paper 3.3.1 and 3.4)."""
+
+    policy_mlp: tuple[int, ...] = (256, 256, 256)
+    """Hidden sizes of the policy head."""
+    critic_mlp: tuple[int, ...] = (512, 512, 256)
+    """Hidden sizes of the critic head."""
+    torso_channels: tuple[int, ...] = (16, 32, 32)
+    """Channels of the shared IMPALA torso (trained by the critic loss only)."""
+    num_atoms: int = 51
+    """Atoms of the critic's return distribution."""
+    gamma: float = 0.95
+    """Critic discount (horizon about 20 steps = 4 s, enough to cross the workspace)."""
+    n_step: int = 3
+    """n of the n-step return (see docs/learning.md for the measurement behind it)."""
+    reward_bound: float | None = None
+    """Largest |reward|; rewards are clipped to [-reward_bound, 0]. None: 1.25 ln(num_atoms
+    of the predictor), a little above the KL of a point target against a uniform guess."""
+    v_min: float | None = None
+    """Lowest critic atom. None: -reward_bound * (1 + gamma + ... ) = -reward_bound / (1 - gamma)."""
+    v_max: float = 0.0
+    """Highest critic atom (rewards are never positive)."""
+    sigma: float = 0.3
+    """Std of the Gaussian exploration noise added to actions while training (none in evaluation)."""
+    policy_lr: float = 1e-5
+    """Adam learning rate of the policy head (0 freezes the policy: the Random baseline)."""
+    critic_lr: float = 1e-4
+    """Adam learning rate of the critic head and the shared torso."""
+    target_tau: float = 0.005
+    """Polyak factor of the policy and critic target networks (1 copies every update)."""
+    grad_clip: float | None = 40.0
+    """Clip each network's gradient norm to this (None: no clipping)."""
+    preact_penalty: float = 1e-3
+    """Weight of a penalty on the policy's squared pre-tanh outputs. Not in the paper: without
+    it DPG drives the tanh into saturation, where its gradient vanishes and the policy
+    freezes at the corners of the action box (seen in a cpu-small run)."""
+
+    def __post_init__(self) -> None:
+        _check_range(self, "gamma", 0.0, 1.0)
+        if self.gamma >= 1.0 and self.v_min is None:
+            raise ValueError("AgentConfig.gamma=1 needs an explicit v_min")
+        if not isinstance(self.n_step, int) or not 1 <= self.n_step <= 50:
+            raise ValueError(f"AgentConfig.n_step={self.n_step!r} is out of range; allowed [1, 50]")
+        if not isinstance(self.num_atoms, int) or not 2 <= self.num_atoms <= 1001:
+            raise ValueError(f"AgentConfig.num_atoms={self.num_atoms!r} is out of range; allowed [2, 1001]")
+        _check_range(self, "sigma", 0.0, 10.0)
+        _check_range(self, "policy_lr", 0.0, 1.0)
+        _check_range(self, "critic_lr", 0.0, 1.0)
+        _check_range(self, "target_tau", 0.0, 1.0, lo_open=True)
+        _check_range(self, "preact_penalty", 0.0, 1e3)
+        if self.reward_bound is not None:
+            _check_range(self, "reward_bound", 0.0, 1e6, lo_open=True)
+        if self.grad_clip is not None:
+            _check_range(self, "grad_clip", 0.0, 1e9, lo_open=True)
+        if self.v_min is not None and not self.v_min < self.v_max:
+            raise ValueError(f"AgentConfig.v_min={self.v_min} must be below v_max={self.v_max}")
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """The replay buffer and its rate limiter."""
+
+    capacity: int = 1_000_000
+    """Transitions (frames) kept; the oldest are overwritten."""
+    batch_size: int = 256
+    """Transitions per learner update."""
+    samples_per_insert: float = 8.0
+    """Sampled transitions per inserted transition that the limiter holds learning to."""
+    min_size: int = 10_000
+    """Transitions inserted before learning starts."""
+    spi_tolerance: float = 2.0
+    """How many batches the learner may run ahead of (or lag behind) the ratio before waiting."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.capacity, int) or self.capacity < 100:
+            raise ValueError(f"ReplayConfig.capacity={self.capacity!r} is out of range; allowed >= 100")
+        if not isinstance(self.batch_size, int) or not 1 <= self.batch_size <= 65536:
+            raise ValueError(f"ReplayConfig.batch_size={self.batch_size!r} is out of range; allowed [1, 65536]")
+        _check_range(self, "samples_per_insert", 0.0, 1e6, lo_open=True)
+        if not isinstance(self.min_size, int) or not 1 <= self.min_size <= self.capacity:
+            raise ValueError(f"ReplayConfig.min_size={self.min_size!r} is out of range; allowed [1, capacity={self.capacity}]")
+        _check_range(self, "spi_tolerance", 0.0, 1e6)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """A training run: what to train, for how long, where to write."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The environment."""
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
+    """The predictor network."""
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    """The camera agent."""
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    """Replay and rate limiting."""
+    total_env_steps: int = 10_000_000
+    """Agent steps of acting after which the run stops."""
+    seed: int = 0
+    """Seed of everything (environment, networks, sampling)."""
+    device: str = "auto"
+    """Torch device of the learner: auto (cuda when available), cpu, cuda, cuda:1, ..."""
+    num_envs: int = 1
+    """Environments the in-process actor steps in turn."""
+    checkpoint_every_s: float = 600.0
+    """Seconds between checkpoints (also one at the end)."""
+    checkpoint_replay: bool = True
+    """Save the replay buffer with each checkpoint, so that a resumed run continues
+    exactly; off for huge buffers (a resumed run then refills replay first)."""
+    log_every_updates: int = 50
+    """Learner updates between two scalar logs."""
+    threads: int = 0
+    """torch intra-op threads (0: leave torch's default)."""
+    compile: bool = False
+    """torch.compile the networks (pays on GPU; on CPU its minutes of compiling rarely do)."""
+    preset: str = "custom"
+    """Name of the preset this config came from (recorded, not used)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.total_env_steps, int) or self.total_env_steps < 1:
+            raise ValueError(f"RunConfig.total_env_steps={self.total_env_steps!r} is out of range; allowed >= 1")
+        if not isinstance(self.num_envs, int) or not 1 <= self.num_envs <= 1024:
+            raise ValueError(f"RunConfig.num_envs={self.num_envs!r} is out of range; allowed [1, 1024]")
+        _check_range(self, "checkpoint_every_s", 0.0, 1e9)
+        if not isinstance(self.log_every_updates, int) or self.log_every_updates < 1:
+            raise ValueError(f"RunConfig.log_every_updates={self.log_every_updates!r} is out of range; allowed >= 1")
+        if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
+            raise ValueError(f"RunConfig.device={self.device!r} is invalid; allowed auto, cpu, cuda or cuda:N")
+
+
+def _smoke() -> RunConfig:
+    return RunConfig(
+        env=EnvConfig(camera=CameraConfig(kind="foveal"), episode_seconds=4.0),
+        predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(64, 64)),
+        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(64, 64)),
+        replay=ReplayConfig(capacity=2_000, batch_size=16, samples_per_insert=4.0, min_size=100),
+        total_env_steps=400,
+        checkpoint_every_s=20.0,
+        log_every_updates=10,
+        preset="smoke",
+    )
+
+
+def _cpu_small() -> RunConfig:
+    # About 1/1000 of the paper's updates: the policy learns 10x faster than the paper's
+    # 1e-5 so that something can be seen within two CPU hours.
+    return RunConfig(
+        env=EnvConfig(camera=CameraConfig(kind="foveal")),
+        agent=AgentConfig(policy_lr=1e-4),
+        replay=ReplayConfig(capacity=100_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
+        total_env_steps=60_000,
+        checkpoint_every_s=300.0,
+        preset="cpu-small",
+    )
+
+
+def _paper() -> RunConfig:
+    return RunConfig(
+        env=EnvConfig(camera=CameraConfig(kind="foveal")),
+        replay=ReplayConfig(capacity=1_000_000, batch_size=256, samples_per_insert=8.0, min_size=10_000),
+        total_env_steps=200_000_000,
+        checkpoint_replay=False,
+        preset="paper",
+    )
+
+
+#: Named starting points for ``looking train --preset``; flags given after it override fields.
+PRESETS: dict[str, RunConfig] = {"smoke": _smoke(), "cpu-small": _cpu_small(), "paper": _paper()}
+
+
+def config_to_dict(cfg: object) -> dict:
+    """A JSON-ready dict of a (nested) config dataclass."""
+    return dataclasses.asdict(cfg)  # type: ignore[arg-type]
+
+
+def _build(cls: type, data: dict) -> object:
+    kwargs = {}
+    hints = {f.name: f for f in dataclasses.fields(cls)}
+    for key, value in data.items():
+        if key not in hints:
+            raise ValueError(f"{cls.__name__} has no field {key!r} (config from another version?)")
+        sub = {"camera": CameraConfig, "env": EnvConfig, "predictor": PredictorConfig, "agent": AgentConfig, "replay": ReplayConfig}.get(
+            key
+        )
+        if sub is not None and isinstance(value, dict):
+            value = _build(sub, value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def run_config_from_dict(data: dict) -> RunConfig:
+    """Inverse of :func:`config_to_dict` for a RunConfig (validates every field)."""
+    cfg = _build(RunConfig, data)
+    assert isinstance(cfg, RunConfig)
+    return cfg

@@ -17,19 +17,16 @@ Camera bot kinematics (all joints velocity-servoed, see :func:`_add_cambot`)::
 from __future__ import annotations
 
 import importlib.util
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from looking.config import EnvConfig
+from looking.config import CAMBOT_RANGES, EnvConfig
 
 #: Camera bot joint names, in action order.
 CAMBOT_JOINTS: tuple[str, ...] = ("cambot:azimuth", "cambot:elevation", "cambot:distance", "cambot:yaw")
-#: Camera bot joint ranges, in action order (rad, rad, m, rad).
-CAMBOT_RANGES: tuple[tuple[float, float], ...] = ((-math.pi, math.pi), (0.0, math.pi), (0.2, 2.0), (-math.pi, math.pi))
 #: Geom group of the hand's low-polygon collision geoms (the model's ``DC_Hand`` class).
 COLLISION_GROUP = 4
 #: Geom group of the hand's visual meshes (the model's ``D_Vizual`` class).

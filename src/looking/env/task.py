@@ -118,7 +118,8 @@ class LookAtTask:
         mujoco.mj_resetData(m, d)
         lo, hi = ids.hand_joint_ranges[:, 0], ids.hand_joint_ranges[:, 1]
         d.qpos[ids.hand_qpos] = rng.uniform(lo, hi)
-        d.qpos[ids.cambot_qpos] = [rng.uniform(a, b) for a, b in CAMBOT_RANGES]
+        random_pose = [rng.uniform(a, b) for a, b in CAMBOT_RANGES]  # drawn always: same RNG stream
+        d.qpos[ids.cambot_qpos] = random_pose if cfg.camera_pose is None else cfg.camera_pose
         # Box: above the palm and fingers, where curling fingers reach it.
         c = ids.hand_center
         box_pos = c + np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.07, 0.02), rng.uniform(0.05, 0.09)])

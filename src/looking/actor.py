@@ -1,0 +1,103 @@
+"""The acting side: policy with exploration noise, frame pairing, and episode collection."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from looking.env.gym import LookAtEnv
+from looking.nets.heads import Agent
+from looking.nets.impala import frames_to_input
+from looking.replay import Episode
+
+
+class Actor:
+    """Selects camera actions from frame pairs (x_t = (f_{t-1}, f_t), with f_{-1} = f_0).
+
+    Args:
+        agent: the agent network (in-process: the learner's own, always fresh).
+        num_targets: size of the one-hot target input.
+        sigma: std of the Gaussian exploration noise (0 for evaluation).
+        rng: generator of the noise.
+        policy: ``"agent"`` (the network), ``"zero"`` (hold still) or ``"random"``
+            (uniform in [-1, 1]); the latter two ignore the network.
+    """
+
+    def __init__(self, agent: Agent, num_targets: int, sigma: float, rng: np.random.Generator, policy: str = "agent") -> None:
+        if policy not in ("agent", "zero", "random"):
+            raise ValueError(f"policy={policy!r} is invalid; allowed 'agent', 'zero' or 'random'")
+        self.agent, self.num_targets, self.sigma, self.rng, self.policy = agent, num_targets, sigma, rng, policy
+        self._prev: np.ndarray | None = None
+
+    def begin_episode(self, obs: dict[str, np.ndarray]) -> None:
+        """Start pairing frames from an episode's first observation."""
+        self._prev = obs["image"]
+
+    def act(self, obs: dict[str, np.ndarray], explore: bool = True) -> np.ndarray:
+        """Action in [-1, 1]^4 for the current observation (noise added when exploring)."""
+        if self._prev is None:
+            raise RuntimeError("call begin_episode(first_obs) before act()")
+        image = obs["image"]
+        if self.policy == "zero":
+            action = np.zeros(4)
+        elif self.policy == "random":
+            action = self.rng.uniform(-1.0, 1.0, 4)
+        else:
+            device = next(self.agent.parameters()).device
+            pair = torch.from_numpy(np.stack([self._prev, image])[None]).to(device)
+            with torch.no_grad():
+                x = frames_to_input(pair, channels_last=False)
+                target = torch.from_numpy(obs["target"][None]).to(device)
+                action = self.agent.act(x, target)[0].cpu().numpy().astype(np.float64)
+            if explore and self.sigma > 0:
+                action = action + self.rng.normal(0.0, self.sigma, 4)
+        self._prev = image
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+@dataclass
+class Trajectory:
+    """What an analysis needs besides the replayed data: per step of one episode."""
+
+    cambot_qpos: list[np.ndarray] = field(default_factory=list)
+    camera_pos: list[np.ndarray] = field(default_factory=list)
+    target_uv: list[np.ndarray] = field(default_factory=list)
+    target_visible: list[np.ndarray] = field(default_factory=list)
+    hand_in_view: list[bool] = field(default_factory=list)
+
+    def add(self, info: dict) -> None:
+        """Record one step's info."""
+        self.cambot_qpos.append(info["cambot_qpos"])
+        self.camera_pos.append(info["camera_pos"])
+        self.target_uv.append(info["target_uv"])
+        self.target_visible.append(info["target_visible"])
+        self.hand_in_view.append(bool(info["hand_in_view"]))
+
+
+def run_episode(
+    env: LookAtEnv, actor: Actor, explore: bool = True, version: int = 0, options: dict | None = None
+) -> tuple[Episode, Trajectory]:
+    """Play one episode to its time limit; returns it for replay and its trajectory."""
+    obs, info = env.reset(options=options)
+    actor.begin_episode(obs)
+    frames, sensors, actions = [obs["image"]], [info["sensors"]], []
+    traj = Trajectory()
+    traj.add(info)
+    truncated = terminated = False
+    while not (truncated or terminated):
+        action = actor.act(obs, explore=explore)
+        obs, _, terminated, truncated, info = env.step(action)
+        frames.append(obs["image"])
+        sensors.append(info["sensors"])
+        actions.append(action)
+        traj.add(info)
+    episode = Episode(
+        frames=np.stack(frames),
+        sensors=np.stack(sensors).astype(np.float32),
+        actions=np.stack(actions).astype(np.float32),
+        target=int(info["target_index"]),
+        version=version,
+    )
+    return episode, traj

@@ -1,0 +1,367 @@
+"""One update of predictor, critic and policy from one replay batch (paper section 3.4).
+
+Time indexing. A sampled window starts at step t of an episode. x_j = (f_{j-1}, f_j) is
+the observation at step j (two consecutive frames), s_j the sensor reading taken with
+f_j, a_t the action chosen from x_t. With gamma_pred the predictor's discount:
+
+- Predictor. Z^i(x_j) is the predicted distribution of y^i_j = sum_k gamma_pred^k
+  s^i_{j+k+1}. Its TD loss at x_j bootstraps from the same predictor at x_{j+1}:
+  L^i_j = CE(proj(s^i_{j+1} + gamma_pred Z^i(x_{j+1})), Z^i(x_j)). The window trains it
+  at every position j = t .. t+n, and the predictor loss is the sum over sensors.
+- Learned reward. The prediction error (a KL divergence, the paper's L) on the episode's
+  target sensor i* at the view the action led to: r_t = -L^{i*}_{t+1}, evaluated with the
+  current predictor and no gradient into it. It needs x_{t+1}, x_{t+2} and s_{t+2}.
+- Critic. Distributional n-step TD: target r_t + gamma r_{t+1} + ... + gamma^{n-1}
+  r_{t+n-1} + gamma^n Z_target(x_{t+n}, pi_target(x_{t+n})). Episodes end by time limit
+  only, so there is no terminal state: it always bootstraps.
+- Policy. Deterministic policy gradient through the critic's mean.
+
+So a window needs frames f_{t-1} .. f_{t+n+1} and sensors s_t .. s_{t+n+1} (replay.py).
+
+The shared agent torso is trained by the critic loss only (as Acme's D4PG does); the
+policy sees its features detached, and the policy loss moves only the policy head.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from looking.config import RunConfig
+from looking.losses import (
+    categorical_kl,
+    categorical_mean,
+    categorical_td_loss,
+    categorical_td_target,
+    default_reward_bound,
+    dpg_loss,
+    sensor_supports,
+    uniform_support,
+)
+from looking.nets.heads import Agent, Predictor
+from looking.nets.impala import frames_to_input
+from looking.replay import Batch
+
+
+class TrainingDiverged(FloatingPointError):
+    """A loss became NaN or infinite; the run stops and keeps its last good checkpoint."""
+
+
+@dataclass(frozen=True)
+class Supports:
+    """The fixed supports and discounts every loss uses."""
+
+    gamma_pred: float
+    sensor_atoms: torch.Tensor  # [S, K]
+    critic_atoms: torch.Tensor  # [Kc]
+    reward_bound: float
+    gamma: float
+    n_step: int
+
+
+def make_supports(cfg: RunConfig, sensor_bounds: np.ndarray) -> Supports:
+    """Supports for a run: sensors span [s_min, s_max] / (1 - gamma_pred), the critic
+    [v_min, v_max] with v_min = -reward_bound / (1 - gamma) unless given."""
+    gamma_pred = cfg.predictor.gamma_pred(cfg.env.control_dt)
+    bound = cfg.agent.reward_bound or default_reward_bound(cfg.predictor.num_atoms)
+    v_min = cfg.agent.v_min if cfg.agent.v_min is not None else -bound / (1.0 - cfg.agent.gamma)
+    return Supports(
+        gamma_pred=gamma_pred,
+        sensor_atoms=sensor_supports(torch.as_tensor(sensor_bounds, dtype=torch.float32), gamma_pred, cfg.predictor.num_atoms),
+        critic_atoms=uniform_support(v_min, cfg.agent.v_max, cfg.agent.num_atoms),
+        reward_bound=bound,
+        gamma=cfg.agent.gamma,
+        n_step=cfg.agent.n_step,
+    )
+
+
+def build_networks(cfg: RunConfig) -> tuple[Predictor, Agent]:
+    """The predictor and the agent for ``cfg`` (fresh weights from torch's RNG)."""
+    n, res = cfg.env.camera.scales, cfg.env.camera.resolution
+    in_channels = 2 * n * 3
+    num_sensors = len(cfg.env.target_sensors)
+    predictor = Predictor(in_channels, res, num_sensors, cfg.predictor.num_atoms, cfg.predictor.torso_channels, cfg.predictor.mlp)
+    agent = Agent(in_channels, res, num_sensors, cfg.agent.num_atoms, cfg.agent.torso_channels, cfg.agent.policy_mlp, cfg.agent.critic_mlp)
+    return predictor, agent
+
+
+def prediction_errors(predictor: nn.Module, x: torch.Tensor, sensors_next: torch.Tensor, sup: Supports) -> torch.Tensor:
+    """KL prediction error L^i_j of every sensor along a sequence, no gradient.
+
+    Args:
+        x: [P, C, H, W] observations x_0 .. x_{P-1} of one episode (or any sequence).
+        sensors_next: [P - 1, S] readings s_1 .. s_{P-1}.
+
+    Returns:
+        [P - 1, S]: L_j for j = 0 .. P-2.
+    """
+    with torch.no_grad():
+        logits = predictor(x)
+        atoms = sup.sensor_atoms.to(logits.device)
+        discount = torch.full_like(sensors_next, sup.gamma_pred)
+        target = categorical_td_target(sensors_next, discount, logits[1:], atoms, atoms)
+        return categorical_kl(target, logits[:-1])
+
+
+def clip_grads(params: object, max_norm: float | None) -> float:
+    """Clip the gradient norm of ``params`` to ``max_norm`` (None: only measure); returns the norm."""
+    params = [p for p in params if p.grad is not None]
+    if not params:
+        return 0.0
+    if max_norm is None:
+        return float(torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(p.grad) for p in params])))
+    return float(torch.nn.utils.clip_grad_norm_(params, max_norm))
+
+
+class D4PG:
+    """The camera agent's learner: distributional critic, DPG policy, Polyak targets.
+
+    Independent of where rewards come from (the Learner feeds it the predictor's), so it
+    can be tested on a toy problem. The shared torso is trained by the critic loss only.
+
+    Args:
+        agent: the online agent network; its target copy is made here.
+        critic_atoms: [Kc] support of the critic.
+        lr_policy, lr_critic, tau, grad_clip, preact_penalty: see AgentConfig.
+        fused: one torso forward per batch for online and for target networks; False
+            recomputes the torso for every head (the plain version).
+    """
+
+    def __init__(
+        self,
+        agent: Agent,
+        critic_atoms: torch.Tensor,
+        lr_policy: float,
+        lr_critic: float,
+        tau: float,
+        grad_clip: float | None,
+        preact_penalty: float = 0.0,
+        fused: bool = True,
+    ) -> None:
+        self.agent = agent
+        self.preact_penalty = preact_penalty
+        self.agent_target = copy.deepcopy(agent).requires_grad_(False)
+        self.critic_atoms = critic_atoms
+        self.tau, self.grad_clip, self.fused = tau, grad_clip, fused
+        self.critic_params = [*agent.torso.parameters(), *agent.critic.parameters()]
+        self.policy_params = list(agent.policy.parameters())
+        self.critic_opt = torch.optim.Adam(self.critic_params, lr=lr_critic)
+        self.policy_opt = torch.optim.Adam(self.policy_params, lr=lr_policy)
+
+    def losses(
+        self,
+        x_t: torch.Tensor,
+        x_tn: torch.Tensor,
+        onehot: torch.Tensor,
+        action: torch.Tensor,
+        n_step_return: torch.Tensor,
+        bootstrap_discount: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Critic loss, policy loss and the critic's logits at (x_t, a_t).
+
+        The critic's target is proj(n_step_return + bootstrap_discount * Z_target(x_tn,
+        pi_target(x_tn))); the policy loss is -mean Q(x_t, pi(x_t)) on detached features,
+        plus ``preact_penalty`` times the mean squared pre-tanh action.
+        """
+        agent, target = self.agent, self.agent_target
+        features = agent.torso(x_t)
+        logits_q = agent.critic(features, onehot, action)
+        with torch.no_grad():
+            if self.fused:
+                feat_tn = target.torso(x_tn)
+                a_tn = target.policy(feat_tn, onehot)
+                logits_q_tn = target.critic(feat_tn, onehot, a_tn)
+            else:  # plain: every network computes its own torso
+                a_tn = target.policy(target.torso(x_tn), onehot)
+                logits_q_tn = target.critic(target.torso(x_tn), onehot, a_tn)
+        atoms = self.critic_atoms
+        critic_loss = categorical_td_loss(logits_q, atoms, n_step_return, bootstrap_discount, logits_q_tn, atoms).mean()
+        policy_features = features.detach() if self.fused else agent.torso(x_t).detach()
+        preact = agent.policy.preactivation(policy_features, onehot)
+        action_pi = torch.tanh(preact)
+        q_pi = categorical_mean(agent.critic(policy_features, onehot, action_pi), atoms)
+        policy_loss = dpg_loss(q_pi).mean() + self.preact_penalty * preact.square().mean()
+        return critic_loss, policy_loss, logits_q
+
+    def apply(self, critic_loss: torch.Tensor, policy_loss: torch.Tensor) -> tuple[float, float]:
+        """Gradient steps: the critic loss moves torso and critic, the policy loss only the
+        policy head; then the targets move. Returns the two gradient norms."""
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        critic_norm = clip_grads(self.critic_params, self.grad_clip)
+        policy_grads = torch.autograd.grad(policy_loss, self.policy_params)  # never into the critic
+        for p, g in zip(self.policy_params, policy_grads):
+            p.grad = g
+        policy_norm = clip_grads(self.policy_params, self.grad_clip)
+        self.critic_opt.step()
+        self.policy_opt.step()
+        with torch.no_grad():
+            for p_t, p in zip(self.agent_target.parameters(), self.agent.parameters()):
+                p_t.lerp_(p, self.tau)
+        return critic_norm, policy_norm
+
+
+class Learner:
+    """Owns the networks, their targets and optimizers; :meth:`step` is one update.
+
+    Args:
+        cfg: the run configuration.
+        sensor_bounds: [S, 2] bounds of the configured sensors.
+        device: torch device.
+        fused: compute each torso once per batch (all predictor positions in one
+            forward, one online agent torso for critic and policy, one target torso)
+            and feed convolutions channels-last. False gives the plain version that
+            ``looking bench learner`` compares against.
+    """
+
+    def __init__(self, cfg: RunConfig, sensor_bounds: np.ndarray, device: torch.device | str = "cpu", fused: bool = True) -> None:
+        self.cfg = cfg
+        self.device = torch.device(device)
+        self.fused = fused
+        self.sup = make_supports(cfg, sensor_bounds)
+        self.sensor_atoms = self.sup.sensor_atoms.to(self.device)
+        self.critic_atoms = self.sup.critic_atoms.to(self.device)
+        self.predictor, self.agent = (m.to(self.device) for m in build_networks(cfg))
+        if fused:
+            self.predictor.to(memory_format=torch.channels_last)
+            self.agent.to(memory_format=torch.channels_last)
+        a = cfg.agent
+        self.d4pg = D4PG(self.agent, self.critic_atoms, a.policy_lr, a.critic_lr, a.target_tau, a.grad_clip, a.preact_penalty, fused=fused)
+        self.agent_target = self.d4pg.agent_target
+        self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=cfg.predictor.learning_rate)
+        self.updates = 0
+        self.sensor_names = cfg.env.target_sensors
+        self._predictor_fn = torch.compile(self.predictor) if cfg.compile else self.predictor
+
+    # -- one update -----------------------------------------------------------------
+
+    def _window(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Device tensors of a batch: inputs x [B, P, C, H, W] for x_t .. x_{t+n+1},
+        sensors [B, P, S] (s_t .. s_{t+n+1}), actions [B, 4], target indices [B]."""
+        dev = self.device
+        frames = torch.from_numpy(batch.frames).to(dev, non_blocking=True)  # [B, n+3, N, H, W, 3]
+        bsz, positions = frames.shape[0], frames.shape[1] - 1
+        # x_j = (f_{j-1}, f_j): a sliding pair over the window's frames.
+        pairs = frames.unfold(1, 2, 1).permute(0, 1, 6, 2, 3, 4, 5)  # [B, P, 2, N, H, W, 3]
+        x = self._inputs(pairs.reshape(bsz * positions, *pairs.shape[2:])).view(bsz, positions, *self._in_shape(pairs))
+        sensors = torch.from_numpy(batch.sensors).to(dev)
+        return x, sensors, torch.from_numpy(batch.actions).to(dev), torch.from_numpy(batch.target).to(dev)
+
+    def _predictor_terms(
+        self, logits: torch.Tensor, sensors: torch.Tensor, target_idx: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Predictor loss, learned rewards [B, n] and KL errors [B, P-1, S] from logits [B, P, S, K]."""
+        sup, n = self.sup, self.sup.n_step
+        bsz, positions = logits.shape[:2]
+        # 1. Predictor: TD losses at x_t .. x_{t+n}, each bootstrapping from the next position.
+        s_next = sensors[:, 1:]  # s_{t+1} .. s_{t+n+1}: [B, P-1, S]
+        discount = torch.full_like(s_next, sup.gamma_pred)
+        td = categorical_td_loss(logits[:, :-1], self.sensor_atoms, s_next, discount, logits[:, 1:].detach(), self.sensor_atoms)
+        predictor_loss = td.mean(dim=(0, 1)).sum()
+        # 2. Learned reward r_{t+i} = -L^{target}_{t+i+1}, i = 0 .. n-1 (KL, no gradient).
+        with torch.no_grad():
+            logits_d = logits.detach()
+            target_dist = categorical_td_target(s_next, discount, logits_d[:, 1:], self.sensor_atoms, self.sensor_atoms)
+            kl = categorical_kl(target_dist, logits_d[:, :-1])  # [B, P-1, S]
+            kl_target = kl.gather(2, target_idx.view(bsz, 1, 1).expand(bsz, positions - 1, 1)).squeeze(2)  # [B, P-1]
+            rewards = -kl_target[:, 1 : n + 1].clamp(max=sup.reward_bound)  # [B, n]
+        return predictor_loss, rewards, kl
+
+    def rewards(self, batch: Batch) -> torch.Tensor:
+        """The learned rewards r_t .. r_{t+n-1} of a batch, [B, n], as :meth:`step` computes them."""
+        with torch.no_grad():
+            x, sensors, _, target_idx = self._window(batch)
+            return self._predictor_terms(self._predict(x), sensors, target_idx)[1]
+
+    def step(self, batch: Batch) -> dict[str, float]:
+        """One update of all three networks; returns scalar metrics."""
+        dev, sup, n = self.device, self.sup, self.sup.n_step
+        x, sensors, action, target_idx = self._window(batch)
+        bsz = x.shape[0]
+        onehot = nn.functional.one_hot(target_idx, len(self.sensor_names)).float()
+
+        # 1-2. Predictor loss and the learned rewards, from one forward over every position.
+        predictor_loss, rewards, kl = self._predictor_terms(self._predict(x), sensors, target_idx)
+        with torch.no_grad():
+            powers = sup.gamma ** torch.arange(n, device=dev, dtype=torch.float32)
+            n_step_return = (rewards * powers).sum(dim=1)
+            bootstrap_discount = torch.full((bsz,), sup.gamma**n, device=dev)
+
+        # 3-4. Critic on (x_t, a_t) against the target networks at x_{t+n}; DPG for the policy.
+        critic_loss, policy_loss, logits_q = self.d4pg.losses(x[:, 0], x[:, n], onehot, action, n_step_return, bootstrap_discount)
+
+        losses = {"predictor_loss": predictor_loss, "critic_loss": critic_loss, "policy_loss": policy_loss}
+        for name, value in losses.items():
+            if not torch.isfinite(value):
+                raise TrainingDiverged(
+                    f"{name} became {value.item()} at update {self.updates}; the run stops and keeps its last good checkpoint"
+                )
+
+        # 5. Gradient steps; each loss moves only its own parameters.
+        self.predictor_opt.zero_grad(set_to_none=True)
+        predictor_loss.backward()
+        pred_norm = clip_grads(self.predictor.parameters(), self.cfg.agent.grad_clip)
+        self.predictor_opt.step()
+        critic_norm, policy_norm = self.d4pg.apply(critic_loss, policy_loss)
+        self.updates += 1
+
+        metrics = {k: float(v.detach()) for k, v in losses.items()}
+        per_sensor = kl[:, 0].mean(dim=0)
+        for i, name in enumerate(self.sensor_names):
+            metrics[f"predictor_kl/{name}"] = float(per_sensor[i])
+        metrics.update(
+            q_mean=float(categorical_mean(logits_q.detach(), self.critic_atoms).mean()),
+            reward_mean=float(rewards.mean()),
+            grad_norm_predictor=pred_norm,
+            grad_norm_critic=critic_norm,
+            grad_norm_policy=policy_norm,
+            policy_lag=float(self.updates - batch.version.mean()),
+        )
+        return metrics
+
+    # -- helpers ----------------------------------------------------------------------
+
+    @staticmethod
+    def _in_shape(pairs: torch.Tensor) -> tuple[int, int, int]:
+        _, _, two, n, h, w, c = pairs.shape
+        return two * n * c, h, w
+
+    def _inputs(self, pairs: torch.Tensor) -> torch.Tensor:
+        return frames_to_input(pairs, channels_last=self.fused)
+
+    def _predict(self, x: torch.Tensor) -> torch.Tensor:
+        """Predictor logits at every position: [B, P, C, H, W] -> [B, P, S, K]."""
+        bsz, positions = x.shape[:2]
+        if self.fused:
+            flat = x.reshape(bsz * positions, *x.shape[2:]).contiguous(memory_format=torch.channels_last)
+            return self._predictor_fn(flat).view(bsz, positions, *self._logit_shape())
+        return torch.stack([self.predictor(x[:, j]) for j in range(positions)], dim=1)
+
+    def _logit_shape(self) -> tuple[int, int]:
+        return self.predictor.num_sensors, self.predictor.num_atoms
+
+    # -- persistence ------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, object]:
+        """Everything needed to continue learning exactly."""
+        return {
+            "predictor": self.predictor.state_dict(),
+            "agent": self.agent.state_dict(),
+            "agent_target": self.agent_target.state_dict(),
+            "predictor_opt": self.predictor_opt.state_dict(),
+            "critic_opt": self.d4pg.critic_opt.state_dict(),
+            "policy_opt": self.d4pg.policy_opt.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        """Restore :meth:`state_dict`."""
+        for name in ("predictor", "agent", "agent_target", "predictor_opt"):
+            getattr(self, name).load_state_dict(state[name])
+        self.d4pg.critic_opt.load_state_dict(state["critic_opt"])
+        self.d4pg.policy_opt.load_state_dict(state["policy_opt"])
+        self.updates = int(state["updates"])

@@ -1,0 +1,279 @@
+"""The in-process training run: an acting loop and the learner alternating (as CleanRL does).
+
+One iteration: act one whole episode (round robin over ``num_envs`` environments), insert
+it into replay, then let the learner take batches while the samples-per-insert limiter
+allows. Checkpoints are taken between iterations, where the whole state (networks,
+optimizers, replay, every RNG) is consistent, so a resumed run continues exactly as an
+uninterrupted one would have.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from looking.actor import Actor, run_episode
+from looking.checkpoint import latest_checkpoint, load_state, save_checkpoint
+from looking.config import RunConfig, config_to_dict, run_config_from_dict
+from looking.env.gym import LookAtEnv
+from looking.learner import Learner, TrainingDiverged, prediction_errors
+from looking.logger import RunLogger
+from looking.nets.impala import frames_to_input
+from looking.replay import Episode, RateLimiter, Replay
+
+log = logging.getLogger(__name__)
+
+#: Steps averaged at an episode's start and end for its improvement (paper figure 4a).
+EDGE_STEPS = 3
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` means CUDA when available, else CPU."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"RunConfig.device={name!r} but CUDA is not available here; use --device cpu")
+    return torch.device(name)
+
+
+def episode_metrics(learner: Learner, episode: Episode) -> dict[str, float]:
+    """The target sensor's prediction error L along an episode (paper figure 4).
+
+    ``mean_L``: mean over the episode; ``start_L`` / ``end_L``: mean over its first / last
+    EDGE_STEPS steps (``end_L`` is Table 1's quantity); ``improvement = start_L - end_L``.
+    """
+    frames = torch.from_numpy(episode.frames)
+    prev = torch.cat([frames[:1], frames[:-1]])  # f_{-1} = f_0
+    x = frames_to_input(torch.stack([prev, frames], dim=1), channels_last=learner.fused).to(learner.device)
+    sensors_next = torch.from_numpy(episode.sensors[1:]).to(learner.device)
+    errors = prediction_errors(learner.predictor, x, sensors_next, learner.sup)[:, episode.target].cpu().numpy()
+    start, end = float(errors[:EDGE_STEPS].mean()), float(errors[-EDGE_STEPS:].mean())
+    return {"mean_L": float(errors.mean()), "start_L": start, "end_L": end, "improvement": start - end}
+
+
+class Trainer:
+    """A resumable training run in one process.
+
+    Args:
+        cfg: the run's configuration; when resuming it may be None (the saved one is
+            used in any case).
+        run_dir: where everything goes.
+        resume: continue from the run directory's latest checkpoint.
+        progress: show a progress bar.
+        total_env_steps: when resuming, a new step budget (to extend a finished run).
+    """
+
+    def __init__(
+        self, cfg: RunConfig | None, run_dir: Path, resume: bool = False, progress: bool = True, total_env_steps: int | None = None
+    ) -> None:
+        self.run_dir = Path(run_dir)
+        checkpoint = latest_checkpoint(self.run_dir) if resume else None
+        if resume and checkpoint is None:
+            raise FileNotFoundError(f"--resume: no complete checkpoint under {self.run_dir / 'checkpoints'}")
+        if resume:
+            cfg = run_config_from_dict(json.loads((self.run_dir / "config.json").read_text()))
+            if total_env_steps is not None:
+                cfg = dataclasses.replace(cfg, total_env_steps=total_env_steps)
+        elif cfg is None:
+            raise ValueError("a new run needs a config")
+        elif (self.run_dir / "config.json").exists():
+            raise FileExistsError(f"{self.run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
+        self.cfg = cfg
+        self.progress = progress
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        self.device = resolve_device(cfg.device)
+        torch.manual_seed(cfg.seed)
+        self.envs = [LookAtEnv(cfg.env) for _ in range(cfg.num_envs)]
+        bounds = self.envs[0].task.sensors.bounds
+        self.learner = Learner(cfg, bounds, device=self.device)
+        frame_shape = self.envs[0].observation_space["image"].shape
+        self.replay = Replay(cfg.replay.capacity, frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed + 1)
+        self.limiter = RateLimiter(cfg.replay.samples_per_insert, cfg.replay.min_size, cfg.replay.batch_size, cfg.replay.spi_tolerance)
+        self.actor_rng = np.random.default_rng(cfg.seed + 2)
+        self.actor = Actor(self.learner.agent, len(cfg.env.target_sensors), cfg.agent.sigma, self.actor_rng)
+        self.env_steps = 0
+        self.episodes = 0
+        self.acting_s = 0.0
+        self.learning_s = 0.0
+        wall_offset = 0.0
+        if checkpoint is not None:
+            wall_offset = self._restore(checkpoint)
+            log.info("resumed %s at %d env steps, %d updates", checkpoint, self.env_steps, self.learner.updates)
+        else:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            tmp = self.run_dir / "config.json.tmp"
+            tmp.write_text(json.dumps(config_to_dict(cfg), indent=2))
+            tmp.replace(self.run_dir / "config.json")
+            for i, env in enumerate(self.envs):
+                env.reset(seed=cfg.seed * 1000 + i)  # seeds each env's generator once
+        self.logger = RunLogger(self.run_dir, resume_env_steps=self.env_steps if checkpoint else None, wall_offset=wall_offset)
+        self._stop = False
+
+    # -- state ------------------------------------------------------------------------
+
+    def _state(self) -> dict[str, Any]:
+        return {
+            "config": config_to_dict(self.cfg),
+            "learner": self.learner.state_dict(),
+            "env_steps": self.env_steps,
+            "episodes": self.episodes,
+            "wall_s": self.logger.wall_s,
+            "acting_s": self.acting_s,
+            "learning_s": self.learning_s,
+            "torch_rng": torch.get_rng_state(),
+            "actor_rng": self.actor_rng.bit_generator.state,
+            "env_rngs": [env.np_random.bit_generator.state for env in self.envs],
+            "replay_counters": (self.replay.inserted, self.replay.sampled),
+        }
+
+    def _restore(self, checkpoint: Path) -> float:
+        state = load_state(checkpoint)
+        self.learner.load_state_dict(state["learner"])
+        self.env_steps, self.episodes = int(state["env_steps"]), int(state["episodes"])
+        self.acting_s, self.learning_s = float(state["acting_s"]), float(state["learning_s"])
+        torch.set_rng_state(state["torch_rng"])
+        self.actor_rng.bit_generator.state = state["actor_rng"]
+        for env, rng_state in zip(self.envs, state["env_rngs"]):
+            env.reset(seed=0)  # creates the generator; its state is replaced next
+            env.np_random.bit_generator.state = rng_state
+        replay_file = checkpoint / "replay.npz"
+        if replay_file.exists():
+            self.replay.load(replay_file)
+        else:  # replay was not checkpointed: refill it before learning again
+            self.replay.inserted, self.replay.sampled = 0, 0
+            log.warning("checkpoint has no replay; the resumed run refills replay before learning")
+        return float(state["wall_s"])
+
+    def checkpoint(self) -> Path:
+        """Write a checkpoint now (call only between iterations)."""
+        replay = self.replay if self.cfg.checkpoint_replay else None
+        path = save_checkpoint(self.run_dir, self.env_steps, self._state(), replay)
+        self.logger.flush()
+        return path
+
+    # -- the loop ---------------------------------------------------------------------
+
+    def _on_sigint(self, signum: int, frame: object) -> None:
+        if self._stop:
+            raise KeyboardInterrupt
+        self._stop = True
+        log.warning("interrupt: finishing this iteration, checkpointing and stopping (press Ctrl-C again to abort)")
+
+    def run(self) -> dict[str, Any]:
+        """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN."""
+        cfg = self.cfg
+        previous = signal.signal(signal.SIGINT, self._on_sigint)
+        bar = tqdm(
+            total=cfg.total_env_steps, initial=self.env_steps, unit="step", dynamic_ncols=True, disable=not self.progress, desc="train"
+        )
+        last_ckpt = time.monotonic()
+        last_update_metrics: dict[str, float] = {}
+        try:
+            while self.env_steps < cfg.total_env_steps and not self._stop:
+                # Actors wait while the learner is behind its ratio (only after a resume
+                # without replay can this be true in one process).
+                while not self.limiter.can_insert(self.replay.inserted, self.replay.sampled) and self.replay.size:
+                    last_update_metrics = self._learn_one() or last_update_metrics
+                env = self.envs[self.episodes % len(self.envs)]
+                t0 = time.perf_counter()
+                episode, _ = run_episode(env, self.actor, explore=True, version=self.learner.updates)
+                self.acting_s += time.perf_counter() - t0
+                self.replay.add_episode(episode)
+                self.env_steps += episode.num_transitions
+                self.episodes += 1
+                bar.update(episode.num_transitions)
+                self._log_episode(episode)
+                while self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
+                    last_update_metrics = self._learn_one() or last_update_metrics
+                if last_update_metrics:
+                    bar.set_postfix(
+                        upd=self.learner.updates,
+                        pred=f"{last_update_metrics['predictor_loss']:.3g}",
+                        critic=f"{last_update_metrics['critic_loss']:.3g}",
+                        refresh=False,
+                    )
+                if time.monotonic() - last_ckpt >= cfg.checkpoint_every_s:
+                    self.checkpoint()
+                    last_ckpt = time.monotonic()
+            self.checkpoint()
+        finally:
+            bar.close()
+            signal.signal(signal.SIGINT, previous)
+            self.logger.flush()
+        summary = self._summary()
+        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        from looking.analysis.curves import plot_run
+
+        plot_run(self.run_dir)
+        return summary
+
+    def _learn_one(self) -> dict[str, float] | None:
+        batch = self.replay.sample(self.cfg.replay.batch_size)
+        t0 = time.perf_counter()
+        try:
+            metrics = self.learner.step(batch)
+        except TrainingDiverged:
+            self.logger.flush()
+            log.error("training diverged; the last good checkpoint is %s", latest_checkpoint(self.run_dir))
+            raise
+        self.learning_s += time.perf_counter() - t0
+        if self.learner.updates % self.cfg.log_every_updates == 0:
+            metrics.update(
+                env_steps_per_s=self.env_steps / max(self.acting_s, 1e-9),
+                updates_per_s=self.learner.updates / max(self.learning_s, 1e-9),
+                replay_size=self.replay.size,
+                samples_per_insert=self.replay.sampled / max(1, self.replay.inserted),
+            )
+            self.logger.log("update", self.env_steps, self.learner.updates, metrics)
+        return metrics
+
+    def _log_episode(self, episode: Episode) -> None:
+        m = episode_metrics(self.learner, episode)
+        target = self.cfg.env.target_sensors[episode.target]
+        record: dict[str, Any] = {"target": target}
+        for key, value in m.items():
+            record[f"{key}/{target}"] = value
+        self.logger.log("episode", self.env_steps, self.learner.updates, record)
+
+    def _summary(self) -> dict[str, Any]:
+        return {
+            "run_dir": str(self.run_dir),
+            "env_steps": self.env_steps,
+            "episodes": self.episodes,
+            "updates": self.learner.updates,
+            "wall_s": self.logger.wall_s,
+            "acting_s": self.acting_s,
+            "learning_s": self.learning_s,
+            "env_steps_per_s": self.env_steps / max(self.acting_s, 1e-9),
+            "updates_per_s": self.learner.updates / max(self.learning_s, 1e-9) if self.learner.updates else 0.0,
+            "samples_per_insert": self.replay.sampled / max(1, self.replay.inserted),
+            "device": str(self.device),
+            "stopped_early": self._stop,
+        }
+
+    def close(self) -> None:
+        """Release environments and log files."""
+        for env in self.envs:
+            env.close()
+        self.logger.close()
+
+
+def train(
+    cfg: RunConfig | None, run_dir: Path, resume: bool = False, progress: bool = True, total_env_steps: int | None = None
+) -> dict[str, Any]:
+    """Run (or resume) a training run to completion; returns its summary."""
+    trainer = Trainer(cfg, run_dir, resume=resume, progress=progress, total_env_steps=total_env_steps)
+    try:
+        return trainer.run()
+    finally:
+        trainer.close()

@@ -1,0 +1,121 @@
+"""Losses as pure functions of tensors: categorical projection, distributional TD, DPG.
+
+Shapes use ``...`` for any leading batch, time or sensor axes; ``K`` is the number of
+atoms. The formulation follows C51 / D4PG (Bellemare et al. 2017; Barth-Maron et al.
+2018) as written in rlax (``categorical_l2_project``, ``categorical_td_learning``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+
+def categorical_l2_project(z_p: torch.Tensor, probs: torch.Tensor, z_q: torch.Tensor) -> torch.Tensor:
+    """Project the distribution (z_p, probs) onto the support z_q (Cramér / L2 projection).
+
+    Each source atom's mass is split between the two target atoms around it, in
+    proportion to its distance from them; mass outside [z_q[0], z_q[-1]] goes to the
+    end atoms.
+
+    Args:
+        z_p: [..., Kp] source atom locations (e.g. r + discount * atoms), any order.
+        probs: [..., Kp] source probabilities.
+        z_q: [..., Kq] target support, increasing along the last axis; broadcastable
+            against z_p's leading axes (one support per sensor, say).
+
+    Returns:
+        [..., Kq] projected probabilities.
+    """
+    z_q = z_q.to(z_p.dtype)
+    d_pos = torch.roll(z_q, shifts=-1, dims=-1) - z_q  # gap to the next atom (negative at the end)
+    d_neg = z_q - torch.roll(z_q, shifts=1, dims=-1)  # gap to the previous atom (negative at the start)
+    inv_pos = torch.where(d_pos > 0, 1.0 / torch.where(d_pos > 0, d_pos, torch.ones_like(d_pos)), torch.zeros_like(d_pos))
+    inv_neg = torch.where(d_neg > 0, 1.0 / torch.where(d_neg > 0, d_neg, torch.ones_like(d_neg)), torch.zeros_like(d_neg))
+    lo, hi = z_q[..., :1], z_q[..., -1:]
+    z_p = torch.minimum(torch.maximum(z_p, lo), hi)[..., None, :]  # [..., 1, Kp]
+    delta = z_p - z_q[..., :, None]  # [..., Kq, Kp]
+    above = delta >= 0
+    delta_hat = torch.where(above, delta * inv_pos[..., :, None], -delta * inv_neg[..., :, None])
+    weight = torch.clamp(1.0 - delta_hat, 0.0, 1.0)
+    return (weight * probs[..., None, :]).sum(dim=-1)
+
+
+def categorical_td_target(
+    r_t: torch.Tensor, discount_t: torch.Tensor, logits_t: torch.Tensor, atoms_t: torch.Tensor, atoms_tm1: torch.Tensor
+) -> torch.Tensor:
+    """The projected target distribution of r_t + discount_t * Z_t on atoms_tm1 (no gradient).
+
+    Args:
+        r_t: [...] rewards (or sensor readings, for the predictor).
+        discount_t: [...] discounts.
+        logits_t: [..., K] logits of the bootstrap distribution.
+        atoms_t: [..., K] or [K] its support.
+        atoms_tm1: [..., K] or [K] the support to project onto.
+    """
+    with torch.no_grad():
+        z = r_t[..., None] + discount_t[..., None] * atoms_t
+        return categorical_l2_project(z, torch.softmax(logits_t, dim=-1), atoms_tm1)
+
+
+def categorical_td_loss(
+    logits_tm1: torch.Tensor,
+    atoms_tm1: torch.Tensor,
+    r_t: torch.Tensor,
+    discount_t: torch.Tensor,
+    logits_t: torch.Tensor,
+    atoms_t: torch.Tensor,
+) -> torch.Tensor:
+    """Distributional TD loss: cross-entropy of softmax(logits_tm1) against the projected target.
+
+    The target (r_t + discount_t * atoms_t with the probabilities of logits_t, projected
+    onto atoms_tm1) carries no gradient. Returns the per-element loss, shape [...].
+    """
+    target = categorical_td_target(r_t, discount_t, logits_t, atoms_t, atoms_tm1)
+    return -(target * F.log_softmax(logits_tm1, dim=-1)).sum(dim=-1)
+
+
+def categorical_kl(target: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
+    """KL(target || softmax(logits)) over the last axis: cross-entropy minus the target's entropy.
+
+    This is the paper's prediction error L (Table 1, figure 4): unitless, 0 for a perfect
+    prediction, independent of the sensor's numerical range.
+    """
+    log_q = F.log_softmax(logits, dim=-1)
+    safe_target = torch.where(target > 0, target, torch.ones_like(target))
+    return (target * (torch.log(safe_target) - log_q)).sum(dim=-1)
+
+
+def categorical_mean(logits: torch.Tensor, atoms: torch.Tensor) -> torch.Tensor:
+    """Expected value of the distribution softmax(logits) on atoms; [...]."""
+    return (torch.softmax(logits, dim=-1) * atoms).sum(dim=-1)
+
+
+def dpg_loss(q_mean: torch.Tensor) -> torch.Tensor:
+    """Deterministic policy gradient loss: minus the critic's mean value of the policy's action.
+
+    ``q_mean`` must be computed as critic(features, policy(features)) with the critic's
+    parameters excluded from the optimizer step (see the learner), so the gradient only
+    moves the policy. Returns [...].
+    """
+    return -q_mean
+
+
+def uniform_support(v_min: float, v_max: float, num_atoms: int) -> torch.Tensor:
+    """[K] atoms evenly spanning [v_min, v_max]."""
+    return torch.linspace(v_min, v_max, num_atoms)
+
+
+def sensor_supports(bounds: torch.Tensor, gamma_pred: float, num_atoms: int) -> torch.Tensor:
+    """[S, K] supports of the sensors' discounted sums: [s_min, s_max] / (1 - gamma_pred)."""
+    scale = 1.0 / (1.0 - gamma_pred)
+    lo, hi = bounds[:, 0] * scale, bounds[:, 1] * scale
+    steps = torch.linspace(0.0, 1.0, num_atoms, dtype=bounds.dtype)
+    return lo[:, None] + (hi - lo)[:, None] * steps[None, :]
+
+
+def default_reward_bound(num_atoms: int) -> float:
+    """1.25 ln K: slightly above the KL of a point target against a uniform prediction."""
+    return 1.25 * math.log(num_atoms)

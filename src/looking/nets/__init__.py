@@ -1,0 +1,1 @@
+"""Networks: the IMPALA torso and the predictor, policy and critic heads."""

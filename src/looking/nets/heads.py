@@ -1,0 +1,88 @@
+"""The predictor, policy and critic networks (paper 3.3, 3.3.1, 4.1)."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from looking.nets.impala import ImpalaTorso
+
+
+def mlp(in_features: int, hidden: tuple[int, ...], out_features: int) -> nn.Sequential:
+    """Linear-ReLU stack ending in a plain linear layer."""
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(in_features, h), nn.ReLU()]
+        in_features = h
+    layers.append(nn.Linear(in_features, out_features))
+    return nn.Sequential(*layers)
+
+
+class Predictor(nn.Module):
+    """Pixels to one categorical return distribution per sensor; shares nothing with the agent.
+
+    forward: x [B, C, H, W] -> logits [B, S, K].
+    """
+
+    def __init__(
+        self, in_channels: int, resolution: int, num_sensors: int, num_atoms: int, torso_channels: tuple[int, ...], hidden: tuple[int, ...]
+    ) -> None:
+        super().__init__()
+        self.torso = ImpalaTorso(in_channels, resolution, torso_channels)
+        self.head = mlp(self.torso.out_features, hidden, num_sensors * num_atoms)
+        self.num_sensors, self.num_atoms = num_sensors, num_atoms
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.torso(x)).view(-1, self.num_sensors, self.num_atoms)
+
+
+class PolicyHead(nn.Module):
+    """[features, one-hot target] -> tanh-bounded action [B, 4]."""
+
+    def __init__(self, in_features: int, num_targets: int, hidden: tuple[int, ...], action_dim: int = 4) -> None:
+        super().__init__()
+        self.net = mlp(in_features + num_targets, hidden, action_dim)
+
+    def forward(self, features: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.preactivation(features, target))
+
+    def preactivation(self, features: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The action before its tanh, [B, 4]."""
+        return self.net(torch.cat([features, target], dim=-1))
+
+
+class CriticHead(nn.Module):
+    """[features, one-hot target, action] -> logits [B, K] over the return support."""
+
+    def __init__(self, in_features: int, num_targets: int, hidden: tuple[int, ...], num_atoms: int, action_dim: int = 4) -> None:
+        super().__init__()
+        self.net = mlp(in_features + num_targets + action_dim, hidden, num_atoms)
+
+    def forward(self, features: torch.Tensor, target: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([features, target, action], dim=-1))
+
+
+class Agent(nn.Module):
+    """Policy and critic on one shared IMPALA torso (paper 3.3.1).
+
+    Which loss trains the torso is the learner's choice (the critic's; see learner.py).
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        resolution: int,
+        num_targets: int,
+        num_atoms: int,
+        torso_channels: tuple[int, ...],
+        policy_hidden: tuple[int, ...],
+        critic_hidden: tuple[int, ...],
+    ) -> None:
+        super().__init__()
+        self.torso = ImpalaTorso(in_channels, resolution, torso_channels)
+        self.policy = PolicyHead(self.torso.out_features, num_targets, policy_hidden)
+        self.critic = CriticHead(self.torso.out_features, num_targets, critic_hidden, num_atoms)
+
+    def act(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """Deterministic action for input x [B, C, H, W] and one-hot target [B, T]."""
+        return self.policy(self.torso(x), target)

@@ -1,0 +1,227 @@
+"""Frame-deduplicated episode replay with window sampling, and the samples-per-insert limiter.
+
+Layout: one ring of *steps*. Slot k holds the frame f_t rendered at step t of some
+episode, the sensor reading s_t taken with it, the action a_t chosen from it, the
+episode's target index and the policy version that acted. An episode of T actions
+occupies T + 1 consecutive slots (its last slot holds the final frame and an unused
+action), so each frame is stored exactly once, as uint8, and a transition costs one
+frame plus a few numbers.
+
+Windows are built at sampling time. For a transition at step t with an n-step learner
+the sample holds frames f_{t-1} .. f_{t+n+1} (f_{t-1} = f_t at t = 0), sensors
+s_t .. s_{t+n+1} and the action a_t: everything the learner needs for the predictor's
+TD losses at x_t .. x_{t+n} and the learned rewards r_t .. r_{t+n-1} (see learner.py).
+Transitions whose window would leave the episode are never sampled, which also drops
+windows whose first frames the ring has overwritten.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Episode:
+    """One finished episode as the actor saw it."""
+
+    frames: np.ndarray
+    """[T + 1, N, H, W, 3] uint8: f_0 .. f_T."""
+    sensors: np.ndarray
+    """[T + 1, S] float32: s_0 .. s_T (as the learner sees them, i.e. after noise)."""
+    actions: np.ndarray
+    """[T, 4] float32: a_0 .. a_{T-1} (with exploration noise)."""
+    target: int
+    """Index of the episode's target sensor."""
+    version: int = 0
+    """Learner update count of the policy that acted."""
+
+    @property
+    def num_transitions(self) -> int:
+        """T, the number of actions."""
+        return len(self.actions)
+
+
+@dataclass
+class Batch:
+    """A sampled batch of windows (numpy, on the CPU)."""
+
+    frames: np.ndarray
+    """[B, n + 3, N, H, W, 3] uint8: f_{t-1} .. f_{t+n+1}."""
+    sensors: np.ndarray
+    """[B, n + 2, S] float32: s_t .. s_{t+n+1}."""
+    actions: np.ndarray
+    """[B, 4] float32: a_t."""
+    target: np.ndarray
+    """[B] int64 target sensor index."""
+    version: np.ndarray
+    """[B] int64 policy version that produced a_t."""
+
+
+class Replay:
+    """The replay buffer (see the module docstring).
+
+    Args:
+        capacity: slots (steps) kept; each episode of T actions takes T + 1.
+        frame_shape: (N, H, W, 3) of one observation.
+        num_sensors: S.
+        n_step: the learner's n; sets the window length.
+        seed: seed of the sampling generator.
+    """
+
+    def __init__(self, capacity: int, frame_shape: tuple[int, ...], num_sensors: int, n_step: int, seed: int = 0) -> None:
+        self.capacity = int(capacity)
+        self.n_step = int(n_step)
+        self.frames = np.zeros((capacity, *frame_shape), dtype=np.uint8)
+        self.sensors = np.zeros((capacity, num_sensors), dtype=np.float32)
+        self.actions = np.zeros((capacity, 4), dtype=np.float32)
+        self.target = np.zeros(capacity, dtype=np.int16)
+        self.episode = np.full(capacity, -1, dtype=np.int64)
+        self.step = np.zeros(capacity, dtype=np.int32)
+        self.version = np.zeros(capacity, dtype=np.int32)
+        self.head = 0  # next slot to write
+        self.num_slots = 0  # slots ever written, capped at capacity
+        self.num_episodes = 0
+        self.inserted = 0  # transitions (actions) ever inserted
+        self.sampled = 0  # transitions ever sampled
+        self.rng = np.random.default_rng(seed)
+
+    # -- sizes --------------------------------------------------------------------
+
+    @property
+    def size(self) -> int:
+        """Slots currently holding data."""
+        return self.num_slots
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of all stored arrays."""
+        return sum(a.nbytes for a in (self.frames, self.sensors, self.actions, self.target, self.episode, self.step, self.version))
+
+    def bytes_per_transition(self, episode_steps: int) -> float:
+        """Stored bytes per transition for episodes of ``episode_steps`` actions (T + 1 slots per T)."""
+        return self.nbytes / self.capacity * (episode_steps + 1) / episode_steps
+
+    # -- writing ------------------------------------------------------------------
+
+    def add_episode(self, ep: Episode) -> None:
+        """Append a whole episode (the ring overwrites the oldest slots)."""
+        t = ep.num_transitions
+        if t < 1 or ep.frames.shape[0] != t + 1 or ep.sensors.shape[0] != t + 1:
+            raise ValueError(
+                f"episode has {t} actions, {ep.frames.shape[0]} frames, {ep.sensors.shape[0]} sensor rows; need T >= 1, T + 1, T + 1"
+            )
+        if t + 1 > self.capacity:
+            raise ValueError(f"an episode of {t + 1} slots does not fit a replay of capacity {self.capacity}")
+        slots = (self.head + np.arange(t + 1)) % self.capacity
+        self.frames[slots] = ep.frames
+        self.sensors[slots] = ep.sensors
+        self.actions[slots[:-1]] = ep.actions
+        self.actions[slots[-1]] = 0.0
+        self.target[slots] = ep.target
+        self.episode[slots] = self.num_episodes
+        self.step[slots] = np.arange(t + 1)
+        self.version[slots] = ep.version
+        self.head = int((self.head + t + 1) % self.capacity)
+        self.num_slots = min(self.capacity, self.num_slots + t + 1)
+        self.num_episodes += 1
+        self.inserted += t
+
+    # -- sampling -----------------------------------------------------------------
+
+    def _valid(self, k: np.ndarray) -> np.ndarray:
+        """Whether slot k starts a sampleable window: its episode still holds steps
+        t-1 (unless t = 0) through t+n+1; the ring may have overwritten slot k-1."""
+        end = (k + self.n_step + 1) % self.capacity
+        prev = (k - 1) % self.capacity
+        same = self.episode[k]
+        return (
+            (same >= 0)
+            & (self.episode[end] == same)
+            & (self.step[end] == self.step[k] + self.n_step + 1)
+            & ((self.step[k] == 0) | (self.episode[prev] == same))
+        )
+
+    def num_sampleable(self) -> int:
+        """Slots that currently start a valid window."""
+        return int(self._valid(np.arange(self.size)).sum()) if self.size else 0
+
+    def sample(self, batch_size: int) -> Batch:
+        """Uniformly sample ``batch_size`` valid windows (with replacement)."""
+        if self.size == 0 or self.num_episodes == 0:
+            raise RuntimeError("cannot sample from an empty replay")
+        idx = np.empty(0, dtype=np.int64)
+        for _ in range(1000):  # rejection sampling; most slots are valid starts
+            cand = self.rng.integers(0, self.size, size=2 * batch_size)
+            idx = np.concatenate([idx, cand[self._valid(cand)]])
+            if len(idx) >= batch_size:
+                break
+        else:
+            raise RuntimeError(f"no valid window of length {self.n_step + 2} in replay; are episodes shorter than n_step + 2 steps?")
+        idx = idx[:batch_size]
+        offsets = np.arange(-1, self.n_step + 2)
+        slots = (idx[:, None] + offsets[None, :]) % self.capacity
+        slots[:, 0] = np.where(self.step[idx] == 0, idx, slots[:, 0])  # f_{-1} := f_0
+        self.sampled += batch_size
+        return Batch(
+            frames=self.frames[slots],
+            sensors=self.sensors[slots[:, 1:]],
+            actions=self.actions[idx],
+            target=self.target[idx].astype(np.int64),
+            version=self.version[idx].astype(np.int64),
+        )
+
+    # -- persistence --------------------------------------------------------------
+
+    _ARRAYS = ("frames", "sensors", "actions", "target", "episode", "step", "version")
+
+    def save(self, path: Path) -> None:
+        """Write the filled part and the counters to ``path`` (.npz, uncompressed)."""
+        n = self.size
+        arrays = {name: getattr(self, name)[:n] for name in self._ARRAYS}
+        counters = np.array([self.head, self.num_slots, self.num_episodes, self.inserted, self.sampled, self.capacity], dtype=np.int64)
+        rng_state = np.frombuffer(json.dumps(self.rng.bit_generator.state).encode(), dtype=np.uint8)
+        with open(path, "wb") as f:
+            np.savez(f, counters=counters, rng_state=rng_state, **arrays)
+
+    def load(self, path: Path) -> None:
+        """Restore what :meth:`save` wrote (same capacity and shapes)."""
+        with np.load(path) as data:
+            head, num_slots, num_episodes, inserted, sampled, capacity = (int(x) for x in data["counters"])
+            if capacity != self.capacity:
+                raise ValueError(f"replay checkpoint has capacity {capacity}, this run {self.capacity}")
+            for name in self._ARRAYS:
+                getattr(self, name)[:num_slots] = data[name]
+            state = json.loads(bytes(data["rng_state"]).decode())
+        self.head, self.num_slots, self.num_episodes, self.inserted, self.sampled = head, num_slots, num_episodes, inserted, sampled
+        self.rng.bit_generator.state = state
+
+
+class RateLimiter:
+    """Holds the ratio of sampled to inserted transitions near ``samples_per_insert``.
+
+    With d = spi * (inserted - min_size) - sampled (transitions the learner may still
+    sample), the learner may take a batch while d >= batch - tolerance and actors may
+    insert while d <= tolerance, where tolerance = spi_tolerance * batch. Thus
+    learning speed does not depend on how fast actors run, and neither side runs away.
+    """
+
+    def __init__(self, samples_per_insert: float, min_size: int, batch_size: int, tolerance_batches: float = 2.0) -> None:
+        self.spi = float(samples_per_insert)
+        self.min_size = int(min_size)
+        self.batch = int(batch_size)
+        self.tolerance = float(tolerance_batches) * batch_size
+
+    def _budget(self, inserted: int, sampled: int) -> float:
+        return self.spi * (inserted - self.min_size) - sampled
+
+    def can_sample(self, inserted: int, sampled: int) -> bool:
+        """Whether the learner may take one more batch."""
+        return inserted >= self.min_size and self._budget(inserted, sampled) + self.tolerance >= self.batch
+
+    def can_insert(self, inserted: int, sampled: int) -> bool:
+        """Whether actors may insert more (False: wait for the learner)."""
+        return inserted < self.min_size or self._budget(inserted, sampled) <= self.tolerance

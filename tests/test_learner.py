@@ -1,0 +1,138 @@
+"""The learner: gradient isolation between losses, reward time indexing, NaN handling."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from looking.config import PRESETS, AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
+from looking.learner import Learner, TrainingDiverged, prediction_errors
+from looking.nets.impala import frames_to_input
+from looking.replay import Episode, Replay
+
+BOUNDS = np.array([[0.0, 40.0], [-0.7, 0.5]])
+
+
+def tiny_config(n_step: int = 2, **agent: object) -> RunConfig:
+    return RunConfig(
+        env=EnvConfig(camera=CameraConfig(kind="conventional", resolution=8), target_sensors=("little_finger_touch", "wrist_flexion")),
+        predictor=PredictorConfig(torso_channels=(4, 4), mlp=(16,)),
+        agent=AgentConfig(torso_channels=(4, 4), policy_mlp=(16,), critic_mlp=(16,), n_step=n_step, **agent),
+        replay=ReplayConfig(capacity=500, batch_size=8, min_size=10),
+    )
+
+
+def random_episode(rng: np.random.Generator, steps: int = 12, target: int = 1, shape=(1, 8, 8, 3)) -> Episode:
+    return Episode(
+        frames=rng.integers(0, 256, (steps + 1, *shape), dtype=np.uint8),
+        sensors=np.stack([rng.uniform(0, 40, steps + 1), rng.uniform(-0.7, 0.5, steps + 1)], axis=1).astype(np.float32),
+        actions=rng.uniform(-1, 1, (steps, 4)).astype(np.float32),
+        target=target,
+    )
+
+
+def filled_replay(cfg: RunConfig, episodes: int = 4, seed: int = 0) -> Replay:
+    rng = np.random.default_rng(seed)
+    replay = Replay(cfg.replay.capacity, (1, 8, 8, 3), 2, cfg.agent.n_step, seed=seed)
+    for i in range(episodes):
+        replay.add_episode(random_episode(rng, target=i % 2))
+    return replay
+
+
+def _snapshot(module: torch.nn.Module) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def _changed(before: list[torch.Tensor], module: torch.nn.Module) -> bool:
+    return any(not torch.equal(a, b) for a, b in zip(before, module.parameters()))
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_each_loss_moves_only_its_own_parameters(fused):
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    batch = filled_replay(cfg).sample(8)
+
+    # Only the predictor learns: nothing of the agent moves.
+    learner = Learner(dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, policy_lr=0.0, critic_lr=0.0)), BOUNDS, fused=fused)
+    agent0, pred0 = _snapshot(learner.agent), _snapshot(learner.predictor)
+    learner.step(batch)
+    assert _changed(pred0, learner.predictor) and not _changed(agent0, learner.agent)
+
+    # Only the critic learns: the predictor and the policy head stay put.
+    learner = Learner(
+        dataclasses.replace(
+            cfg, predictor=dataclasses.replace(cfg.predictor, learning_rate=0.0), agent=dataclasses.replace(cfg.agent, policy_lr=0.0)
+        ),
+        BOUNDS,
+        fused=fused,
+    )
+    pred0, policy0, critic0, torso0 = (
+        _snapshot(m) for m in (learner.predictor, learner.agent.policy, learner.agent.critic, learner.agent.torso)
+    )
+    learner.step(batch)
+    assert not _changed(pred0, learner.predictor) and not _changed(policy0, learner.agent.policy)
+    assert _changed(critic0, learner.agent.critic) and _changed(torso0, learner.agent.torso)
+
+    # Only the policy learns: critic, torso and predictor stay put (DPG goes through the
+    # critic but must not move it).
+    learner = Learner(
+        dataclasses.replace(
+            cfg, predictor=dataclasses.replace(cfg.predictor, learning_rate=0.0), agent=dataclasses.replace(cfg.agent, critic_lr=0.0)
+        ),
+        BOUNDS,
+        fused=fused,
+    )
+    pred0, policy0, critic0, torso0 = (
+        _snapshot(m) for m in (learner.predictor, learner.agent.policy, learner.agent.critic, learner.agent.torso)
+    )
+    learner.step(batch)
+    assert _changed(policy0, learner.agent.policy)
+    assert not _changed(critic0, learner.agent.critic) and not _changed(torso0, learner.agent.torso)
+    assert not _changed(pred0, learner.predictor)
+
+
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_reward_time_indexing_on_a_hand_made_sequence(n_step):
+    """r_{t+i} = -L^{target}_{t+i+1}: the error at the view the action led to."""
+    torch.manual_seed(0)
+    cfg = tiny_config(n_step=n_step)
+    learner = Learner(cfg, BOUNDS)
+    rng = np.random.default_rng(1)
+    episode = random_episode(rng, steps=10, target=1)
+    replay = Replay(200, (1, 8, 8, 3), 2, n_step, seed=3)
+    replay.add_episode(episode)
+    # L_j for every step j of the episode, computed directly from the whole sequence.
+    frames = torch.from_numpy(episode.frames)
+    prev = torch.cat([frames[:1], frames[:-1]])
+    x = frames_to_input(torch.stack([prev, frames], 1), channels_last=True)
+    errors = prediction_errors(learner.predictor, x, torch.from_numpy(episode.sensors[1:]), learner.sup)[:, 1].numpy()
+    batch = replay.sample(64)
+    starts = np.array([np.where((episode.frames == b[1]).all(axis=(1, 2, 3, 4)))[0][0] for b in batch.frames])
+    rewards = learner.rewards(batch).numpy()
+    for t, r in zip(starts, rewards):
+        assert t + n_step + 1 <= 10  # windows never leave the episode
+        np.testing.assert_allclose(r, -np.minimum(errors[t + 1 : t + 1 + n_step], learner.sup.reward_bound), rtol=1e-4, atol=1e-5)
+    assert len(set(starts)) > 3
+
+
+def test_nan_loss_stops_with_a_clear_error():
+    cfg = tiny_config()
+    learner = Learner(cfg, BOUNDS)
+    batch = filled_replay(cfg).sample(8)
+    batch.sensors[:] = np.nan
+    with pytest.raises(TrainingDiverged, match="predictor_loss became nan"):
+        learner.step(batch)
+
+
+def test_supports_follow_the_config():
+    cfg = PRESETS["paper"]
+    learner_sup = Learner(tiny_config(), BOUNDS).sup
+    assert learner_sup.gamma_pred == pytest.approx(0.25)  # 0.5 ** (0.2 / 0.1)
+    assert learner_sup.sensor_atoms.shape == (2, 51)
+    assert learner_sup.sensor_atoms[0, -1].item() == pytest.approx(40.0 / 0.75)
+    assert learner_sup.critic_atoms[0].item() == pytest.approx(-learner_sup.reward_bound / (1 - cfg.agent.gamma))
+    assert learner_sup.critic_atoms[-1].item() == 0.0

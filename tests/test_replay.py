@@ -1,0 +1,112 @@
+"""Replay windows across episode boundaries and ring wrap-around; the rate limiter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from looking.replay import Episode, RateLimiter, Replay
+
+
+def numbered_episode(episode_id: int, steps: int, target: int = 0) -> Episode:
+    """Frames and sensors encode (episode, step) so windows can be checked exactly."""
+    frames = np.zeros((steps + 1, 1, 2, 2, 3), dtype=np.uint8)
+    frames[:, 0, 0, 0, 0] = episode_id
+    frames[:, 0, 0, 0, 1] = np.arange(steps + 1)
+    sensors = np.stack([np.full(steps + 1, episode_id), np.arange(steps + 1)], axis=1).astype(np.float32)
+    actions = np.stack([np.full(steps, episode_id), np.arange(steps), np.zeros(steps), np.zeros(steps)], axis=1).astype(np.float32)
+    return Episode(frames=frames, sensors=sensors, actions=actions, target=target, version=episode_id)
+
+
+def check_windows(replay: Replay, n_step: int, batch: int = 512) -> set[tuple[int, int]]:
+    b = replay.sample(batch)
+    seen = set()
+    for frames, sensors, action, version in zip(b.frames, b.sensors, b.actions, b.version):
+        ep, t = int(action[0]), int(action[1])
+        seen.add((ep, t))
+        assert version == ep
+        steps = frames[:, 0, 0, 0, 1].astype(int)
+        eps = frames[:, 0, 0, 0, 0].astype(int)
+        assert np.all(eps == ep)  # never crosses into another episode
+        expected = [max(t - 1, 0)] + list(range(t, t + n_step + 2))  # f_{t-1} = f_0 at t = 0
+        assert list(steps) == expected
+        assert list(sensors[:, 1].astype(int)) == list(range(t, t + n_step + 2))
+    return seen
+
+
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_windows_stay_inside_episodes(n_step):
+    replay = Replay(1000, (1, 2, 2, 3), 2, n_step, seed=0)
+    for ep in range(5):
+        replay.add_episode(numbered_episode(ep, steps=10))
+    seen = check_windows(replay, n_step)
+    # every start t in [0, T - n - 1] of every episode is sampleable, nothing else
+    assert seen == {(ep, t) for ep in range(5) for t in range(0, 10 - n_step)}
+    assert replay.num_sampleable() == 5 * (10 - n_step)
+
+
+def test_ring_wrap_around_drops_overwritten_windows():
+    n_step = 2
+    replay = Replay(50, (1, 2, 2, 3), 2, n_step, seed=1)
+    for ep in range(9):  # 9 episodes of 11 slots into 50: wraps more than once
+        replay.add_episode(numbered_episode(ep, steps=10))
+    assert replay.size == 50 and replay.inserted == 90
+    seen = check_windows(replay, n_step, batch=2000)
+    episodes = {ep for ep, _ in seen}
+    # the 4 newest episodes are whole (44 slots); the 5th newest lost its first steps
+    assert {5, 6, 7, 8} <= episodes and max(episodes) == 8 and min(episodes) >= 4
+    # episode 8 overwrote slots 38..48; of episode 4 only step 5 (slot 49) and steps 6..10
+    # (slots 0..4) survive, and step 5 lost its previous frame: windows start at t >= 6
+    # (check_windows above verified that no window mixes episodes)
+    assert all(t >= 6 for ep, t in seen if ep == 4)
+
+
+def test_bytes_per_transition_goal_foveal():
+    replay = Replay(2000, (5, 21, 21, 3), 5, 3)
+    frame = 5 * 21 * 21 * 3
+    assert replay.bytes_per_transition(60) <= 1.1 * frame
+
+
+def test_save_load_roundtrip(tmp_path):
+    a = Replay(60, (1, 2, 2, 3), 2, 1, seed=3)
+    for ep in range(7):
+        a.add_episode(numbered_episode(ep, steps=10))
+    a.sample(5)
+    a.save(tmp_path / "r.npz")
+    b = Replay(60, (1, 2, 2, 3), 2, 1, seed=99)
+    b.load(tmp_path / "r.npz")
+    x, y = a.sample(16), b.sample(16)
+    assert np.array_equal(x.frames, y.frames) and np.array_equal(x.actions, y.actions)
+    assert (a.inserted, a.sampled, a.head) == (b.inserted, b.sampled, b.head)
+
+
+def test_bad_episode_is_rejected_and_leaves_replay_unchanged():
+    replay = Replay(100, (1, 2, 2, 3), 2, 1)
+    bad = numbered_episode(0, 5)
+    bad.frames = bad.frames[:-1]
+    with pytest.raises(ValueError, match="frames"):
+        replay.add_episode(bad)
+    assert replay.size == 0 and replay.inserted == 0
+    with pytest.raises(RuntimeError, match="empty"):
+        replay.sample(4)
+
+
+def test_rate_limiter_holds_the_ratio():
+    limiter = RateLimiter(samples_per_insert=4.0, min_size=100, batch_size=16, tolerance_batches=2.0)
+    inserted = sampled = 0
+    rng = np.random.default_rng(0)
+    ratios = []
+    for _ in range(500):
+        # actors and learner race at random speeds; each does what the limiter allows
+        for _ in range(rng.integers(0, 4)):
+            if limiter.can_insert(inserted, sampled):
+                inserted += 10
+        for _ in range(rng.integers(0, 8)):
+            if limiter.can_sample(inserted, sampled):
+                sampled += 16
+        if inserted > 1000:
+            ratios.append(sampled / (inserted - 100))
+    assert not limiter.can_sample(99, 0)  # nothing before min_size
+    assert abs(np.mean(ratios[-100:]) - 4.0) < 0.4
+    budget = 4.0 * (inserted - 100) - sampled
+    assert -2 * 16 - 16 <= budget <= 2 * 16 + 4.0 * 10  # within the tolerance either way
