@@ -50,49 +50,34 @@ def _changed(before: list[torch.Tensor], module: torch.nn.Module) -> bool:
     return any(not torch.equal(a, b) for a, b in zip(before, module.parameters()))
 
 
+def _learner_with_rates(cfg: RunConfig, predictor: float, critic: float, policy: float, fused: bool) -> Learner:
+    cfg = dataclasses.replace(
+        cfg,
+        predictor=dataclasses.replace(cfg.predictor, learning_rate=predictor),
+        agent=dataclasses.replace(cfg.agent, critic_lr=critic, policy_lr=policy),
+    )
+    return Learner(cfg, BOUNDS, fused=fused)
+
+
 @pytest.mark.parametrize("fused", [True, False])
-def test_each_loss_moves_only_its_own_parameters(fused):
+@pytest.mark.parametrize(
+    "rates,moves",
+    [
+        ((1e-3, 0.0, 0.0), {"predictor"}),  # only the predictor learns: nothing of the agent moves
+        ((0.0, 1e-3, 0.0), {"critic", "torso"}),  # the critic loss trains the shared torso, not the policy
+        ((0.0, 0.0, 1e-3), {"policy"}),  # DPG goes through the critic but never moves it
+    ],
+)
+def test_each_loss_moves_only_its_own_parameters(fused, rates, moves):
     torch.manual_seed(0)
     cfg = tiny_config()
     batch = filled_replay(cfg).sample(8)
-
-    # Only the predictor learns: nothing of the agent moves.
-    learner = Learner(dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, policy_lr=0.0, critic_lr=0.0)), BOUNDS, fused=fused)
-    agent0, pred0 = _snapshot(learner.agent), _snapshot(learner.predictor)
+    learner = _learner_with_rates(cfg, *rates, fused=fused)
+    parts = {"predictor": learner.predictor, "policy": learner.agent.policy, "critic": learner.agent.critic, "torso": learner.agent.torso}
+    before = {name: _snapshot(module) for name, module in parts.items()}
     learner.step(batch)
-    assert _changed(pred0, learner.predictor) and not _changed(agent0, learner.agent)
-
-    # Only the critic learns: the predictor and the policy head stay put.
-    learner = Learner(
-        dataclasses.replace(
-            cfg, predictor=dataclasses.replace(cfg.predictor, learning_rate=0.0), agent=dataclasses.replace(cfg.agent, policy_lr=0.0)
-        ),
-        BOUNDS,
-        fused=fused,
-    )
-    pred0, policy0, critic0, torso0 = (
-        _snapshot(m) for m in (learner.predictor, learner.agent.policy, learner.agent.critic, learner.agent.torso)
-    )
-    learner.step(batch)
-    assert not _changed(pred0, learner.predictor) and not _changed(policy0, learner.agent.policy)
-    assert _changed(critic0, learner.agent.critic) and _changed(torso0, learner.agent.torso)
-
-    # Only the policy learns: critic, torso and predictor stay put (DPG goes through the
-    # critic but must not move it).
-    learner = Learner(
-        dataclasses.replace(
-            cfg, predictor=dataclasses.replace(cfg.predictor, learning_rate=0.0), agent=dataclasses.replace(cfg.agent, critic_lr=0.0)
-        ),
-        BOUNDS,
-        fused=fused,
-    )
-    pred0, policy0, critic0, torso0 = (
-        _snapshot(m) for m in (learner.predictor, learner.agent.policy, learner.agent.critic, learner.agent.torso)
-    )
-    learner.step(batch)
-    assert _changed(policy0, learner.agent.policy)
-    assert not _changed(critic0, learner.agent.critic) and not _changed(torso0, learner.agent.torso)
-    assert not _changed(pred0, learner.predictor)
+    changed = {name for name, module in parts.items() if _changed(before[name], module)}
+    assert changed == moves
 
 
 @pytest.mark.parametrize("n_step", [1, 3])

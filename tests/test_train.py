@@ -47,6 +47,15 @@ def test_cli_train_leaves_checkpoint_logs_and_plot(tmp_path):
         assert key in update
     assert any(k.startswith("predictor_kl/") for k in update)
 
+    # the run can be evaluated, with its policy and with a random camera
+    for policy in ("agent", "random"):
+        main(["evaluate", str(run), "--episodes-per-target", "1", "--policy", policy])
+        result = json.loads((run / "eval" / f"{policy}.json").read_text())
+        assert set(result["summary"]) == set(SMOKE.env.target_sensors)
+        for rec in result["per_target"].values():
+            assert len(rec["end_L"]) == 1 and len(rec["trajectories"][0]) == SMOKE.env.steps_per_episode + 1
+            assert len(rec["end_uv"][0]) == SMOKE.env.camera.scales
+
 
 def _params(run: Path) -> dict[str, torch.Tensor]:
     state = load_state(latest_checkpoint(run))

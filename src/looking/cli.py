@@ -76,26 +76,87 @@ def sensors(env: EnvConfig = EnvConfig()) -> None:
 
 
 def bench(
-    which: Annotated[Literal["env"], tyro.conf.Positional],
+    which: Annotated[Literal["env", "learner", "replay", "nstep"], tyro.conf.Positional],
     steps: int = 240,
     naive_steps: int = 30,
+    batch_size: int = 256,
+    updates: int = 6,
+    device: str = "auto",
+    capacity: int = 200_000,
+    compile: bool = False,
     seed: int = 0,
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
     Args:
-        which: ``env``: agent steps/s of the foveal and conventional environments
-            against physics alone and a naive renderer.
-        steps: agent steps timed per variant.
-        naive_steps: agent steps timed for the (slow) naive variant.
-        seed: seed of the reset and the random actions.
+        which: ``env``: agent steps/s of the foveal and conventional environments against
+            physics alone and a naive renderer. ``learner``: updates/s, fused against
+            plain, both cameras. ``replay``: bytes per transition and batch sampling time.
+            ``nstep``: D4PG on the toy problem for n = 1, 3, 5 (the n-step measurement).
+        steps: agent steps timed per variant (env).
+        naive_steps: agent steps timed for the slow naive variant (env).
+        batch_size: batch size (learner, replay).
+        updates: updates timed per variant (learner); hundreds of updates per toy run (nstep).
+        device: torch device for the learner benchmark (auto: cuda when available).
+        capacity: replay capacity to fill (replay).
+        compile: also time the fused update under torch.compile (learner; compiling takes minutes on a CPU).
+        seed: seed of everything.
     """
     _setup_logging()
     if which == "env":
         from looking.bench.env import run
 
         result = run(steps=steps, naive_steps=naive_steps, seed=seed)
+    elif which == "learner":
+        from looking.bench.learner import run as run_learner
+
+        result = run_learner(batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile)
+    elif which == "replay":
+        from looking.bench.replay import run as run_replay
+
+        result = run_replay(capacity=capacity, batch_size=batch_size, seed=seed)
+    else:
+        from looking.bench.toy import run_toy
+
+        runs = [run_toy(n_step=n, updates=updates * 100, seed=s) for n in (1, 3, 5) for s in (seed, seed + 1)]
+        result = {
+            "runs": runs,
+            "mean_final_error": {n: float(np.mean([r["final_error"] for r in runs if r["n_step"] == n])) for n in (1, 3, 5)},
+        }
     print(json.dumps(result, indent=2, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
+
+
+def evaluate(
+    run_dir: Annotated[Path, tyro.conf.Positional],
+    episodes_per_target: int = 5,
+    policy: Literal["agent", "random", "zero"] = "agent",
+    out: Path | None = None,
+    seed: int = 10_000,
+) -> None:
+    """Evaluate a run's latest checkpoint without exploration noise; write JSON.
+
+    Per target sensor: the prediction error L at the episode's end (Table 1), its
+    improvement over the episode (figure 4a) and its episode mean (figure 4b), the target's
+    image location at the end per scale, and the camera's end position and trajectory.
+
+    Args:
+        run_dir: the run directory.
+        episodes_per_target: episodes for each target sensor.
+        policy: ``agent`` (the trained policy), ``random`` (uniform actions) or ``zero``
+            (the camera holds still), each with the run's predictor.
+        out: JSON file (default: RUN_DIR/eval/POLICY.json).
+        seed: seed of the evaluation episodes.
+    """
+    from looking.evaluation.rollouts import evaluate_run
+
+    _setup_logging()
+    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed)
+    path = out or run_dir / "eval" / f"{policy}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.replace(path)
+    print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 
 TRAIN_HELP = """usage: looking train [--preset {presets}] [--run-dir DIR] [--resume RUN_DIR] [--no-progress] [CONFIG FLAGS]
@@ -155,7 +216,7 @@ def main(argv: list[str] | None = None) -> None:
         train_cli(args[1:])
         return
     tyro.extras.subcommand_cli_from_dict(
-        {"view": view, "sensors": sensors, "bench": bench, "train": _train_placeholder},
+        {"view": view, "sensors": sensors, "bench": bench, "evaluate": evaluate, "train": _train_placeholder},
         args=args,
         description="looking: a camera robot that learns where to look by self-prediction.",
     )

@@ -39,6 +39,7 @@ from looking.losses import (
     categorical_td_target,
     default_reward_bound,
     dpg_loss,
+    entropy,
     sensor_supports,
     uniform_support,
 )
@@ -235,7 +236,10 @@ class Learner:
         self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=cfg.predictor.learning_rate)
         self.updates = 0
         self.sensor_names = cfg.env.target_sensors
-        self._predictor_fn = torch.compile(self.predictor) if cfg.compile else self.predictor
+        if cfg.compile:
+            # In place (nn.Module.compile), so state_dict keys and checkpoints are unchanged.
+            for module in (self.predictor, self.agent.torso, self.agent_target.torso):
+                module.compile()
 
     # -- one update -----------------------------------------------------------------
 
@@ -258,15 +262,16 @@ class Learner:
         sup, n = self.sup, self.sup.n_step
         bsz, positions = logits.shape[:2]
         # 1. Predictor: TD losses at x_t .. x_{t+n}, each bootstrapping from the next position.
+        #    (categorical_td_loss, with the projected target computed once and reused below)
         s_next = sensors[:, 1:]  # s_{t+1} .. s_{t+n+1}: [B, P-1, S]
         discount = torch.full_like(s_next, sup.gamma_pred)
-        td = categorical_td_loss(logits[:, :-1], self.sensor_atoms, s_next, discount, logits[:, 1:].detach(), self.sensor_atoms)
+        target_dist = categorical_td_target(s_next, discount, logits[:, 1:], self.sensor_atoms, self.sensor_atoms)
+        td = -(target_dist * torch.log_softmax(logits[:, :-1], dim=-1)).sum(dim=-1)  # [B, P-1, S]
         predictor_loss = td.mean(dim=(0, 1)).sum()
-        # 2. Learned reward r_{t+i} = -L^{target}_{t+i+1}, i = 0 .. n-1 (KL, no gradient).
+        # 2. Learned reward r_{t+i} = -L^{target}_{t+i+1}, i = 0 .. n-1, with L the KL
+        #    (cross-entropy minus the target's entropy), no gradient.
         with torch.no_grad():
-            logits_d = logits.detach()
-            target_dist = categorical_td_target(s_next, discount, logits_d[:, 1:], self.sensor_atoms, self.sensor_atoms)
-            kl = categorical_kl(target_dist, logits_d[:, :-1])  # [B, P-1, S]
+            kl = td.detach() - entropy(target_dist)  # [B, P-1, S]
             kl_target = kl.gather(2, target_idx.view(bsz, 1, 1).expand(bsz, positions - 1, 1)).squeeze(2)  # [B, P-1]
             rewards = -kl_target[:, 1 : n + 1].clamp(max=sup.reward_bound)  # [B, n]
         return predictor_loss, rewards, kl
@@ -276,6 +281,22 @@ class Learner:
         with torch.no_grad():
             x, sensors, _, target_idx = self._window(batch)
             return self._predictor_terms(self._predict(x), sensors, target_idx)[1]
+
+    def predictor_step(self, batch: Batch) -> dict[str, float]:
+        """An update of the predictor alone (the Blind and Oracle baselines, fixed-camera studies)."""
+        x, sensors, _, target_idx = self._window(batch)
+        predictor_loss, _, kl = self._predictor_terms(self._predict(x), sensors, target_idx)
+        if not torch.isfinite(predictor_loss):
+            raise TrainingDiverged(f"predictor_loss became {predictor_loss.item()} at update {self.updates}")
+        self.predictor_opt.zero_grad(set_to_none=True)
+        predictor_loss.backward()
+        clip_grads(self.predictor.parameters(), self.cfg.agent.grad_clip)
+        self.predictor_opt.step()
+        self.updates += 1
+        per_sensor = kl[:, 0].mean(dim=0)
+        metrics = {"predictor_loss": float(predictor_loss.detach())}
+        metrics.update({f"predictor_kl/{name}": float(per_sensor[i]) for i, name in enumerate(self.sensor_names)})
+        return metrics
 
     def step(self, batch: Batch) -> dict[str, float]:
         """One update of all three networks; returns scalar metrics."""
@@ -338,7 +359,7 @@ class Learner:
         bsz, positions = x.shape[:2]
         if self.fused:
             flat = x.reshape(bsz * positions, *x.shape[2:]).contiguous(memory_format=torch.channels_last)
-            return self._predictor_fn(flat).view(bsz, positions, *self._logit_shape())
+            return self.predictor(flat).view(bsz, positions, *self._logit_shape())
         return torch.stack([self.predictor(x[:, j]) for j in range(positions)], dim=1)
 
     def _logit_shape(self) -> tuple[int, int]:

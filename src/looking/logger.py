@@ -35,6 +35,7 @@ class RunLogger:
         self._file = open(self.path, "a")
         self.tb = SummaryWriter(str(self.run_dir / "tb"), purge_step=resume_env_steps)
         self._t0 = time.monotonic() - wall_offset
+        self._last_flush = time.monotonic()
 
     @property
     def wall_s(self) -> float:
@@ -67,9 +68,12 @@ class RunLogger:
             else:
                 rec[k] = v
         self._file.write(json.dumps(rec) + "\n")
+        if time.monotonic() - self._last_flush > 10.0:  # readable while the run goes on
+            self.flush()
 
     def flush(self) -> None:
         """Push buffered records to disk."""
+        self._last_flush = time.monotonic()
         self._file.flush()
         self.tb.flush()
 

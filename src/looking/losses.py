@@ -83,9 +83,13 @@ def categorical_kl(target: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
     This is the paper's prediction error L (Table 1, figure 4): unitless, 0 for a perfect
     prediction, independent of the sensor's numerical range.
     """
-    log_q = F.log_softmax(logits, dim=-1)
-    safe_target = torch.where(target > 0, target, torch.ones_like(target))
-    return (target * (torch.log(safe_target) - log_q)).sum(dim=-1)
+    return -(target * F.log_softmax(logits, dim=-1)).sum(dim=-1) - entropy(target)
+
+
+def entropy(probs: torch.Tensor) -> torch.Tensor:
+    """Shannon entropy over the last axis (0 log 0 = 0); [...]."""
+    safe = torch.where(probs > 0, probs, torch.ones_like(probs))
+    return -(probs * torch.log(safe)).sum(dim=-1)
 
 
 def categorical_mean(logits: torch.Tensor, atoms: torch.Tensor) -> torch.Tensor:

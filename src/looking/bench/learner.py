@@ -1,0 +1,95 @@
+"""``looking bench learner``: learner updates/s, fused against plain, in one run.
+
+"Plain" is the same update written as one first would: every network computes its own
+torso (the policy loss recomputes the online torso, policy and critic targets each run
+the target torso, the predictor runs once per window position) in contiguous NCHW.
+"Fused" computes each torso once per batch and runs convolutions channels-last. Both
+see the same batches (random frames: speed does not depend on content) and are timed in
+alternating blocks so machine noise hits them alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from looking.config import PRESETS, CameraConfig, RunConfig
+from looking.learner import Learner
+from looking.replay import Episode, Replay
+
+
+def _replay_for(cfg: RunConfig, seed: int) -> Replay:
+    env = cfg.env
+    shape = (env.camera.scales, env.camera.resolution, env.camera.resolution, 3)
+    s = len(env.target_sensors)
+    rng = np.random.default_rng(seed)
+    replay = Replay(20 * 61, shape, s, cfg.agent.n_step, seed=seed)
+    for _ in range(20):
+        replay.add_episode(
+            Episode(
+                frames=rng.integers(0, 256, (61, *shape), dtype=np.uint8),
+                sensors=rng.random((61, s), dtype=np.float32),
+                actions=rng.uniform(-1, 1, (60, 4)).astype(np.float32),
+                target=int(rng.integers(s)),
+            )
+        )
+    return replay
+
+
+def _bounds(num: int) -> np.ndarray:
+    return np.tile(np.array([[0.0, 1.0]]), (num, 1))
+
+
+def run(
+    batch_size: int = 256, updates: int = 6, block: int = 2, device: str = "auto", seed: int = 0, preset: str = "paper"
+) -> dict[str, Any]:
+    """Measure fused and plain updates/s for both cameras."""
+    dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
+    base = PRESETS[preset]
+    result: dict[str, Any] = {
+        "device": str(dev),
+        "batch_size": batch_size,
+        "n_step": base.agent.n_step,
+        "torch_threads": torch.get_num_threads(),
+    }
+    for kind in ("conventional", "foveal"):
+        cfg = dataclasses.replace(base, env=dataclasses.replace(base.env, camera=CameraConfig(kind=kind)))
+        replay = _replay_for(cfg, seed)
+        torch.manual_seed(seed)
+        bounds = _bounds(len(cfg.env.target_sensors))
+        learners = {"fused": Learner(cfg, bounds, dev, fused=True), "plain": Learner(cfg, bounds, dev, fused=False)}
+        if compile:
+            learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev, fused=True)
+        batches = [replay.sample(batch_size) for _ in range(block)]
+        elapsed = {name: 0.0 for name in learners}
+        warmup = {}
+        for name, learner in learners.items():  # warm-up (allocations, kernel selection, compiling)
+            t0 = time.perf_counter()
+            learner.step(batches[0])
+            learner.step(batches[-1])
+            warmup[name] = time.perf_counter() - t0
+        done = 0
+        while done < updates:
+            for name, learner in learners.items():
+                if dev.type == "cuda":
+                    torch.cuda.synchronize()
+                t0 = time.perf_counter()
+                for b in batches:
+                    learner.step(b)
+                if dev.type == "cuda":
+                    torch.cuda.synchronize()
+                elapsed[name] += time.perf_counter() - t0
+            done += block
+        fused, plain = done / elapsed["fused"], done / elapsed["plain"]
+        result[kind] = {"updates_per_s": fused, "plain_updates_per_s": plain, "speedup": fused / plain}
+        if compile:
+            compiled = done / elapsed["compiled"]
+            result[kind].update(compiled_updates_per_s=compiled, compiled_speedup=compiled / plain, compile_warmup_s=warmup["compiled"])
+    result["updates_per_s"] = result["foveal"]["updates_per_s"]
+    result["plain_updates_per_s"] = result["foveal"]["plain_updates_per_s"]
+    result["target_speedup"] = 2.0
+    return result

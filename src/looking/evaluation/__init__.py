@@ -1,0 +1,1 @@
+"""Noise-free evaluation of camera policies and predictors (paper section 4)."""

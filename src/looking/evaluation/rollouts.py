@@ -1,0 +1,80 @@
+"""Evaluation rollouts: per target sensor, the prediction error L along episodes.
+
+For each episode the record holds the paper's quantities: ``end_L`` (Table 1),
+``improvement`` (figure 4a), ``mean_L`` (figure 4b), plus what the figures need: the
+target's image location at the episode's end per scale, and the camera's trajectory.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from looking.actor import Actor, run_episode
+from looking.env.gym import LookAtEnv
+from looking.learner import Learner
+from looking.loop import episode_metrics
+
+
+def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per_target: int, seed: int) -> dict[str, Any]:
+    """Run ``episodes_per_target`` noise-free episodes for every target sensor.
+
+    Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
+    "end_uv": [...], "end_visible": [...], "end_camera_pos": [...], "trajectories": [...]}},
+    "summary": {name: {metric: mean}}}``.
+    """
+    env.reset(seed=seed)
+    per_target: dict[str, dict[str, list]] = {}
+    for index, name in enumerate(env.config.target_sensors):
+        rec: dict[str, list] = {
+            k: [] for k in ("end_L", "start_L", "improvement", "mean_L", "end_uv", "end_visible", "end_camera_pos", "trajectories")
+        }
+        for _ in range(episodes_per_target):
+            episode, traj = run_episode(env, actor, explore=False, version=learner.updates, options={"target_index": index})
+            m = episode_metrics(learner, episode)
+            for key in ("end_L", "start_L", "improvement", "mean_L"):
+                rec[key].append(m[key])
+            rec["end_uv"].append(np.asarray(traj.target_uv[-1]).tolist())
+            rec["end_visible"].append(np.asarray(traj.target_visible[-1]).tolist())
+            rec["end_camera_pos"].append(np.asarray(traj.camera_pos[-1]).tolist())
+            rec["trajectories"].append(np.asarray(traj.camera_pos).round(4).tolist())
+        per_target[name] = rec
+    summary = {
+        name: {key: float(np.mean(rec[key])) for key in ("end_L", "start_L", "improvement", "mean_L")} for name, rec in per_target.items()
+    }
+    return {"per_target": per_target, "summary": summary}
+
+
+def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agent", seed: int = 10_000) -> dict[str, Any]:
+    """Evaluate a run's latest checkpoint: its predictor, with its policy (no exploration
+    noise) or with a ``random`` / ``zero`` camera policy for comparison."""
+    import json
+    from pathlib import Path
+
+    import torch
+
+    from looking.checkpoint import latest_checkpoint, load_state
+    from looking.config import run_config_from_dict
+
+    run = Path(run_dir)
+    checkpoint = latest_checkpoint(run)
+    if checkpoint is None:
+        raise FileNotFoundError(f"no complete checkpoint under {run / 'checkpoints'}")
+    cfg = run_config_from_dict(json.loads((run / "config.json").read_text()))
+    state = load_state(checkpoint)
+    env = LookAtEnv(cfg.env)
+    learner = Learner(cfg, env.task.sensors.bounds, device="cpu")
+    learner.load_state_dict(state["learner"])
+    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
+    with torch.no_grad():
+        result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
+    env.close()
+    result.update(
+        run_dir=str(run),
+        checkpoint=checkpoint.name,
+        env_steps=int(state["env_steps"]),
+        updates=int(state["learner"]["updates"]),
+        policy=policy,
+    )
+    return result

@@ -1,0 +1,49 @@
+"""Every invalid config value gives a clear error naming its field; configs round-trip."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from looking.config import PRESETS, AgentConfig, PredictorConfig, ReplayConfig, RunConfig, config_to_dict, run_config_from_dict
+
+
+@pytest.mark.parametrize(
+    "factory,field",
+    [
+        (lambda: AgentConfig(gamma=1.5), "gamma"),
+        (lambda: AgentConfig(n_step=0), "n_step"),
+        (lambda: AgentConfig(sigma=-1.0), "sigma"),
+        (lambda: AgentConfig(v_min=1.0), "v_min"),
+        (lambda: AgentConfig(target_tau=0.0), "target_tau"),
+        (lambda: PredictorConfig(num_atoms=1), "num_atoms"),
+        (lambda: PredictorConfig(half_life_s=0.0), "half_life_s"),
+        (lambda: ReplayConfig(capacity=10), "capacity"),
+        (lambda: ReplayConfig(batch_size=0), "batch_size"),
+        (lambda: ReplayConfig(capacity=1000, min_size=2000), "min_size"),
+        (lambda: RunConfig(total_env_steps=0), "total_env_steps"),
+        (lambda: RunConfig(device="tpu"), "device"),
+    ],
+)
+def test_invalid_values_name_their_field(factory, field):
+    with pytest.raises(ValueError, match=field):
+        factory()
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_presets_round_trip_through_json(name):
+    cfg = PRESETS[name]
+    assert run_config_from_dict(json.loads(json.dumps(config_to_dict(cfg)))) == cfg
+
+
+def test_unknown_field_in_saved_config_is_a_clear_error():
+    data = config_to_dict(PRESETS["smoke"])
+    data["agent"]["learning_speed"] = 3
+    with pytest.raises(ValueError, match="learning_speed"):
+        run_config_from_dict(data)
+
+
+def test_gamma_pred_from_half_life():
+    assert PredictorConfig().gamma_pred(0.2) == pytest.approx(0.25)
+    assert PredictorConfig(half_life_s=0.2).gamma_pred(0.2) == pytest.approx(0.5)
