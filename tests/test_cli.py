@@ -46,3 +46,13 @@ def test_bad_flag_fails_cleanly():
     with pytest.raises(SystemExit) as exc:
         main(["view", "--env.camera.resolution", "0"])
     assert exc.value.code != 0
+
+
+def test_bench_learner_and_replay_json(capsys):
+    main(["bench", "learner", "--preset", "smoke", "--batch-size", "4", "--updates", "2"])
+    result = json.loads(capsys.readouterr().out)
+    for camera in ("conventional", "foveal"):
+        assert result[camera]["updates_per_s"] > 0 and result[camera]["plain_updates_per_s"] > 0
+    main(["bench", "replay", "--capacity", "2000", "--batch-size", "16"])
+    result = json.loads(capsys.readouterr().out)
+    assert result["bytes_per_transition_over_frame"] <= 1.1 and result["sample_ms"] > 0

@@ -121,3 +121,16 @@ def test_supports_follow_the_config():
     assert learner_sup.sensor_atoms[0, -1].item() == pytest.approx(40.0 / 0.75)
     assert learner_sup.critic_atoms[0].item() == pytest.approx(-learner_sup.reward_bound / (1 - cfg.agent.gamma))
     assert learner_sup.critic_atoms[-1].item() == 0.0
+
+
+def test_bf16_update_matches_fp32_closely():
+    cfg = tiny_config()
+    batch = filled_replay(cfg).sample(8)
+    losses = {}
+    for precision in ("fp32", "bf16"):
+        torch.manual_seed(0)
+        learner = Learner(dataclasses.replace(cfg, precision=precision), BOUNDS)
+        losses[precision] = learner.step(batch)
+    for key in ("predictor_loss", "critic_loss"):
+        assert np.isfinite(losses["bf16"][key])
+        assert losses["bf16"][key] == pytest.approx(losses["fp32"][key], rel=0.05), key

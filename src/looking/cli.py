@@ -84,6 +84,7 @@ def bench(
     device: str = "auto",
     capacity: int = 200_000,
     compile: bool = False,
+    preset: str = "paper",
     seed: int = 0,
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
@@ -100,6 +101,7 @@ def bench(
         device: torch device for the learner benchmark (auto: cuda when available).
         capacity: replay capacity to fill (replay).
         compile: also time the fused update under torch.compile (learner; compiling takes minutes on a CPU).
+        preset: the networks and n-step of which preset to time (learner).
         seed: seed of everything.
     """
     _setup_logging()
@@ -110,7 +112,7 @@ def bench(
     elif which == "learner":
         from looking.bench.learner import run as run_learner
 
-        result = run_learner(batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile)
+        result = run_learner(batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile, preset=preset)
     elif which == "replay":
         from looking.bench.replay import run as run_replay
 

@@ -216,8 +216,10 @@ class AgentConfig:
     """Atoms of the critic's return distribution."""
     gamma: float = 0.95
     """Critic discount (horizon about 20 steps = 4 s, enough to cross the workspace)."""
-    n_step: int = 3
-    """n of the n-step return (see docs/learning.md for the measurement behind it)."""
+    n_step: int = 1
+    """n of the n-step return. 1: on the toy problem (`looking bench nstep`) n = 1 learned best
+    (final error 0.02 against 0.13 for n = 3 and 0.16 for n = 5 after 600 updates), and each
+    window costs n + 2 predictor passes, so n = 1 is 40% cheaper than n = 3 (docs/learning.md)."""
     reward_bound: float | None = None
     """Largest |reward|; rewards are clipped to [-reward_bound, 0]. None: 1.25 ln(num_atoms
     of the predictor), a little above the KL of a point target against a uniform guess."""
@@ -318,6 +320,9 @@ class RunConfig:
     """torch intra-op threads (0: leave torch's default)."""
     compile: bool = False
     """torch.compile the networks (pays on GPU; on CPU its minutes of compiling rarely do)."""
+    precision: Literal["fp32", "bf16"] = "fp32"
+    """Network arithmetic of the learner: bf16 autocast (weights, optimizer and losses stay
+    fp32) doubles throughput on GPUs and on CPUs with AMX or AVX512-BF16; fp32 is exact."""
     preset: str = "custom"
     """Name of the preset this config came from (recorded, not used)."""
 
@@ -329,6 +334,8 @@ class RunConfig:
         _check_range(self, "checkpoint_every_s", 0.0, 1e9)
         if not isinstance(self.log_every_updates, int) or self.log_every_updates < 1:
             raise ValueError(f"RunConfig.log_every_updates={self.log_every_updates!r} is out of range; allowed >= 1")
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"RunConfig.precision={self.precision!r} is invalid; allowed 'fp32' or 'bf16'")
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
             raise ValueError(f"RunConfig.device={self.device!r} is invalid; allowed auto, cpu, cuda or cuda:N")
 

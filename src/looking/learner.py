@@ -142,9 +142,11 @@ class D4PG:
         grad_clip: float | None,
         preact_penalty: float = 0.0,
         fused: bool = True,
+        bf16: bool = False,
     ) -> None:
         self.agent = agent
         self.preact_penalty = preact_penalty
+        self.bf16 = bf16
         self.agent_target = copy.deepcopy(agent).requires_grad_(False)
         self.critic_atoms = critic_atoms
         self.tau, self.grad_clip, self.fused = tau, grad_clip, fused
@@ -169,22 +171,25 @@ class D4PG:
         plus ``preact_penalty`` times the mean squared pre-tanh action.
         """
         agent, target = self.agent, self.agent_target
-        features = agent.torso(x_t)
-        logits_q = agent.critic(features, onehot, action)
-        with torch.no_grad():
-            if self.fused:
-                feat_tn = target.torso(x_tn)
-                a_tn = target.policy(feat_tn, onehot)
-                logits_q_tn = target.critic(feat_tn, onehot, a_tn)
-            else:  # plain: every network computes its own torso
-                a_tn = target.policy(target.torso(x_tn), onehot)
-                logits_q_tn = target.critic(target.torso(x_tn), onehot, a_tn)
+        with torch.autocast(x_t.device.type, dtype=torch.bfloat16, enabled=self.bf16):  # networks only
+            features = agent.torso(x_t)
+            logits_q = agent.critic(features, onehot, action)
+            with torch.no_grad():
+                if self.fused:
+                    feat_tn = target.torso(x_tn)
+                    a_tn = target.policy(feat_tn, onehot)
+                    logits_q_tn = target.critic(feat_tn, onehot, a_tn)
+                else:  # plain: every network computes its own torso
+                    a_tn = target.policy(target.torso(x_tn), onehot)
+                    logits_q_tn = target.critic(target.torso(x_tn), onehot, a_tn)
+            policy_features = features.detach() if self.fused else agent.torso(x_t).detach()
+            preact = agent.policy.preactivation(policy_features, onehot).float()
+            action_pi = torch.tanh(preact)
+            logits_q_pi = agent.critic(policy_features, onehot, action_pi)
         atoms = self.critic_atoms
-        critic_loss = categorical_td_loss(logits_q, atoms, n_step_return, bootstrap_discount, logits_q_tn, atoms).mean()
-        policy_features = features.detach() if self.fused else agent.torso(x_t).detach()
-        preact = agent.policy.preactivation(policy_features, onehot)
-        action_pi = torch.tanh(preact)
-        q_pi = categorical_mean(agent.critic(policy_features, onehot, action_pi), atoms)
+        logits_q = logits_q.float()
+        critic_loss = categorical_td_loss(logits_q, atoms, n_step_return, bootstrap_discount, logits_q_tn.float(), atoms).mean()
+        q_pi = categorical_mean(logits_q_pi.float(), atoms)
         policy_loss = dpg_loss(q_pi).mean() + self.preact_penalty * preact.square().mean()
         return critic_loss, policy_loss, logits_q
 
@@ -231,7 +236,18 @@ class Learner:
             self.predictor.to(memory_format=torch.channels_last)
             self.agent.to(memory_format=torch.channels_last)
         a = cfg.agent
-        self.d4pg = D4PG(self.agent, self.critic_atoms, a.policy_lr, a.critic_lr, a.target_tau, a.grad_clip, a.preact_penalty, fused=fused)
+        self.bf16 = cfg.precision == "bf16"
+        self.d4pg = D4PG(
+            self.agent,
+            self.critic_atoms,
+            a.policy_lr,
+            a.critic_lr,
+            a.target_tau,
+            a.grad_clip,
+            a.preact_penalty,
+            fused=fused,
+            bf16=self.bf16,
+        )
         self.agent_target = self.d4pg.agent_target
         self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=cfg.predictor.learning_rate)
         self.updates = 0
@@ -357,10 +373,13 @@ class Learner:
     def _predict(self, x: torch.Tensor) -> torch.Tensor:
         """Predictor logits at every position: [B, P, C, H, W] -> [B, P, S, K]."""
         bsz, positions = x.shape[:2]
-        if self.fused:
-            flat = x.reshape(bsz * positions, *x.shape[2:]).contiguous(memory_format=torch.channels_last)
-            return self.predictor(flat).view(bsz, positions, *self._logit_shape())
-        return torch.stack([self.predictor(x[:, j]) for j in range(positions)], dim=1)
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.bf16):
+            if self.fused:
+                flat = x.reshape(bsz * positions, *x.shape[2:]).contiguous(memory_format=torch.channels_last)
+                logits = self.predictor(flat).view(bsz, positions, *self._logit_shape())
+            else:
+                logits = torch.stack([self.predictor(x[:, j]) for j in range(positions)], dim=1)
+        return logits.float()  # losses and projections in fp32
 
     def _logit_shape(self) -> tuple[int, int]:
         return self.predictor.num_sensors, self.predictor.num_atoms

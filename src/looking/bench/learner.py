@@ -3,7 +3,9 @@
 "Plain" is the same update written as one first would: every network computes its own
 torso (the policy loss recomputes the online torso, policy and critic targets each run
 the target torso, the predictor runs once per window position) in contiguous NCHW.
-"Fused" computes each torso once per batch and runs convolutions channels-last. Both
+"Fused" computes each torso once per batch and runs convolutions channels-last; "fused_bf16"
+adds bf16 autocast of the networks (``RunConfig.precision``), which pays where the hardware has
+bf16 units (AMX or AVX512-BF16 CPUs, any recent GPU). Both
 see the same batches (random frames: speed does not depend on content) and are timed in
 alternating blocks so machine noise hits them alike.
 """
@@ -45,9 +47,15 @@ def _bounds(num: int) -> np.ndarray:
 
 
 def run(
-    batch_size: int = 256, updates: int = 6, block: int = 2, device: str = "auto", seed: int = 0, preset: str = "paper"
+    batch_size: int = 256,
+    updates: int = 6,
+    block: int = 2,
+    device: str = "auto",
+    seed: int = 0,
+    preset: str = "paper",
+    compile: bool = False,
 ) -> dict[str, Any]:
-    """Measure fused and plain updates/s for both cameras."""
+    """Measure fused and plain updates/s for both cameras (and fused + torch.compile)."""
     dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
     base = PRESETS[preset]
     result: dict[str, Any] = {
@@ -62,6 +70,7 @@ def run(
         torch.manual_seed(seed)
         bounds = _bounds(len(cfg.env.target_sensors))
         learners = {"fused": Learner(cfg, bounds, dev, fused=True), "plain": Learner(cfg, bounds, dev, fused=False)}
+        learners["fused_bf16"] = Learner(dataclasses.replace(cfg, precision="bf16"), bounds, dev, fused=True)
         if compile:
             learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev, fused=True)
         batches = [replay.sample(batch_size) for _ in range(block)]
@@ -85,7 +94,14 @@ def run(
                 elapsed[name] += time.perf_counter() - t0
             done += block
         fused, plain = done / elapsed["fused"], done / elapsed["plain"]
-        result[kind] = {"updates_per_s": fused, "plain_updates_per_s": plain, "speedup": fused / plain}
+        bf16 = done / elapsed["fused_bf16"]
+        result[kind] = {
+            "updates_per_s": fused,
+            "plain_updates_per_s": plain,
+            "speedup": fused / plain,
+            "bf16_updates_per_s": bf16,
+            "bf16_speedup": bf16 / plain,
+        }
         if compile:
             compiled = done / elapsed["compiled"]
             result[kind].update(compiled_updates_per_s=compiled, compiled_speedup=compiled / plain, compile_warmup_s=warmup["compiled"])
