@@ -219,7 +219,7 @@ class AgentConfig:
     n_step: int = 1
     """n of the n-step return. 1: on the toy problem (`looking bench nstep`) n = 1 learned best
     (final error 0.02 against 0.13 for n = 3 and 0.16 for n = 5 after 600 updates), and each
-    window costs n + 2 predictor passes, so n = 1 is 40% cheaper than n = 3 (docs/learning.md)."""
+    window costs n + 2 predictor passes: the update runs 17% faster than with n = 3 (docs/learning.md)."""
     reward_bound: float | None = None
     """Largest |reward|; rewards are clipped to [-reward_bound, 0]. None: 1.25 ln(num_atoms
     of the predictor), a little above the KL of a point target against a uniform guess."""
