@@ -10,6 +10,7 @@ from looking.bench.toy import run_toy
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.timeout(1200)
 def test_d4pg_solves_the_toy_problem():
     torch.set_num_threads(1)
     result = run_toy(n_step=1, updates=1000, seed=0)
@@ -17,6 +18,7 @@ def test_d4pg_solves_the_toy_problem():
     assert result["final_error"] < 0.15, result
 
 
+@pytest.mark.timeout(1800)  # about 95 s on an idle 2-core machine; a loaded one is far slower
 def test_predictor_learns_more_from_a_camera_looking_at_the_hand():
     """A predictor trained on a fixed camera looking at the hand beats one whose camera looks
     away (which can only learn the sensor's prior), on wrist flexion, on held-out episodes."""

@@ -11,7 +11,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
+
+import tyro
 
 #: The paper's five target sensors (section 4.1), by their registry names.
 #: See :mod:`looking.env.sensors` for which model sensor or joint each one reads.
@@ -323,8 +325,8 @@ class RunConfig:
     precision: Literal["fp32", "bf16"] = "fp32"
     """Network arithmetic of the learner: bf16 autocast (weights, optimizer and losses stay
     fp32) doubles throughput on GPUs and on CPUs with AMX or AVX512-BF16; fp32 is exact."""
-    preset: str = "custom"
-    """Name of the preset this config came from (recorded, not used)."""
+    preset: Annotated[str, tyro.conf.Suppress] = "custom"
+    """Name of the preset this config came from (recorded, not used; set by ``--preset``)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.total_env_steps, int) or self.total_env_steps < 1:
