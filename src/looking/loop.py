@@ -133,7 +133,6 @@ class Trainer:
             "torch_rng": torch.get_rng_state(),
             "actor_rng": self.actor_rng.bit_generator.state,
             "env_rngs": [env.np_random.bit_generator.state for env in self.envs],
-            "replay_counters": (self.replay.inserted, self.replay.sampled),
         }
 
     def _restore(self, checkpoint: Path) -> float:

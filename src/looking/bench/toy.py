@@ -75,18 +75,22 @@ def run_toy(n_step: int = 1, updates: int = 2000, seed: int = 0, batch_size: int
     def evaluate(policy: str) -> float:
         return float(np.mean([abs(episode(policy, goal=g)[0][-1] - GOALS[g]) for g in [0, 1] * 20]))
 
+    def store(s: np.ndarray, a: np.ndarray, g: int) -> None:
+        states.append(s)
+        actions.append(a)
+        goals.append(g)
+
     curve = []
     t0 = time.perf_counter()
     for _ in range(20):
-        s, a, g = episode("random")
-        states.append(s), actions.append(a), goals.append(g)
+        store(*episode("random"))
     for u in range(updates):
         if u % 20 == 0:
-            s, a, g = episode("explore")
-            states.append(s), actions.append(a), goals.append(g)
+            store(*episode("explore"))
         e = rng.integers(len(states), size=batch_size)
         t = rng.integers(STEPS - n_step + 1, size=batch_size)
-        S, A, G = np.array(states)[e], np.array(actions)[e], np.array(goals)[e]
+        # gather only the sampled episodes (not the whole growing list) each update
+        S, A, G = np.stack([states[i] for i in e]), np.stack([actions[i] for i in e]), np.array([goals[i] for i in e])
         rows = np.arange(batch_size)
         frame = np.stack([_image(v) for v in S.reshape(-1)]).reshape(batch_size, STEPS + 1, 1, 4, 4, 3)
         x_t = _x(frame[rows, np.maximum(t - 1, 0)], frame[rows, t])

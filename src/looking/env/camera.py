@@ -138,13 +138,16 @@ class SceneRenderer:
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._pert = mujoco.MjvPerturb()
         self.max_width, self.max_height = width, height
-        if not SceneRenderer._logged_renderer:
+        self.gl_renderer = gl_renderer_string()
+        if not SceneRenderer._logged_renderer:  # once per process: a software fallback must be visible
             SceneRenderer._logged_renderer = True
-            self.gl_renderer = gl_renderer_string()
-            level = logging.WARNING if "llvmpipe" in self.gl_renderer.lower() or "softpipe" in self.gl_renderer.lower() else logging.INFO
-            log.log(level, "MuJoCo renders with MUJOCO_GL=%s, GL_RENDERER=%s", os.environ.get("MUJOCO_GL"), self.gl_renderer)
-        else:
-            self.gl_renderer = gl_renderer_string()
+            software = any(name in self.gl_renderer.lower() for name in ("llvmpipe", "softpipe"))
+            log.log(
+                logging.WARNING if software else logging.INFO,
+                "MuJoCo renders with MUJOCO_GL=%s, GL_RENDERER=%s",
+                os.environ.get("MUJOCO_GL"),
+                self.gl_renderer,
+            )
 
     def _update(self, data: mujoco.MjData, camera_id: int, option: mujoco.MjvOption) -> None:
         self._cam.fixedcamid = camera_id
