@@ -76,7 +76,7 @@ def sensors(env: EnvConfig = EnvConfig()) -> None:
 
 
 def bench(
-    which: Annotated[Literal["env", "learner", "replay", "nstep"], tyro.conf.Positional],
+    which: Annotated[Literal["env", "learner", "replay", "nstep", "actors"], tyro.conf.Positional],
     steps: int = 240,
     naive_steps: int = 30,
     batch_size: int = 256,
@@ -86,6 +86,9 @@ def bench(
     compile: bool = False,
     preset: str = "paper",
     seed: int = 0,
+    seconds: float = 20.0,
+    rounds: int = 2,
+    episodes_per_push: int = 1,
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
@@ -94,6 +97,8 @@ def bench(
             physics alone and a naive renderer. ``learner``: updates/s, fused against
             plain, both cameras. ``replay``: bytes per transition and batch sampling time.
             ``nstep``: D4PG on the toy problem for n = 1, 3, 5 (the n-step measurement).
+            ``actors``: env steps/s with 1 and 2 Ray actors feeding one replay service,
+            learner paused, and their ratio.
         steps: agent steps timed per variant (env).
         naive_steps: agent steps timed for the slow naive variant (env).
         batch_size: batch size (learner, replay).
@@ -101,8 +106,12 @@ def bench(
         device: torch device for the learner benchmark (auto: cuda when available).
         capacity: replay capacity to fill (replay).
         compile: also time the fused update under torch.compile (learner; compiling takes minutes on a CPU).
-        preset: the networks and n-step of which preset to time (learner).
+        preset: the networks and n-step of which preset to time (learner), whose
+            environment and agent to act with (actors; default there: cpu-small).
         seed: seed of everything.
+        seconds: seconds per measurement (actors).
+        rounds: measurements of each actor count, alternating (actors).
+        episodes_per_push: episodes per Ray call (actors).
     """
     _setup_logging()
     if which == "env":
@@ -113,6 +122,16 @@ def bench(
         from looking.bench.learner import run as run_learner
 
         result = run_learner(batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile, preset=preset)
+    elif which == "actors":
+        from looking.bench.actors import run as run_actors
+
+        result = run_actors(
+            seconds=seconds,
+            rounds=rounds,
+            preset="cpu-small" if preset == "paper" else preset,
+            episodes_per_push=episodes_per_push,
+            seed=seed,
+        )
     elif which == "replay":
         from looking.bench.replay import run as run_replay
 
@@ -163,17 +182,24 @@ def evaluate(
 
 TRAIN_HELP = """usage: looking train [--preset {presets}] [--run-dir DIR] [--resume RUN_DIR] [--no-progress] [CONFIG FLAGS]
 
-Train the predictor and the camera agent together in one process, writing a run directory
-(config.json, checkpoints/, tb/ for TensorBoard, metrics.jsonl, curves.png, summary.json).
+Train the predictor and the camera agent together, writing a run directory (config.json,
+checkpoints/, tb/ for TensorBoard, metrics.jsonl, curves.png, summary.json). By default
+everything runs in this process; --actors N runs N acting processes on Ray (started on this
+machine, or joined with --ray-address) feeding a replay service and this process's learner.
 
   --preset NAME      starting configuration: {presets} (default: smoke, under a minute on a CPU)
   --run-dir DIR      where to write (default: runs/PRESET-YYYYmmdd-HHMMSS)
-  --resume RUN_DIR   continue RUN_DIR from its last checkpoint (config flags other than
-                     --total-env-steps are ignored: the saved config is used)
+  --resume RUN_DIR   continue RUN_DIR from its last checkpoint with its saved config; only
+                     {overrides} may change
   --no-progress      no progress bar
 
 Config flags (they override the preset) follow.
 """
+
+
+def _flag_fields(args: list[str]) -> list[str]:
+    """Config field names of the ``--a.b-c`` flags in ``args`` (``--a.b-c`` -> ``a.b_c``)."""
+    return [a[2:].split("=", 1)[0].replace("-", "_") for a in args if a.startswith("--")]
 
 
 def train_cli(argv: list[str]) -> dict:
@@ -183,7 +209,7 @@ def train_cli(argv: list[str]) -> dict:
     import time
 
     from looking.config import PRESETS, RunConfig
-    from looking.loop import train
+    from looking.loop import RESUME_OVERRIDES, train
 
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--preset", default="smoke")
@@ -194,7 +220,8 @@ def train_cli(argv: list[str]) -> dict:
     known, rest = parser.parse_known_args(argv)
     names = ", ".join(PRESETS)
     if known.help:
-        print(TRAIN_HELP.format(presets=names))
+        flags = ", ".join("--" + f.replace("_", "-") for f in RESUME_OVERRIDES)
+        print(TRAIN_HELP.format(presets=names, overrides=flags))
         tyro.cli(RunConfig, default=PRESETS["smoke"], args=["--help"], prog="looking train")
     if known.preset not in PRESETS:
         raise SystemExit(f"looking train: unknown --preset {known.preset!r}; choose one of {names}")
@@ -202,8 +229,14 @@ def train_cli(argv: list[str]) -> dict:
     cfg = tyro.cli(RunConfig, default=dataclasses.replace(base, preset=known.preset), args=rest, prog="looking train")
     _setup_logging()
     if known.resume is not None:
-        extend = cfg.total_env_steps if any(a.startswith("--total-env-steps") for a in rest) else None
-        summary = train(None, known.resume, resume=True, progress=not known.no_progress, total_env_steps=extend)
+        given = _flag_fields(rest)
+        ignored = sorted(set(given) - set(RESUME_OVERRIDES))
+        if ignored:
+            raise SystemExit(
+                f"looking train --resume keeps the saved config; only {', '.join(RESUME_OVERRIDES)} may change, not {', '.join(ignored)}"
+            )
+        overrides = {name: getattr(cfg, name) for name in given}
+        summary = train(None, known.resume, resume=True, progress=not known.no_progress, overrides=overrides)
     else:
         run_dir = known.run_dir or Path("runs") / f"{known.preset}-{time.strftime('%Y%m%d-%H%M%S')}"
         summary = train(cfg, run_dir, progress=not known.no_progress)

@@ -325,6 +325,21 @@ class RunConfig:
     precision: Literal["fp32", "bf16"] = "fp32"
     """Network arithmetic of the learner: bf16 autocast (weights, optimizer and losses stay
     fp32) doubles throughput on GPUs and on CPUs with AMX or AVX512-BF16; fp32 is exact."""
+    actors: int = 0
+    """Acting processes run as Ray actors, each stepping ``num_envs`` environments
+    (0: act in this process, no Ray)."""
+    ray_address: str | None = None
+    """Address of a running Ray cluster to join (None: start Ray on this machine)."""
+    weights_every_updates: int = 10
+    """K: learner updates between two publications of the policy weights; actors fetch
+    the newest at each push (distributed runs)."""
+    episodes_per_push: int = 1
+    """Whole episodes an actor plays per Ray call and pushes to replay in one insert."""
+    eval_every_s: float = 60.0
+    """Seconds between two evaluator episodes without exploration noise (distributed
+    runs; 0: no evaluator)."""
+    max_actor_restarts: int = 100
+    """Actor processes restarted after a crash before the run gives up."""
     preset: Annotated[str, tyro.conf.Suppress] = "custom"
     """Name of the preset this config came from (recorded, not used; set by ``--preset``)."""
 
@@ -338,6 +353,11 @@ class RunConfig:
             raise ValueError(f"RunConfig.log_every_updates={self.log_every_updates!r} is out of range; allowed >= 1")
         if self.precision not in ("fp32", "bf16"):
             raise ValueError(f"RunConfig.precision={self.precision!r} is invalid; allowed 'fp32' or 'bf16'")
+        for name, lo in (("actors", 0), ("weights_every_updates", 1), ("episodes_per_push", 1), ("max_actor_restarts", 0)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < lo:
+                raise ValueError(f"RunConfig.{name}={value!r} is out of range; allowed integers >= {lo}")
+        _check_range(self, "eval_every_s", 0.0, 1e9)
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
             raise ValueError(f"RunConfig.device={self.device!r} is invalid; allowed auto, cpu, cuda or cuda:N")
 

@@ -25,6 +25,7 @@ policy sees its features detached, and the policy loss moves only the policy hea
 from __future__ import annotations
 
 import copy
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -263,7 +264,9 @@ class Learner:
         """Device tensors of a batch: inputs x [B, P, C, H, W] for x_t .. x_{t+n+1},
         sensors [B, P, S] (s_t .. s_{t+n+1}), actions [B, 4], target indices [B]."""
         dev = self.device
-        frames = torch.from_numpy(batch.frames).to(dev, non_blocking=True)  # [B, n+3, N, H, W, 3]
+        with warnings.catch_warnings():  # batches from Ray are read-only views; nothing here writes to them
+            warnings.simplefilter("ignore", UserWarning)
+            frames = torch.from_numpy(batch.frames).to(dev, non_blocking=True)  # [B, n+3, N, H, W, 3]
         bsz, positions = frames.shape[0], frames.shape[1] - 1
         # x_j = (f_{j-1}, f_j): a sliding pair over the window's frames.
         pairs = frames.unfold(1, 2, 1).permute(0, 1, 6, 2, 3, 4, 5)  # [B, P, 2, N, H, W, 3]

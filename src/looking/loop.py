@@ -28,7 +28,7 @@ from looking.env.gym import LookAtEnv
 from looking.learner import Learner, TrainingDiverged, prediction_errors
 from looking.logger import RunLogger
 from looking.nets.impala import frames_to_input
-from looking.replay import Episode, RateLimiter, Replay
+from looking.replay import Batch, Episode, RateLimiter, Replay
 
 log = logging.getLogger(__name__)
 
@@ -60,64 +60,90 @@ def episode_metrics(learner: Learner, episode: Episode) -> dict[str, float]:
     return {"mean_L": float(errors.mean()), "start_L": start, "end_L": end, "improvement": start - end}
 
 
-class Trainer:
-    """A resumable training run in one process.
+#: Fields a resumed run may change (everything else is the saved config's).
+RESUME_OVERRIDES = ("total_env_steps", "actors", "ray_address", "eval_every_s")
 
-    Args:
-        cfg: the run's configuration; when resuming it may be None (the saved one is
-            used in any case).
-        run_dir: where everything goes.
-        resume: continue from the run directory's latest checkpoint.
-        progress: show a progress bar.
-        total_env_steps: when resuming, a new step budget (to extend a finished run).
+
+def resolve_run(
+    cfg: RunConfig | None, run_dir: Path, resume: bool, overrides: dict[str, Any] | None = None
+) -> tuple[RunConfig, Path | None]:
+    """The config a run uses and the checkpoint it resumes from (None for a new run).
+
+    A new run needs ``cfg`` and an empty run directory; a resumed run takes the saved
+    config, with only the fields in :data:`RESUME_OVERRIDES` replaced by ``overrides``.
+    """
+    run_dir = Path(run_dir)
+    overrides = dict(overrides or {})
+    bad = sorted(set(overrides) - set(RESUME_OVERRIDES))
+    if bad:
+        raise ValueError(f"a resumed run keeps its saved config; only {', '.join(RESUME_OVERRIDES)} may change, not {', '.join(bad)}")
+    if not resume:
+        if cfg is None:
+            raise ValueError("a new run needs a config")
+        if (run_dir / "config.json").exists():
+            raise FileExistsError(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
+        return dataclasses.replace(cfg, **overrides) if overrides else cfg, None
+    checkpoint = latest_checkpoint(run_dir)
+    if checkpoint is None:
+        raise FileNotFoundError(f"--resume: no complete checkpoint under {run_dir / 'checkpoints'}")
+    saved = run_config_from_dict(json.loads((run_dir / "config.json").read_text()))
+    return dataclasses.replace(saved, **overrides) if overrides else saved, checkpoint
+
+
+class RunBase:
+    """What the in-process and the distributed run share: the run directory, the learner,
+    logging, checkpoints, the learner update with its NaN check, and the summary.
+
+    Subclasses provide acting and replay (:meth:`_setup_acting`, :meth:`run`) and
+    their part of the checkpoint (:meth:`_acting_state`, :meth:`_restore_acting`).
     """
 
-    def __init__(
-        self, cfg: RunConfig | None, run_dir: Path, resume: bool = False, progress: bool = True, total_env_steps: int | None = None
-    ) -> None:
+    def __init__(self, cfg: RunConfig, run_dir: Path, checkpoint: Path | None, progress: bool = True) -> None:
         self.run_dir = Path(run_dir)
-        checkpoint = latest_checkpoint(self.run_dir) if resume else None
-        if resume and checkpoint is None:
-            raise FileNotFoundError(f"--resume: no complete checkpoint under {self.run_dir / 'checkpoints'}")
-        if resume:
-            cfg = run_config_from_dict(json.loads((self.run_dir / "config.json").read_text()))
-            if total_env_steps is not None:
-                cfg = dataclasses.replace(cfg, total_env_steps=total_env_steps)
-        elif cfg is None:
-            raise ValueError("a new run needs a config")
-        elif (self.run_dir / "config.json").exists():
-            raise FileExistsError(f"{self.run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
         self.cfg = cfg
         self.progress = progress
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         self.device = resolve_device(cfg.device)
         torch.manual_seed(cfg.seed)
-        self.envs = [LookAtEnv(cfg.env) for _ in range(cfg.num_envs)]
-        bounds = self.envs[0].task.sensors.bounds
+        bounds, frame_shape = self._setup_acting()
+        self.frame_shape = frame_shape
         self.learner = Learner(cfg, bounds, device=self.device)
-        frame_shape = self.envs[0].observation_space["image"].shape
-        self.replay = Replay(cfg.replay.capacity, frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed + 1)
-        self.limiter = RateLimiter(cfg.replay.samples_per_insert, cfg.replay.min_size, cfg.replay.batch_size, cfg.replay.spi_tolerance)
-        self.actor_rng = np.random.default_rng(cfg.seed + 2)
-        self.actor = Actor(self.learner.agent, len(cfg.env.target_sensors), cfg.agent.sigma, self.actor_rng)
         self.env_steps = 0
         self.episodes = 0
         self.acting_s = 0.0
         self.learning_s = 0.0
+        self.resumes = 0
         wall_offset = 0.0
         if checkpoint is not None:
-            wall_offset = self._restore(checkpoint)
+            state = load_state(checkpoint)
+            self.learner.load_state_dict(state["learner"])
+            self.env_steps, self.episodes = int(state["env_steps"]), int(state["episodes"])
+            self.acting_s, self.learning_s = float(state["acting_s"]), float(state["learning_s"])
+            self.resumes = int(state.get("resumes", 0)) + 1
+            torch.set_rng_state(state["torch_rng"])
+            wall_offset = float(state["wall_s"])
+            self._restore_acting(state, checkpoint)
             log.info("resumed %s at %d env steps, %d updates", checkpoint, self.env_steps, self.learner.updates)
         else:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             tmp = self.run_dir / "config.json.tmp"
             tmp.write_text(json.dumps(config_to_dict(cfg), indent=2))
             tmp.replace(self.run_dir / "config.json")
-            for i, env in enumerate(self.envs):
-                env.reset(seed=cfg.seed * 1000 + i)  # seeds each env's generator once
         self.logger = RunLogger(self.run_dir, resume_env_steps=self.env_steps if checkpoint else None, wall_offset=wall_offset)
         self._stop = False
+
+    # -- hooks ------------------------------------------------------------------------
+
+    def _setup_acting(self) -> tuple[np.ndarray, tuple[int, ...]]:
+        """Build acting and replay; return the sensor bounds [S, 2] and the frame shape."""
+        raise NotImplementedError
+
+    def _acting_state(self) -> dict[str, Any]:
+        return {}
+
+    def _restore_acting(self, state: dict[str, Any], checkpoint: Path) -> None:
+        pass
 
     # -- state ------------------------------------------------------------------------
 
@@ -130,17 +156,117 @@ class Trainer:
             "wall_s": self.logger.wall_s,
             "acting_s": self.acting_s,
             "learning_s": self.learning_s,
+            "resumes": self.resumes,
             "torch_rng": torch.get_rng_state(),
-            "actor_rng": self.actor_rng.bit_generator.state,
-            "env_rngs": [env.np_random.bit_generator.state for env in self.envs],
+            **self._acting_state(),
         }
 
-    def _restore(self, checkpoint: Path) -> float:
-        state = load_state(checkpoint)
-        self.learner.load_state_dict(state["learner"])
-        self.env_steps, self.episodes = int(state["env_steps"]), int(state["episodes"])
-        self.acting_s, self.learning_s = float(state["acting_s"]), float(state["learning_s"])
-        torch.set_rng_state(state["torch_rng"])
+    def _save(self, replay: object | None) -> Path:
+        """Write a checkpoint with ``replay`` (anything with ``save(path)``) when configured."""
+        path = save_checkpoint(self.run_dir, self.env_steps, self._state(), replay if self.cfg.checkpoint_replay else None)
+        self.logger.flush()
+        return path
+
+    def _on_sigint(self, signum: int, frame: object) -> None:
+        if self._stop:
+            raise KeyboardInterrupt
+        self._stop = True
+        log.warning("interrupt: checkpointing and stopping (press Ctrl-C again to abort)")
+
+    # -- learning ---------------------------------------------------------------------
+
+    def _learn(self, batch: Batch, extra: dict[str, float] | None = None) -> dict[str, float]:
+        """One learner update on ``batch``; logs every ``log_every_updates``."""
+        t0 = time.perf_counter()
+        try:
+            metrics = self.learner.step(batch)
+        except TrainingDiverged:
+            self.logger.flush()
+            log.error("training diverged; the last good checkpoint is %s", latest_checkpoint(self.run_dir))
+            raise
+        self.learning_s += time.perf_counter() - t0
+        if self.learner.updates % self.cfg.log_every_updates == 0:
+            # Policy lag: learner updates between the policy that acted and the one learning now.
+            metrics["policy_lag"] = float(self.learner.updates - 1 - batch.version.mean())
+            metrics.update(
+                env_steps_per_s=self.env_steps / max(self.acting_s, 1e-9),
+                updates_per_s=self.learner.updates / max(self.learning_s, 1e-9),
+            )
+            metrics.update(extra or {})
+            self.logger.log("update", self.env_steps, self.learner.updates, metrics)
+        return metrics
+
+    def _log_episode(self, episode: Episode, kind: str = "episode") -> None:
+        m = episode_metrics(self.learner, episode)
+        target = self.cfg.env.target_sensors[episode.target]
+        record: dict[str, Any] = {"target": target}
+        for key, value in m.items():
+            record[f"{key}/{target}"] = value
+        self.logger.log(kind, self.env_steps, self.learner.updates, record)
+
+    def _summary(self, **extra: Any) -> dict[str, Any]:
+        return {
+            "run_dir": str(self.run_dir),
+            "env_steps": self.env_steps,
+            "episodes": self.episodes,
+            "updates": self.learner.updates,
+            "wall_s": self.logger.wall_s,
+            "acting_s": self.acting_s,
+            "learning_s": self.learning_s,
+            "env_steps_per_s": self.env_steps / max(self.acting_s, 1e-9),
+            "updates_per_s": self.learner.updates / max(self.learning_s, 1e-9) if self.learner.updates else 0.0,
+            "device": str(self.device),
+            "stopped_early": self._stop,
+            **extra,
+        }
+
+    def _finish(self, summary: dict[str, Any]) -> dict[str, Any]:
+        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        from looking.analysis.curves import plot_run
+
+        plot_run(self.run_dir)
+        return summary
+
+    def close(self) -> None:
+        """Release log files (subclasses release their acting too)."""
+        self.logger.close()
+
+
+class Trainer(RunBase):
+    """A resumable training run in one process.
+
+    Args:
+        cfg: the run's configuration; when resuming it may be None (the saved one is
+            used in any case).
+        run_dir: where everything goes.
+        resume: continue from the run directory's latest checkpoint.
+        progress: show a progress bar.
+        overrides: when resuming, fields of :data:`RESUME_OVERRIDES` to change (a new
+            ``total_env_steps`` extends a finished run).
+    """
+
+    def __init__(
+        self, cfg: RunConfig | None, run_dir: Path, resume: bool = False, progress: bool = True, overrides: dict | None = None
+    ) -> None:
+        cfg, checkpoint = resolve_run(cfg, run_dir, resume, overrides)
+        super().__init__(cfg, run_dir, checkpoint, progress)
+        if checkpoint is None:
+            for i, env in enumerate(self.envs):
+                env.reset(seed=cfg.seed * 1000 + i)  # seeds each env's generator once
+
+    def _setup_acting(self) -> tuple[np.ndarray, tuple[int, ...]]:
+        cfg = self.cfg
+        self.envs = [LookAtEnv(cfg.env) for _ in range(cfg.num_envs)]
+        frame_shape = self.envs[0].observation_space["image"].shape
+        self.replay = Replay(cfg.replay.capacity, frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed + 1)
+        self.limiter = RateLimiter(cfg.replay.samples_per_insert, cfg.replay.min_size, cfg.replay.batch_size, cfg.replay.spi_tolerance)
+        self.actor_rng = np.random.default_rng(cfg.seed + 2)
+        return self.envs[0].task.sensors.bounds, frame_shape
+
+    def _acting_state(self) -> dict[str, Any]:
+        return {"actor_rng": self.actor_rng.bit_generator.state, "env_rngs": [env.np_random.bit_generator.state for env in self.envs]}
+
+    def _restore_acting(self, state: dict[str, Any], checkpoint: Path) -> None:
         self.actor_rng.bit_generator.state = state["actor_rng"]
         for env, rng_state in zip(self.envs, state["env_rngs"]):
             env.reset(seed=0)  # creates the generator; its state is replaced next
@@ -151,26 +277,17 @@ class Trainer:
         else:  # replay was not checkpointed: refill it before learning again
             self.replay.inserted, self.replay.sampled = 0, 0
             log.warning("checkpoint has no replay; the resumed run refills replay before learning")
-        return float(state["wall_s"])
 
     def checkpoint(self) -> Path:
         """Write a checkpoint now (call only between iterations)."""
-        replay = self.replay if self.cfg.checkpoint_replay else None
-        path = save_checkpoint(self.run_dir, self.env_steps, self._state(), replay)
-        self.logger.flush()
-        return path
+        return self._save(self.replay)
 
     # -- the loop ---------------------------------------------------------------------
-
-    def _on_sigint(self, signum: int, frame: object) -> None:
-        if self._stop:
-            raise KeyboardInterrupt
-        self._stop = True
-        log.warning("interrupt: finishing this iteration, checkpointing and stopping (press Ctrl-C again to abort)")
 
     def run(self) -> dict[str, Any]:
         """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN."""
         cfg = self.cfg
+        actor = Actor(self.learner.agent, len(cfg.env.target_sensors), cfg.agent.sigma, self.actor_rng)
         previous = signal.signal(signal.SIGINT, self._on_sigint)
         bar = tqdm(
             total=cfg.total_env_steps, initial=self.env_steps, unit="step", dynamic_ncols=True, disable=not self.progress, desc="train"
@@ -182,10 +299,10 @@ class Trainer:
                 # Actors wait while the learner is behind its ratio (only after a resume
                 # without replay can this be true in one process).
                 while not self.limiter.can_insert(self.replay.inserted, self.replay.sampled) and self.replay.size:
-                    last_update_metrics = self._learn_one() or last_update_metrics
+                    last_update_metrics = self._learn_one()
                 env = self.envs[self.episodes % len(self.envs)]
                 t0 = time.perf_counter()
-                episode, _ = run_episode(env, self.actor, explore=True, version=self.learner.updates)
+                episode, _ = run_episode(env, actor, explore=True, version=self.learner.updates)
                 self.acting_s += time.perf_counter() - t0
                 self.replay.add_episode(episode)
                 self.env_steps += episode.num_transitions
@@ -193,7 +310,7 @@ class Trainer:
                 bar.update(episode.num_transitions)
                 self._log_episode(episode)
                 while self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
-                    last_update_metrics = self._learn_one() or last_update_metrics
+                    last_update_metrics = self._learn_one()
                 if last_update_metrics:
                     bar.set_postfix(
                         upd=self.learner.updates,
@@ -209,69 +326,45 @@ class Trainer:
             bar.close()
             signal.signal(signal.SIGINT, previous)
             self.logger.flush()
-        summary = self._summary()
-        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-        from looking.analysis.curves import plot_run
+        return self._finish(self._summary(samples_per_insert=self.replay.sampled / max(1, self.replay.inserted)))
 
-        plot_run(self.run_dir)
-        return summary
-
-    def _learn_one(self) -> dict[str, float] | None:
+    def _learn_one(self) -> dict[str, float]:
         batch = self.replay.sample(self.cfg.replay.batch_size)
-        t0 = time.perf_counter()
-        try:
-            metrics = self.learner.step(batch)
-        except TrainingDiverged:
-            self.logger.flush()
-            log.error("training diverged; the last good checkpoint is %s", latest_checkpoint(self.run_dir))
-            raise
-        self.learning_s += time.perf_counter() - t0
-        if self.learner.updates % self.cfg.log_every_updates == 0:
-            metrics.update(
-                env_steps_per_s=self.env_steps / max(self.acting_s, 1e-9),
-                updates_per_s=self.learner.updates / max(self.learning_s, 1e-9),
-                replay_size=self.replay.size,
-                samples_per_insert=self.replay.sampled / max(1, self.replay.inserted),
-            )
-            self.logger.log("update", self.env_steps, self.learner.updates, metrics)
-        return metrics
-
-    def _log_episode(self, episode: Episode) -> None:
-        m = episode_metrics(self.learner, episode)
-        target = self.cfg.env.target_sensors[episode.target]
-        record: dict[str, Any] = {"target": target}
-        for key, value in m.items():
-            record[f"{key}/{target}"] = value
-        self.logger.log("episode", self.env_steps, self.learner.updates, record)
-
-    def _summary(self) -> dict[str, Any]:
-        return {
-            "run_dir": str(self.run_dir),
-            "env_steps": self.env_steps,
-            "episodes": self.episodes,
-            "updates": self.learner.updates,
-            "wall_s": self.logger.wall_s,
-            "acting_s": self.acting_s,
-            "learning_s": self.learning_s,
-            "env_steps_per_s": self.env_steps / max(self.acting_s, 1e-9),
-            "updates_per_s": self.learner.updates / max(self.learning_s, 1e-9) if self.learner.updates else 0.0,
-            "samples_per_insert": self.replay.sampled / max(1, self.replay.inserted),
-            "device": str(self.device),
-            "stopped_early": self._stop,
-        }
+        extra = {"replay_size": self.replay.size, "samples_per_insert": self.replay.sampled / max(1, self.replay.inserted)}
+        return self._learn(batch, extra)
 
     def close(self) -> None:
         """Release environments and log files."""
         for env in self.envs:
             env.close()
-        self.logger.close()
+        super().close()
 
 
 def train(
-    cfg: RunConfig | None, run_dir: Path, resume: bool = False, progress: bool = True, total_env_steps: int | None = None
+    cfg: RunConfig | None,
+    run_dir: Path,
+    resume: bool = False,
+    progress: bool = True,
+    total_env_steps: int | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) a training run to completion; returns its summary."""
-    trainer = Trainer(cfg, run_dir, resume=resume, progress=progress, total_env_steps=total_env_steps)
+    """Run (or resume) a training run to completion; returns its summary.
+
+    ``cfg.actors > 0`` runs it on Ray (:class:`looking.distributed.DistributedTrainer`),
+    otherwise in this process. ``overrides`` (resume only) may change the fields in
+    :data:`RESUME_OVERRIDES`; ``total_env_steps`` is a shorthand for one of them.
+    """
+    overrides = dict(overrides or {})
+    if total_env_steps is not None:
+        overrides["total_env_steps"] = total_env_steps
+    resolved, checkpoint = resolve_run(cfg, run_dir, resume, overrides)
+    trainer: RunBase
+    if resolved.actors > 0:
+        from looking.distributed import DistributedTrainer
+
+        trainer = DistributedTrainer(resolved, run_dir, checkpoint, progress=progress)
+    else:
+        trainer = Trainer(cfg, run_dir, resume=resume, progress=progress, overrides=overrides)
     try:
         return trainer.run()
     finally:

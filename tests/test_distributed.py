@@ -1,0 +1,169 @@
+"""Distributed training on Ray: a 2-actor run, the cross-process limiter, resume, a killed
+actor, Ctrl-C, and that no Ray process outlives a run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from looking.checkpoint import latest_checkpoint, load_state
+from looking.config import PRESETS
+from looking.distributed import ReplayService
+from looking.logger import read_metrics
+from looking.replay import Episode
+
+pytest.importorskip("ray")
+
+SMOKE = PRESETS["smoke"]
+R = SMOKE.replay
+TOL = R.spi_tolerance * R.batch_size
+
+
+def _ray_pids() -> set[int]:
+    """Pids of Ray's daemons and workers on this machine."""
+    out = subprocess.run(["pgrep", "-f", "raylet|gcs_server|ray::|default_worker.py"], capture_output=True, text=True)
+    return {int(p) for p in out.stdout.split()}
+
+
+def _train(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "looking.cli", "train", "--no-progress", "--actors", "2", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+def _start(run, total: int) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "looking.cli", "train", "--no-progress", "--actors", "2", "--run-dir", str(run)]
+    return subprocess.Popen([*cmd, "--total-env-steps", str(total)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _assert_no_ray_left(before: set[int]) -> None:
+    for _ in range(50):  # daemons take a moment to exit after ray.shutdown()
+        left = _ray_pids() - before
+        if not left:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"Ray processes left behind: {sorted(left)}")
+
+
+def _limiter_gap(rec: dict) -> float:
+    """spi * (inserted - min_size) - sampled: the learner's remaining sample budget."""
+    return R.samples_per_insert * (rec["replay_inserted"] - R.min_size) - rec["replay_sampled"]
+
+
+def test_two_actor_run_limits_its_ratio_resumes_and_leaves_no_processes(tmp_path):
+    before = _ray_pids()
+    run = tmp_path / "run"
+    first = _train("--run-dir", str(run), "--total-env-steps", "300", "--eval-every-s", "5")
+    assert first.returncode == 0, first.stderr[-3000:]
+    _assert_no_ray_left(before)
+
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["actors"] == 2 and summary["actor_restarts"] == 0
+    assert summary["env_steps"] >= 300 and summary["updates"] > 0
+    assert summary["ray_overhead_fraction"] < 0.05
+    # Same artifacts as the in-process run.
+    assert latest_checkpoint(run) is not None and (run / "curves.png").is_file()
+    assert list((run / "tb").glob("events.out.tfevents.*"))
+    records = read_metrics(run)
+    assert {"update", "episode", "actor"} <= {r["kind"] for r in records}
+    updates = [r for r in records if r["kind"] == "update"]
+    assert all("policy_lag" in r and r["policy_lag"] >= 0 for r in updates)
+
+    # The limiter held across processes: at every log the budget stayed within what
+    # two actors can overshoot by (one episode each) and the learner's tolerance; after
+    # the final drain it is within one batch.
+    episode_steps = SMOKE.env.steps_per_episode
+    for rec in updates:
+        assert -TOL - 1e-6 <= _limiter_gap(rec) <= TOL + R.batch_size + 2 * episode_steps * R.samples_per_insert, rec
+    final = {"replay_inserted": summary["replay_inserted"], "replay_sampled": summary["replay_sampled"]}
+    assert -TOL <= _limiter_gap(final) < R.batch_size - TOL
+    ratio = summary["replay_sampled"] / (summary["replay_inserted"] - R.min_size)
+    assert abs(ratio - R.samples_per_insert) / R.samples_per_insert < 0.1
+
+    # Resume the distributed run with a larger budget.
+    state = load_state(latest_checkpoint(run))
+    second = _train("--resume", str(run), "--total-env-steps", "500")
+    assert second.returncode == 0, second.stderr[-3000:]
+    _assert_no_ray_left(before)
+    after = json.loads((run / "summary.json").read_text())
+    assert after["env_steps"] >= 500 and after["updates"] > state["learner"]["updates"]
+    steps = [r["env_steps"] for r in read_metrics(run) if r["kind"] == "update"]
+    assert steps == sorted(steps), "curves double back after the resume"
+
+
+def test_killed_actor_is_restarted_and_the_run_finishes(tmp_path):
+    before = _ray_pids()
+    run = tmp_path / "run"
+    proc = _start(run, 600)
+    try:
+        victim = None
+        deadline = time.monotonic() + 120
+        while victim is None and time.monotonic() < deadline:
+            time.sleep(0.5)
+            actors = [r for r in read_metrics(run) if r["kind"] == "actor" and r["index"] == 0]
+            victim = actors[0]["pid"] if actors else None
+        assert victim is not None, "no actor started"
+        time.sleep(3.0)  # mid-run: it is acting now
+        os.kill(victim, signal.SIGKILL)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["actor_restarts"] >= 1 and summary["env_steps"] >= 600
+    restarted = [r for r in read_metrics(run) if r["kind"] == "actor" and r["index"] == 0 and r["incarnation"] >= 1]
+    assert restarted and restarted[0]["pid"] != victim
+    _assert_no_ray_left(before)
+
+
+def test_ctrl_c_checkpoints_and_stops_cleanly(tmp_path):
+    before = _ray_pids()
+    run = tmp_path / "run"
+    proc = _start(run, 100_000)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any(r["kind"] == "actor" for r in read_metrics(run)):
+            time.sleep(0.5)
+        time.sleep(4.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["stopped_early"] and summary["env_steps"] < 100000
+    assert latest_checkpoint(run) is not None
+    _assert_no_ray_left(before)
+
+
+def _episode(steps: int, shape: tuple[int, ...] = (1, 4, 4, 3)) -> Episode:
+    return Episode(
+        frames=np.zeros((steps + 1, *shape), np.uint8),
+        sensors=np.zeros((steps + 1, 5), np.float32),
+        actions=np.zeros((steps, 4), np.float32),
+        target=0,
+    )
+
+
+def test_replay_service_refuses_both_sides_at_the_limiter_bounds():
+    service = ReplayService(1000, (1, 4, 4, 3), 5, 1, 0, samples_per_insert=2.0, min_size=40, batch_size=10, tolerance_batches=1.0)
+    assert service.sample(10)[0] is None  # below min_size
+    while service.can_insert():
+        service.insert([_episode(20)])
+    c = service.counters()
+    assert 2.0 * (c["inserted"] - 40) - c["sampled"] > 10  # actors stopped: learner is behind
+    while (batch := service.sample(10)[0]) is not None:
+        assert batch.frames.shape[0] == 10
+    c = service.counters()
+    gap = 2.0 * (c["inserted"] - 40) - c["sampled"]
+    assert -10 <= gap < 0 + 1e-9 and service.can_insert()  # learner stopped: actors may go on
+    off = ReplayService(1000, (1, 4, 4, 3), 5, 1, 0, 2.0, 40, 10, 1.0, limited=False)
+    for _ in range(10):
+        off.insert([_episode(20)])
+    assert off.can_insert()
