@@ -1,4 +1,4 @@
-"""The ``looking`` command line: ``looking view|sensors|bench``.
+"""The ``looking`` command line: ``looking train|evaluate|baseline|report|experiment|video|view|sensors|bench``.
 
 Each subcommand is a plain function whose typed parameters (and docstring) become its
 flags through ``tyro``; ``looking SUBCOMMAND --help`` lists them.
@@ -39,23 +39,10 @@ def view(
         pose: camera bot joints (azimuth rad, elevation rad, distance m, yaw rad) to
             show; pass ``--pose None`` to keep the random pose of the reset.
     """
-    import mujoco
-
-    from looking.analysis.figures import figure1
-    from looking.env.gym import make_env
+    from looking.analysis.figures import render_figure1
 
     _setup_logging()
-    e = make_env(env)
-    e.reset(seed=seed)
-    task = e.task
-    if pose is not None:
-        task.data.qpos[task.ids.cambot_qpos] = pose
-        mujoco.mj_forward(task.model, task.data)
-    scales = task.render_agent()
-    overview = task.render_overview(640, 480)
-    title = f"{env.camera.kind} camera, {env.camera.resolution} px, renderer: {task.renderer.gl_renderer}"
-    path = figure1(scales, task.geometry, overview, env.camera.scale_fovs_deg()[: scales.shape[0]], out, title)
-    e.close()
+    path = render_figure1(env, out, seed=seed, pose=pose)
     print(path)
     return path
 
@@ -180,6 +167,159 @@ def evaluate(
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 
+def baseline(
+    name: Annotated[Literal["blind", "random", "geometric", "oracle", "ours"], tyro.conf.Positional],
+    camera: Literal["conventional", "foveal"] = "foveal",
+    preset: str = "smoke",
+    seed: int = 0,
+    out: Path | None = None,
+    episodes_per_target: int = 5,
+    actors: int = 0,
+    total_env_steps: int | None = None,
+    no_progress: bool = False,
+) -> None:
+    """Train and evaluate one Table 1 method; writes OUT/eval/agent.json like looking evaluate.
+
+    blind: a predictor on a camera facing away from the hand. random: the training run with
+    policy and critic learning rates 0. geometric: random, with the camera's yaw servoed at
+    the hand. oracle: a predictor per fixed pose around the hand, the best pose per sensor.
+    ours: the method. Rerunning the same command continues an interrupted job.
+
+    Args:
+        name: the method.
+        camera: conventional or foveal.
+        preset: budgets and networks (looking train --preset).
+        seed: seed of the run.
+        out: output directory (default runs/baselines/NAME-CAMERA-sSEED).
+        episodes_per_target: evaluation episodes per target sensor.
+        actors: Ray actors for the training-run methods (0: in process).
+        total_env_steps: override the preset's step budget.
+        no_progress: no progress bars.
+    """
+    import dataclasses
+
+    from looking.config import PRESETS
+    from looking.evaluation.baselines import run_baseline
+
+    _setup_logging()
+    if preset not in PRESETS:
+        raise SystemExit(f"looking baseline: unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    base = dataclasses.replace(PRESETS[preset], preset=preset, actors=actors)
+    if total_env_steps is not None:
+        base = dataclasses.replace(base, total_env_steps=total_env_steps)
+    path = out or Path("runs") / "baselines" / f"{name}-{camera}-s{seed}"
+    result = run_baseline(name, base, camera, seed, path, episodes_per_target, progress=not no_progress)
+    data = json.loads(result.read_text())
+    print(json.dumps({"out": str(result), "method": name, "camera": camera, "summary": data["summary"]}, indent=2))
+
+
+def report(
+    runs: Annotated[list[Path], tyro.conf.Positional],
+    out: Path = Path("report"),
+    no_video: bool = False,
+    seed: int = 0,
+) -> None:
+    """Table 1 (Markdown and CSV, mean ± 1.96σ over seeds, significance against Ours) and
+    figures 1, 4 to 9 and an episode video, from run, baseline or experiment directories.
+
+    Args:
+        runs: directories (searched for eval/agent.json) or result JSON files.
+        out: report directory.
+        no_video: skip the episode video.
+        seed: seed of the rendered episodes (figures 6a, 9, video).
+    """
+    from looking.analysis.report import make_report
+
+    _setup_logging()
+    result = make_report(runs, out, video=not no_video, seed=seed)
+    print((out / "table1.md").read_text())
+    print(json.dumps(result, indent=2))
+
+
+def experiment(
+    name: Annotated[Literal["table1", "noise", "fovea", "occluder"], tyro.conf.Positional],
+    seeds: int = 1,
+    preset: str = "smoke",
+    out: Path | None = None,
+    actors: int = 0,
+    episodes_per_target: int = 5,
+    cameras: tuple[Literal["conventional", "foveal"], ...] = ("conventional", "foveal"),
+    alphas: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.4),
+    offsets: tuple[float, ...] = (-0.5, 0.0, 0.5),
+    total_env_steps: int | None = None,
+    no_report: bool = False,
+    no_progress: bool = False,
+) -> None:
+    """Launch every run a table or figure needs (resumable: rerun to continue), then report.
+
+    table1: Blind, Random, Geometric, Ours, Oracle per camera and seed. noise: Ours at
+    each sensor-noise alpha (figure 5, conventional 47 px camera). fovea: Ours at each
+    fovea offset (figure 7). occluder: Ours with the occluder (figure 9).
+
+    Args:
+        name: the experiment.
+        seeds: seeds 0 .. SEEDS-1.
+        preset: budgets and networks of every run (looking train --preset).
+        out: experiment directory (default runs/experiments/NAME-PRESET).
+        actors: Ray actors per training run (0: in process).
+        episodes_per_target: evaluation episodes per target sensor.
+        cameras: cameras of table1.
+        alphas: noise levels of noise.
+        offsets: fovea offsets of fovea.
+        total_env_steps: override the preset's step budget.
+        no_report: skip the report at the end.
+        no_progress: no progress bars.
+    """
+    from looking.experiment import run_experiment
+
+    _setup_logging()
+    path = out or Path("runs") / "experiments" / f"{name}-{preset}"
+    overrides = {"total_env_steps": total_env_steps} if total_env_steps is not None else None
+    kwargs = {"table1": {"cameras": cameras}, "noise": {"alphas": alphas}, "fovea": {"offsets": offsets}}.get(name, {})
+    result = run_experiment(
+        name,
+        path,
+        preset,
+        seeds,
+        actors,
+        episodes_per_target,
+        progress=not no_progress,
+        report=not no_report,
+        overrides=overrides,
+        **kwargs,
+    )
+    print(json.dumps(result, indent=2))
+
+
+def video(
+    run_dir: Annotated[Path, tyro.conf.Positional],
+    target: str | None = None,
+    out: Path | None = None,
+    seed: int = 0,
+) -> None:
+    """An episode of a trained run as MP4 (or GIF): the third-person view above the agent's
+    scales, without exploration noise.
+
+    Args:
+        run_dir: the run directory.
+        target: target sensor name (default: the first of the run's targets).
+        out: .mp4 or .gif file (default RUN_DIR/videos/episode_TARGET_sSEED.mp4).
+        seed: reset seed of the episode.
+    """
+    from looking.analysis.episodes import record_run_episode, write_video
+    from looking.config import run_config_from_dict
+
+    _setup_logging()
+    cfg = run_config_from_dict(json.loads((run_dir / "config.json").read_text()))
+    names = cfg.env.target_sensors
+    name = target or names[0]
+    if name not in names:
+        raise SystemExit(f"looking video: --target {name!r} is not one of the run's targets {', '.join(names)}")
+    rec = record_run_episode(str(run_dir), seed, names.index(name), overview=True)
+    path = write_video(rec, out or run_dir / "videos" / f"episode_{name}_s{seed}.mp4")
+    print(path)
+
+
 TRAIN_HELP = """usage: looking train [--preset {presets}] [--run-dir DIR] [--resume RUN_DIR] [--no-progress] [CONFIG FLAGS]
 
 Train the predictor and the camera agent together, writing a run directory (config.json,
@@ -251,7 +391,17 @@ def main(argv: list[str] | None = None) -> None:
         train_cli(args[1:])
         return
     tyro.extras.subcommand_cli_from_dict(
-        {"view": view, "sensors": sensors, "bench": bench, "evaluate": evaluate, "train": _train_placeholder},
+        {
+            "view": view,
+            "sensors": sensors,
+            "bench": bench,
+            "evaluate": evaluate,
+            "train": _train_placeholder,
+            "baseline": baseline,
+            "report": report,
+            "experiment": experiment,
+            "video": video,
+        },
         args=args,
         description="looking: a camera robot that learns where to look by self-prediction.",
     )

@@ -133,6 +133,10 @@ class EnvConfig:
     """Fixed camera bot pose (azimuth, elevation, distance, yaw) used at every reset
     instead of a random one; with zero actions the camera then stays there (the Blind
     and Oracle baselines, and predictor-only experiments). None: random."""
+    yaw_control: Literal["agent", "look_at_hand"] = "agent"
+    """Who turns the camera's yaw: the agent, or (the Geometric baseline, paper 4.2.1) a
+    controller that points the camera at the hand's current centre, computed from the
+    hand's geometry, at reset and after every step (the agent's yaw action is ignored)."""
 
     @property
     def steps_per_episode(self) -> int:
@@ -164,6 +168,8 @@ class EnvConfig:
         _check_interval(self, "box_size_range", 0.005, 0.1)
         _check_interval(self, "occluder_size_range", 0.05, 2.0)
         _check_interval(self, "occluder_distance_range", 0.2, 2.0)
+        if self.yaw_control not in ("agent", "look_at_hand"):
+            raise ValueError(f"EnvConfig.yaw_control={self.yaw_control!r} is invalid; allowed 'agent' or 'look_at_hand'")
         if self.camera_pose is not None:
             if len(self.camera_pose) != 4:
                 raise ValueError(f"EnvConfig.camera_pose={self.camera_pose!r} must have 4 values (azimuth, elevation, distance, yaw)")

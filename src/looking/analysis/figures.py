@@ -58,3 +58,28 @@ def figure1(
     plt.close(fig)
     tmp.replace(out)  # never leave a half-written figure behind
     return out
+
+
+def render_figure1(
+    env_cfg: object, out: str | Path, seed: int = 0, pose: tuple[float, float, float, float] | None = (0.9, 0.6, 0.45, 0.0)
+) -> Path:
+    """Reset an environment of ``env_cfg`` (an EnvConfig), put the camera at ``pose`` (None:
+    the reset's random pose) and draw :func:`figure1` of that frame."""
+    import mujoco
+
+    from looking.env.gym import make_env
+
+    env = make_env(env_cfg)
+    try:
+        env.reset(seed=seed)
+        task = env.task
+        if pose is not None:
+            task.data.qpos[task.ids.cambot_qpos] = pose
+            mujoco.mj_forward(task.model, task.data)
+        scales = task.render_agent()
+        overview = task.render_overview(640, 480)
+        cam = env.config.camera
+        title = f"{cam.kind} camera, {cam.resolution} px, renderer: {task.renderer.gl_renderer}"
+        return figure1(scales, task.geometry, overview, cam.scale_fovs_deg()[: scales.shape[0]], out, title)
+    finally:
+        env.close()

@@ -145,7 +145,21 @@ class LookAtTask:
         d.qvel[ids.cambot_dof] = 0.0
         d.time = 0.0
         mujoco.mj_forward(m, d)
+        if cfg.yaw_control == "look_at_hand":
+            self._point_at_hand()
         self.step_count = 0
+
+    def _point_at_hand(self) -> None:
+        """Set the yaw joint so that the camera faces the hand's current centre (the mean
+        of its key bodies), projected on the yaw plane: the camera looks along -x of the
+        yaw body, which turns about the parent's z (see scene.py)."""
+        m, d, ids = self.model, self.data, self.ids
+        yaw_qpos, yaw_dof = ids.cambot_qpos[3], ids.cambot_dof[3]
+        parent = m.body_parentid[m.joint("cambot:yaw").bodyid[0]]
+        v = d.xmat[parent].reshape(3, 3).T @ (d.xpos[ids.hand_key_bodies].mean(axis=0) - d.xpos[parent])
+        d.qpos[yaw_qpos] = math.atan2(-v[1], -v[0])
+        d.qvel[yaw_dof] = 0.0
+        mujoco.mj_forward(m, d)
 
     def _place_occluder(self, rng: np.random.Generator) -> None:
         """The board of paper 4.7: random size and colour, placed around the hand, facing it."""
@@ -169,6 +183,8 @@ class LookAtTask:
         for _ in range(self.controls_per_step):
             d.ctrl[ids.hand_actuators] = self.driver.step(dt)
             mujoco.mj_step(m, d, nstep=self.substeps_per_control)
+        if self.cfg.yaw_control == "look_at_hand":
+            self._point_at_hand()
         self.step_count += 1
 
     # -- readings ----------------------------------------------------------------

@@ -49,29 +49,26 @@ def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per
 def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agent", seed: int = 10_000) -> dict[str, Any]:
     """Evaluate a run's latest checkpoint: its predictor, with its policy (no exploration
     noise) or with a ``random`` / ``zero`` camera policy for comparison."""
-    import json
-    from pathlib import Path
-
     import torch
 
-    from looking.checkpoint import latest_checkpoint, load_state
-    from looking.config import run_config_from_dict
+    from looking.analysis.episodes import load_run
 
-    run = Path(run_dir)
-    checkpoint = latest_checkpoint(run)
-    if checkpoint is None:
-        raise FileNotFoundError(f"no complete checkpoint under {run / 'checkpoints'}")
-    cfg = run_config_from_dict(json.loads((run / "config.json").read_text()))
-    state = load_state(checkpoint)
+    cfg, learner, state, checkpoint = load_run(run_dir)
     env = LookAtEnv(cfg.env)
-    learner = Learner(cfg, env.task.sensors.bounds, device="cpu")
-    learner.load_state_dict(state["learner"])
     actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
     with torch.no_grad():
         result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
     env.close()
+    from looking.config import config_to_dict
+    from looking.evaluation.baselines import method_of
+
     result.update(
-        run_dir=str(run),
+        method=method_of(cfg),
+        camera=cfg.env.camera.kind,
+        seed=cfg.seed,
+        preset=cfg.preset,
+        config=config_to_dict(cfg),
+        run_dir=str(run_dir),
         checkpoint=checkpoint.name,
         env_steps=int(state["env_steps"]),
         updates=int(state["learner"]["updates"]),

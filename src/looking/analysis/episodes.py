@@ -1,0 +1,129 @@
+"""Rendered episodes of a trained run: for figure 6a (first and last frames), figure 9
+(occluder trajectories) and episode videos (the agent's scales beside a third-person view)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import torch
+
+from looking.actor import Actor
+from looking.analysis.frames import composite_frame
+from looking.checkpoint import latest_checkpoint, load_state
+from looking.config import RunConfig, run_config_from_dict
+from looking.env.gym import LookAtEnv
+from looking.learner import Learner
+
+
+def load_run(run_dir: str | Path) -> tuple[RunConfig, Learner, dict[str, Any], Path]:
+    """A run's config and a CPU learner holding its latest checkpoint (and that state)."""
+    run = Path(run_dir)
+    checkpoint = latest_checkpoint(run)
+    if checkpoint is None:
+        raise FileNotFoundError(f"no complete checkpoint under {run / 'checkpoints'}")
+    cfg = run_config_from_dict(json.loads((run / "config.json").read_text()))
+    state = load_state(checkpoint)
+    probe = LookAtEnv(cfg.env)
+    bounds = probe.task.sensors.bounds
+    probe.close()
+    learner = Learner(cfg, bounds, device="cpu")
+    learner.load_state_dict(state["learner"])
+    return cfg, learner, state, checkpoint
+
+
+@dataclass
+class Recording:
+    """One rendered episode."""
+
+    frames: list[np.ndarray] = field(default_factory=list)  # (N, R, R, 3) per step
+    uv: list[np.ndarray] = field(default_factory=list)  # (N, 2) target location per scale
+    camera_pos: list[np.ndarray] = field(default_factory=list)
+    overview: list[np.ndarray] = field(default_factory=list)
+    occluder: np.ndarray | None = None  # (4, 3) corners, None when absent or hidden
+
+
+def occluder_corners(env: LookAtEnv) -> np.ndarray | None:
+    """World corners of the occluding board, or None when the scene has none."""
+    t = env.task
+    g = t.ids.occluder_geom
+    if t.ids.occluder_mocap < 0 or g < 0:
+        return None
+    half = t.model.geom_size[g][:2]
+    local = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float) * np.array([half[0], half[1], 0.0])
+    return t.data.geom_xpos[g] + local @ t.data.geom_xmat[g].reshape(3, 3).T
+
+
+def record_episode(
+    env: LookAtEnv,
+    actor: Actor,
+    seed: int,
+    target_index: int,
+    overview_size: tuple[int, int] | None = None,
+    hide_occluder: bool = False,
+) -> Recording:
+    """Play one noise-free episode from ``env.reset(seed=seed)``; ``hide_occluder`` moves
+    the board far away after the reset (same initial conditions, no occlusion)."""
+    obs, info = env.reset(seed=seed, options={"target_index": target_index})
+    rec = Recording()
+    if env.task.ids.occluder_mocap >= 0:
+        if hide_occluder:
+            env.task.data.mocap_pos[env.task.ids.occluder_mocap] = [0.0, 0.0, -50.0]
+            mujoco.mj_forward(env.task.model, env.task.data)
+            obs = {"image": env.task.render_agent(), "target": obs["target"]}
+        else:
+            rec.occluder = occluder_corners(env)
+    actor.begin_episode(obs)
+
+    def add(obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        rec.frames.append(obs["image"])
+        rec.uv.append(np.asarray(info["target_uv"]))
+        rec.camera_pos.append(np.asarray(info["camera_pos"]))
+        if overview_size is not None:
+            rec.overview.append(env.task.render_overview(*overview_size))
+
+    add(obs, info)
+    truncated = False
+    with torch.no_grad():
+        while not truncated:
+            obs, _, _, truncated, info = env.step(actor.act(obs, explore=False))
+            add(obs, info)
+    return rec
+
+
+def write_video(rec: Recording, path: str | Path, fps: int = 5) -> Path:
+    """MP4 (or GIF, by the suffix) of a recording made with ``overview_size``: the
+    third-person view above the agent's scales, at the agent's 5 steps a second."""
+    import imageio.v2 as imageio
+
+    if not rec.overview:
+        raise ValueError("the recording has no third-person frames; record it with overview_size")
+    out = Path(path)
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"video path {out} must end in .mp4 or .gif")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    frames = [composite_frame(o, f) for o, f in zip(rec.overview, rec.frames)]
+    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
+    if out.suffix.lower() == ".mp4":
+        # Even sizes for yuv420p; macro_block_size 1 keeps the exact size.
+        frames = [f[: f.shape[0] // 2 * 2, : f.shape[1] // 2 * 2] for f in frames]
+        imageio.mimwrite(tmp, frames, fps=fps, macro_block_size=1)
+    else:
+        imageio.mimwrite(tmp, frames, duration=1000 / fps, loop=0)
+    tmp.replace(out)
+    return out
+
+
+def record_run_episode(run_dir: str | Path, seed: int, target: int, overview: bool = False, hide_occluder: bool = False) -> Recording:
+    """:func:`record_episode` with a run's latest policy in a fresh environment of its config."""
+    cfg, learner, _, _ = load_run(run_dir)
+    env = LookAtEnv(cfg.env)
+    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed))
+    try:
+        return record_episode(env, actor, seed, target, overview_size=(480, 360) if overview else None, hide_occluder=hide_occluder)
+    finally:
+        env.close()

@@ -1,0 +1,267 @@
+"""``looking report``: Table 1 and figures 1, 4 to 9 and an episode video from result files.
+
+Given run, baseline or experiment directories, it finds every ``eval/agent.json``, writes
+``table1.md`` / ``table1.csv`` and, as far as the runs allow, the figures; ``report.md``
+links them and says which figure needs which runs when one cannot be drawn.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from looking.analysis import paper_figures as pf
+from looking.analysis.episodes import record_run_episode
+from looking.analysis.table import build_table, find_results, paper_markdown, to_csv, to_markdown
+from looking.config import run_config_from_dict
+from looking.logger import read_metrics
+
+log = logging.getLogger(__name__)
+
+
+def _write(path: Path, text: str) -> Path:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
+def _ours(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Results of the method's own trained runs (with a run directory to read)."""
+    return [r for r in results if r["method"] == "ours" and r.get("run_dir")]
+
+
+def _env(r: dict[str, Any]) -> dict[str, Any]:
+    return r["config"]["env"]
+
+
+def _series(run_dir: str, metric: str, x_key: str, steps_per_episode: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per target: (x, metric) of a run's episode records; x is wall seconds or episodes."""
+    out: dict[str, tuple[list, list]] = {}
+    for rec in read_metrics(Path(run_dir)):
+        if rec.get("kind") != "episode" or rec.get(f"{metric}/{rec['target']}") is None:
+            continue
+        x = rec["wall_s"] if x_key == "wall_s" else rec["env_steps"] / steps_per_episode
+        xs, ys = out.setdefault(rec["target"], ([], []))
+        xs.append(x)
+        ys.append(rec[f"{metric}/{rec['target']}"])
+    return {k: (np.array(x, float), np.array(y, float)) for k, (x, y) in out.items()}
+
+
+def _curve_groups(runs: dict[str, list[dict[str, Any]]], metric: str, x_key: str) -> dict[str, dict[str, list]]:
+    groups: dict[str, dict[str, list]] = {}
+    for label, rs in runs.items():
+        per_sensor: dict[str, list] = {}
+        for r in rs:
+            spe = int(round(_env(r)["episode_seconds"] / _env(r)["control_dt"]))
+            for sensor, xy in _series(r["run_dir"], metric, x_key, spe).items():
+                per_sensor.setdefault(sensor, []).append(xy)
+        groups[label] = per_sensor
+    return groups
+
+
+def _end_uv(rs: list[dict[str, Any]], scale: int = 0) -> dict[str, np.ndarray]:
+    """Per target: the (u, v) of the target at episode end in scale ``scale``, all episodes."""
+    out: dict[str, list] = {}
+    for r in rs:
+        for sensor, rec in r["per_target"].items():
+            out.setdefault(sensor, []).extend(np.asarray(uv)[scale] for uv in rec["end_uv"])
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0) -> dict[str, Any]:
+    """Write the report into ``out``; returns {"files": [...], "skipped": {figure: why}}."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = find_results(paths)
+    if not results:
+        raise FileNotFoundError(f"no eval/agent.json under {', '.join(map(str, paths))}: run looking evaluate or looking baseline first")
+    files: list[Path] = []
+    skipped: dict[str, str] = {}
+    table = build_table(results)
+    scale_lines = sorted(
+        {
+            f"- {r['method']} ({r['camera']}), seed {r.get('seed')}: {r.get('env_steps', '?')} env steps, {r.get('updates', '?')} updates, preset {r.get('preset', '?')}"
+            for r in results
+        }
+    )
+    note = "Scale of each result:\n" + "\n".join(scale_lines)
+    files.append(
+        _write(
+            out / "table1.md",
+            to_markdown(table, note)
+            + "\nThe paper's Table 1 (10 seeds, ~72 h on 512 actors and a TPU):\n\n"
+            + paper_markdown(table.sensors),
+        )
+    )
+    files.append(_write(out / "table1.csv", to_csv(table)))
+    sensors = table.sensors
+    ours = _ours(results)
+    plain = [r for r in ours if _env(r)["sensor_noise_alpha"] == 0 and _env(r)["camera"]["fovea_offset"] == 0 and not _env(r)["occluder"]]
+
+    # Figure 1: the foveal view for a sample frame.
+    try:
+        files.append(_figure1(results, out / "fig1_view.png", seed))
+    except Exception as error:  # a figure must not sink the table
+        skipped["fig1"] = f"{type(error).__name__}: {error}"
+
+    # Figure 4: improvement and mean L against wall time, per camera.
+    by_camera = {cam: [r for r in plain if r["camera"] == cam] for cam in ("conventional", "foveal")}
+    by_camera = {k: v for k, v in by_camera.items() if v}
+    if by_camera:
+        for metric, name, ylabel in (
+            ("improvement", "fig4a_improvement.png", "improvement of L over an episode"),
+            ("mean_L", "fig4b_mean_L.png", "L, episode mean"),
+        ):
+            groups = _curve_groups(by_camera, metric, "wall_s")
+            files.append(
+                pf.curves_figure(
+                    groups,
+                    sensors,
+                    out / name,
+                    ylabel,
+                    "wall time (s)",
+                    f"Figure 4: {metric}, mean ± 1.96σ over seeds",
+                    zero_line=metric == "improvement",
+                )
+            )
+    else:
+        skipped["fig4"] = "needs Ours runs (looking train + looking evaluate, or looking experiment table1)"
+
+    # Figure 5: the sensor-noise sweep.
+    by_alpha: dict[str, list] = {}
+    for r in ours:
+        if _env(r)["camera"]["fovea_offset"] == 0 and not _env(r)["occluder"]:
+            by_alpha.setdefault(f"α = {_env(r)['sensor_noise_alpha']:g} ({r['camera']})", []).append(r)
+    if len({_env(r)["sensor_noise_alpha"] for rs in by_alpha.values() for r in rs}) >= 2:
+        groups = _curve_groups(dict(sorted(by_alpha.items())), "improvement", "episodes")
+        files.append(
+            pf.curves_figure(
+                groups, sensors, out / "fig5_noise.png", "improvement of L", "actor episodes", "Figure 5: sensor noise", zero_line=True
+            )
+        )
+    else:
+        skipped["fig5"] = "needs Ours runs at two or more sensor_noise_alpha values (looking experiment noise)"
+
+    # Figure 6: first and last frames; behavioural-fovea histograms, conventional and foveal.
+    if plain:
+        groups = {
+            f"Ours ({cam})": _end_uv([r for r in plain if r["camera"] == cam])
+            for cam in ("conventional", "foveal")
+            if any(r["camera"] == cam for r in plain)
+        }
+        files.append(
+            pf.uv_histograms(
+                groups, sensors, out / "fig6bc_behavioral_fovea.png", "Figure 6b/c: target location at episode end (widest scale)"
+            )
+        )
+        try:
+            files.append(_figure6a(plain[-1], sensors, out / "fig6a_first_last.png", seed))
+        except Exception as error:
+            skipped["fig6a"] = f"{type(error).__name__}: {error}"
+    else:
+        skipped["fig6"] = "needs Ours runs without noise, offset fovea or occluder"
+
+    # Figure 7: off-centre fovea.
+    by_offset: dict[float, list] = {}
+    for r in ours:
+        if r["camera"] == "foveal" and not _env(r)["occluder"] and _env(r)["sensor_noise_alpha"] == 0:
+            by_offset.setdefault(float(_env(r)["camera"]["fovea_offset"]), []).append(r)
+    if len(by_offset) >= 2:
+        groups = {f"offset {k:+g}": _end_uv(v) for k, v in sorted(by_offset.items())}
+        files.append(
+            pf.uv_histograms(groups, sensors, out / "fig7_fovea_offset.png", "Figure 7: target location at episode end, off-centre fovea")
+        )
+    else:
+        skipped["fig7"] = "needs foveal Ours runs at two or more fovea_offset values (looking experiment fovea)"
+
+    # Figure 8: camera end positions of one agent.
+    if plain:
+        r = next((x for x in plain if x["camera"] == "foveal"), plain[0])
+        positions = {s: np.array(rec["end_camera_pos"]) for s, rec in r["per_target"].items()}
+        files.append(
+            pf.camera_positions(
+                positions,
+                _hand_center(r),
+                out / "fig8_camera_positions.png",
+                f"Figure 8: camera end positions ({r['camera']}, seed {r['seed']})",
+            )
+        )
+    else:
+        skipped["fig8"] = "needs an Ours run"
+
+    # Figure 9: occluder trajectories.
+    occluded = [r for r in ours if _env(r)["occluder"]]
+    if occluded:
+        try:
+            files.append(_figure9(occluded[0], out / "fig9_occluder.png", seed))
+        except Exception as error:
+            skipped["fig9"] = f"{type(error).__name__}: {error}"
+    else:
+        skipped["fig9"] = "needs an Ours run trained with --env.occluder (looking experiment occluder)"
+
+    # An episode video.
+    if video and plain:
+        from looking.analysis.episodes import write_video
+
+        r = next((x for x in plain if x["camera"] == "foveal"), plain[0])
+        rec = record_run_episode(r["run_dir"], seed, 0, overview=True)
+        files.append(write_video(rec, out / f"episode_{sensors[0]}.mp4"))
+
+    lines = [
+        "# Report",
+        "",
+        f"From {len(results)} result files.",
+        "",
+        "## Table 1",
+        "",
+        (out / "table1.md").read_text(),
+        "",
+        "## Figures",
+        "",
+    ]
+    lines += [f"![{f.stem}]({f.name})" if f.suffix == ".png" else f"- [{f.name}]({f.name})" for f in files if f.suffix in (".png", ".mp4")]
+    if skipped:
+        lines += ["", "## Not drawn", ""] + [f"- {k}: {v}" for k, v in skipped.items()]
+    files.append(_write(out / "report.md", "\n".join(lines) + "\n"))
+    return {"files": [str(f) for f in files], "skipped": skipped, "rows": [table.row_name(k) for k in table.rows()]}
+
+
+# -- figures that render episodes ---------------------------------------------------------
+
+
+def _hand_center(r: dict[str, Any]) -> np.ndarray:
+    from looking.env.scene import build_scene
+
+    cfg = run_config_from_dict(r["config"])
+    return build_scene(cfg.env)[1].hand_center
+
+
+def _figure1(results: list[dict[str, Any]], path: Path, seed: int) -> Path:
+    from looking.analysis.figures import render_figure1
+
+    r = next((x for x in results if x["camera"] == "foveal"), results[0])
+    cfg = run_config_from_dict(r["config"])
+    return render_figure1(cfg.env.replace(camera_pose=None), path, seed=seed)
+
+
+def _figure6a(r: dict[str, Any], sensors: tuple[str, ...], path: Path, seed: int) -> Path:
+    panels = {}
+    for k, name in enumerate(sensors):
+        rec = record_run_episode(r["run_dir"], seed + k, k)
+        panels[name] = (rec.frames[0][0], rec.frames[-1][0], rec.uv[0][0], rec.uv[-1][0])
+    return pf.first_last_frames(panels, path, f"Figure 6a: first and last frames (widest scale, {r['camera']}), target circled")
+
+
+def _figure9(r: dict[str, Any], path: Path, seed: int) -> Path:
+    runs = []
+    for hide, label in ((False, "with the occluder"), (True, "occluder removed")):
+        rec = record_run_episode(r["run_dir"], seed, 0, hide_occluder=hide)
+        runs.append({"label": label, "trajectory": np.array(rec.camera_pos), "occluder": rec.occluder})
+    target = r["config"]["env"]["target_sensors"][0]
+    return pf.occluder_trajectories(
+        runs, _hand_center(r), path, f"Figure 9: camera trajectories from the same initial conditions (target {target})"
+    )

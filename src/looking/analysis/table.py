@@ -1,0 +1,203 @@
+"""Table 1: the target sensor's prediction error at episode end, per method and camera,
+aggregated over seeds as mean +- 1.96 sigma, with significance against "Ours".
+
+Input: the JSON files ``looking evaluate`` and ``looking baseline`` write (one per run and
+seed). A seed's value in a cell is its mean ``end_L`` over evaluation episodes; sigma is the
+standard deviation over seeds (ddof = 1), as in the paper. With a single seed, sigma is taken
+over that seed's episodes instead, and the cell says so. Significance: Welch's t-test of
+each baseline against Ours with the same camera, over seeds (over episodes with one seed),
+two-sided, at ``alpha``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+#: Row order of the paper's Table 1.
+ROW_ORDER = ("blind", "random", "geometric", "ours", "oracle")
+ROW_NAMES = {"blind": "Blind", "random": "Random", "geometric": "Geometric", "ours": "Ours", "oracle": "Oracle"}
+CAMERA_TAG = {"conventional": "c", "foveal": "f"}
+#: The paper's Table 1 (columns in the default target order), for side-by-side reports.
+PAPER_TABLE1: dict[str, tuple[tuple[float, float], ...]] = {
+    "Blind (c)": ((0.680, 0.020), (4.12, 0.065), (4.11, 0.073), (3.84, 0.059), (4.08, 0.051)),
+    "Random (c)": ((0.667, 0.067), (4.16, 0.034), (4.16, 0.056), (3.51, 0.069), (3.61, 0.050)),
+    "Random (f)": ((0.648, 0.048), (4.07, 0.033), (4.09, 0.068), (3.41, 0.054), (3.58, 0.077)),
+    "Geometric (c)": ((0.620, 0.001), (4.12, 0.033), (4.10, 0.026), (3.57, 0.038), (3.79, 0.027)),
+    "Geometric (f)": ((0.566, 0.046), (3.75, 0.037), (3.61, 0.044), (2.55, 0.043), (2.84, 0.057)),
+    "Ours (c)": ((0.582, 0.062), (3.24, 0.070), (2.98, 0.061), (1.73, 0.054), (2.17, 0.048)),
+    "Ours (f)": ((0.606, 0.046), (3.11, 0.050), (2.75, 0.071), (1.65, 0.047), (1.93, 0.051)),
+    "Oracle (c)": ((0.480, 0.020), (2.80, 0.096), (2.53, 0.025), (1.45, 0.017), (1.62, 0.026)),
+    "Oracle (f)": ((0.587, 0.022), (2.80, 0.030), (2.53, 0.032), (1.45, 0.009), (1.66, 0.010)),
+}
+
+
+def mean_ci(values: list[float] | np.ndarray, z: float = 1.96) -> tuple[float, float]:
+    """Mean and ``z`` standard deviations (ddof = 1; NaN for fewer than two values)."""
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        raise ValueError("mean_ci of no values")
+    half = z * float(x.std(ddof=1)) if x.size >= 2 else math.nan
+    return float(x.mean()), half
+
+
+def welch_p(a: list[float] | np.ndarray, b: list[float] | np.ndarray) -> float:
+    """Two-sided p-value of Welch's t-test (NaN when either side has < 2 values or no spread)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.size < 2 or b.size < 2 or (a.std() == 0 and b.std() == 0):
+        return math.nan
+    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+@dataclass
+class Cell:
+    """One method x camera x sensor entry."""
+
+    per_seed: list[float]
+    episodes: list[float]
+    mean: float = math.nan
+    ci: float = math.nan
+    over: str = "seeds"
+    p_vs_ours: float = math.nan
+    significant: bool = False
+
+    def samples(self) -> list[float]:
+        """What the spread and the test are computed over."""
+        return self.per_seed if len(self.per_seed) >= 2 else self.episodes
+
+
+@dataclass
+class Table:
+    """Table 1 as numbers: ``cells[(method, camera)][sensor]``."""
+
+    sensors: tuple[str, ...]
+    cells: dict[tuple[str, str], dict[str, Cell]] = field(default_factory=dict)
+    alpha: float = 0.05
+
+    def rows(self) -> list[tuple[str, str]]:
+        """(method, camera) keys in the paper's order, conventional before foveal."""
+        order = {m: i for i, m in enumerate(ROW_ORDER)}
+        return sorted(self.cells, key=lambda k: (order.get(k[0], 99), k[1] != "conventional", k))
+
+    @staticmethod
+    def row_name(key: tuple[str, str]) -> str:
+        """The paper's row label, e.g. ``Ours (f)``."""
+        return f"{ROW_NAMES.get(key[0], key[0])} ({CAMERA_TAG.get(key[1], key[1])})"
+
+
+def build_table(results: list[dict[str, Any]], alpha: float = 0.05) -> Table:
+    """Aggregate evaluation results (each with method, camera, seed, per_target)."""
+    if not results:
+        raise ValueError("no evaluation results to tabulate")
+    sensors = tuple(results[0]["per_target"])
+    table = Table(sensors, alpha=alpha)
+    grouped: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in results:
+        for key in ("method", "camera", "per_target"):
+            if key not in r:
+                raise ValueError(f"evaluation result {r.get('path', '?')} has no {key!r}; was it written by looking evaluate/baseline?")
+        if tuple(r["per_target"]) != sensors:
+            raise ValueError(f"results disagree on target sensors: {tuple(r['per_target'])} vs {sensors}")
+        grouped.setdefault((r["method"], r["camera"]), []).append(r)
+    for key, runs in grouped.items():
+        row = {}
+        for s in sensors:
+            per_seed = [float(np.mean(r["per_target"][s]["end_L"])) for r in runs]
+            episodes = [float(v) for r in runs for v in r["per_target"][s]["end_L"]]
+            cell = Cell(per_seed, episodes, over="seeds" if len(per_seed) >= 2 else "episodes")
+            cell.mean = float(np.mean(per_seed))
+            cell.ci = mean_ci(cell.samples())[1]
+            row[s] = cell
+        table.cells[key] = row
+    for (method, camera), row in table.cells.items():
+        ours = table.cells.get(("ours", camera))
+        if method == "ours" or ours is None:
+            continue
+        for s, cell in row.items():
+            cell.p_vs_ours = welch_p(cell.samples(), ours[s].samples())
+            cell.significant = bool(cell.p_vs_ours < alpha)
+    return table
+
+
+def _fmt(cell: Cell) -> str:
+    ci = "n/a" if math.isnan(cell.ci) else f"{cell.ci:.3f}"
+    text = f"{cell.mean:.3f} ± {ci}"
+    if cell.significant:
+        text += " *"
+    return text
+
+
+def to_markdown(table: Table, note: str = "") -> str:
+    """The table in the paper's layout, with a legend and, where columns match, the paper's."""
+    head = "| | " + " | ".join(table.sensors) + " |\n|---|" + "---|" * len(table.sensors) + "\n"
+    lines = []
+    for key in table.rows():
+        row = table.cells[key]
+        n = len(next(iter(row.values())).per_seed)
+        lines.append(
+            f"| {table.row_name(key)} [{n} seed{'s' if n != 1 else ''}] | " + " | ".join(_fmt(row[s]) for s in table.sensors) + " |"
+        )
+    legend = (
+        f"\nMean over seeds of the target's prediction error L at episode end (lower is better) ± 1.96 σ. "
+        f"σ over seeds (ddof 1); rows with one seed take σ over its evaluation episodes. "
+        f"`*`: differs from Ours with the same camera by Welch's t-test, p < {table.alpha}.\n"
+    )
+    return head + "\n".join(lines) + "\n" + legend + (f"\n{note}\n" if note else "")
+
+
+def paper_markdown(sensors: tuple[str, ...]) -> str:
+    """The paper's Table 1 as Markdown (its five default target sensors)."""
+    head = "| paper | " + " | ".join(sensors) + " |\n|---|" + "---|" * len(sensors) + "\n"
+    rows = [f"| {name} | " + " | ".join(f"{m:.3g} ± {c:.3g}" for m, c in vals) + " |" for name, vals in PAPER_TABLE1.items()]
+    return head + "\n".join(rows) + "\n"
+
+
+def to_csv(table: Table) -> str:
+    """One line per row and sensor: mean, 1.96 sigma, what sigma is over, seeds, p vs Ours."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["row", "method", "camera", "sensor", "mean", "ci_1.96sigma", "sigma_over", "seeds", "p_vs_ours", "significant"])
+    for key in table.rows():
+        for s, c in table.cells[key].items():
+            w.writerow(
+                [
+                    table.row_name(key),
+                    key[0],
+                    key[1],
+                    s,
+                    f"{c.mean:.6g}",
+                    f"{c.ci:.6g}",
+                    c.over,
+                    len(c.per_seed),
+                    f"{c.p_vs_ours:.4g}",
+                    int(c.significant),
+                ]
+            )
+    return buf.getvalue()
+
+
+def find_results(paths: list[Path]) -> list[dict[str, Any]]:
+    """Every ``eval/agent.json`` under ``paths`` (run, baseline or experiment directories,
+    or the JSON files themselves), each with its ``path`` added."""
+    files: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_file():
+            files.append(p)
+        elif p.is_dir():
+            files.extend(sorted(p.rglob("eval/agent.json")))
+        else:
+            raise FileNotFoundError(f"{p} does not exist")
+    out = []
+    for f in files:
+        data = json.loads(f.read_text())
+        data["path"] = str(f)
+        out.append(data)
+    return out

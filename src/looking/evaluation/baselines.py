@@ -1,0 +1,193 @@
+"""The baselines of Table 1 (paper 4.2.1), each for the conventional and the foveal camera.
+
+* ``blind``: a predictor trained on a camera pointed away from the hand; it can only learn
+  each sensor's prior (an upper bound on the error).
+* ``random``: the full training run with the policy's and critic's learning rates at zero;
+  the camera spawns at random and, under the untrained policy, hardly moves.
+* ``geometric``: ``random`` with the yaw servoed to point the camera at the hand every step
+  (``EnvConfig.yaw_control = "look_at_hand"``); only the position is random.
+* ``oracle``: for each of several hand-chosen fixed poses around and facing the hand, a
+  predictor of its own; per sensor, the minimum error over poses (a lower bound).
+* ``ours``: the method itself, the preset's training run.
+
+Every method writes ``OUT/eval/agent.json`` in the format of ``looking evaluate`` with
+``method``, ``camera`` and ``seed`` added, so ``looking report`` treats all rows alike.
+Budgets follow the preset: a predictor-only baseline sees ``total_env_steps`` of experience
+per pose and takes as many predictor updates as the training run would.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from looking.actor import Actor
+from looking.config import RunConfig, config_to_dict
+from looking.env.gym import LookAtEnv
+
+log = logging.getLogger(__name__)
+
+METHODS = ("blind", "random", "geometric", "ours", "oracle")
+#: Methods that are training runs of the whole system (the rest train a predictor alone).
+TRAINED_METHODS = ("random", "geometric", "ours")
+
+#: The Blind camera: high above and behind the hand, yawed half a turn to face away.
+BLIND_POSE = (0.0, 0.8, 1.0, math.pi)
+#: The Oracle sweep: poses around and facing the hand (azimuth, elevation, distance, yaw):
+#: four sides and the top at 0.3 m, and a wider oblique view.
+ORACLE_POSES: tuple[tuple[float, float, float, float], ...] = (
+    (0.0, 0.35, 0.3, 0.0),
+    (math.pi / 2, 0.35, 0.3, 0.0),
+    (math.pi, 0.35, 0.3, 0.0),
+    (-math.pi / 2, 0.35, 0.3, 0.0),
+    (0.0, math.pi / 2, 0.3, 0.0),
+    (math.pi / 4, 0.8, 0.5, 0.0),
+)
+
+
+def method_config(method: str, base: RunConfig, camera: str, seed: int) -> RunConfig:
+    """The run configuration of a training-run method (``random``, ``geometric``, ``ours``)."""
+    if method not in TRAINED_METHODS:
+        raise ValueError(f"method={method!r} is not a training run; allowed {', '.join(TRAINED_METHODS)}")
+    env = base.env.replace(camera=dataclasses.replace(base.env.camera, kind=camera))
+    agent = base.agent
+    if method in ("random", "geometric"):
+        agent = dataclasses.replace(agent, policy_lr=0.0, critic_lr=0.0)
+    if method == "geometric":
+        env = env.replace(yaw_control="look_at_hand")
+    return dataclasses.replace(base, env=env, agent=agent, seed=seed)
+
+
+def method_of(cfg: RunConfig) -> str:
+    """Which Table 1 method a training run's config is."""
+    if cfg.env.yaw_control == "look_at_hand":
+        return "geometric"
+    if cfg.agent.policy_lr == 0.0 and cfg.agent.critic_lr == 0.0:
+        return "random"
+    return "ours"
+
+
+def predictor_updates(cfg: RunConfig) -> int:
+    """Learner updates a training run of ``cfg`` takes (the limiter's budget at its end)."""
+    r = cfg.replay
+    return max(1, int(r.samples_per_insert * max(0, cfg.total_env_steps - r.min_size) / r.batch_size))
+
+
+def _fixed_pose(base: RunConfig, camera: str, seed: int, pose: tuple[float, ...]) -> RunConfig:
+    env = base.env.replace(camera=dataclasses.replace(base.env.camera, kind=camera), camera_pose=tuple(float(x) for x in pose))
+    return dataclasses.replace(base, env=env, seed=seed)
+
+
+def evaluate_fixed_pose(cfg: RunConfig, episodes_per_target: int, seed: int) -> dict[str, Any]:
+    """Train a predictor alone on ``cfg``'s fixed camera pose, then evaluate it there."""
+    from looking.evaluation.predictor_only import train_predictor_only
+    from looking.evaluation.rollouts import evaluate_policy
+
+    episodes = max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
+    learner = train_predictor_only(cfg, episodes, predictor_updates(cfg), seed=seed, camera_policy="zero")
+    env = LookAtEnv(cfg.env)
+    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy="zero")
+    with torch.no_grad():
+        result = evaluate_policy(learner, env, actor, episodes_per_target, seed + 10_000)
+    env.close()
+    result.update(env_steps=episodes * cfg.env.steps_per_episode, updates=learner.updates, pose=list(cfg.env.camera_pose))
+    return result
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data))
+    tmp.replace(path)  # a reader never sees half a file
+
+
+def run_baseline(
+    method: str,
+    base: RunConfig,
+    camera: str,
+    seed: int,
+    out: Path,
+    episodes_per_target: int = 5,
+    progress: bool = True,
+    poses: tuple[tuple[float, float, float, float], ...] = ORACLE_POSES,
+) -> Path:
+    """Train and evaluate one method into ``out``; returns ``out/eval/agent.json``.
+
+    Resumable: a training run continues from its checkpoint, an Oracle sweep from the poses
+    already done (``out/poses/K.json``); a finished job returns at once.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method={method!r} is unknown; allowed {', '.join(METHODS)}")
+    if camera not in ("conventional", "foveal"):
+        raise ValueError(f"camera={camera!r} is invalid; allowed 'conventional' or 'foveal'")
+    out = Path(out)
+    result_path = out / "eval" / "agent.json"
+    if result_path.exists():
+        log.info("%s is done", result_path)
+        return result_path
+    meta = {"method": method, "camera": camera, "seed": seed, "preset": base.preset}
+    if method in TRAINED_METHODS:
+        from looking.evaluation.rollouts import evaluate_run
+        from looking.loop import train
+
+        cfg = method_config(method, base, camera, seed)
+        from looking.checkpoint import latest_checkpoint
+
+        resume = latest_checkpoint(out) is not None
+        if not resume and (out / "config.json").exists():
+            raise FileExistsError(f"{out} holds a run without a checkpoint (killed at its start?); remove it to start again")
+        summary = train(None if resume else cfg, out, resume=resume, progress=progress)
+        if summary["stopped_early"]:  # Ctrl-C: a half-trained run must not be evaluated as done
+            raise KeyboardInterrupt(f"{out} was interrupted; run the same command again to continue it")
+        result = evaluate_run(str(out), episodes_per_target, "agent", seed + 10_000)
+    elif method == "blind":
+        cfg = _fixed_pose(base, camera, seed, BLIND_POSE)
+        result = evaluate_fixed_pose(cfg, episodes_per_target, seed)
+        result["config"] = config_to_dict(cfg)
+    else:
+        result = _oracle(base, camera, seed, out, episodes_per_target, poses)
+    result.update(meta)
+    _write_json(result_path, result)
+    return result_path
+
+
+def _oracle(
+    base: RunConfig, camera: str, seed: int, out: Path, episodes_per_target: int, poses: tuple[tuple[float, ...], ...]
+) -> dict[str, Any]:
+    """The Oracle sweep: per sensor, the pose with the lowest mean end-of-episode error."""
+    per_pose = []
+    for k, pose in enumerate(poses):
+        path = out / "poses" / f"{k}.json"
+        if path.exists():
+            per_pose.append(json.loads(path.read_text()))
+            continue
+        log.info("oracle pose %d/%d: %s", k + 1, len(poses), pose)
+        cfg = _fixed_pose(base, camera, seed, pose)
+        res = evaluate_fixed_pose(cfg, episodes_per_target, seed)
+        _write_json(path, res)
+        per_pose.append(res)
+    names = list(per_pose[0]["per_target"])
+    per_target, summary, best = {}, {}, {}
+    for name in names:
+        k = int(np.argmin([p["summary"][name]["end_L"] for p in per_pose]))
+        per_target[name] = per_pose[k]["per_target"][name]
+        summary[name] = per_pose[k]["summary"][name]
+        best[name] = {"pose_index": k, "pose": list(poses[k])}
+    cfg = _fixed_pose(base, camera, seed, poses[0])
+    return {
+        "per_target": per_target,
+        "summary": summary,
+        "best_pose": best,
+        "poses": [list(p) for p in poses],
+        "pose_end_L": [{n: p["summary"][n]["end_L"] for n in names} for p in per_pose],
+        "env_steps": sum(p["env_steps"] for p in per_pose),
+        "updates": sum(p["updates"] for p in per_pose),
+        "config": config_to_dict(cfg),
+    }

@@ -1,0 +1,114 @@
+"""Every evaluation command end to end on tiny smoke-sized runs: baseline, experiment (with
+an interrupted sweep continuing), report with every figure, video."""
+
+from __future__ import annotations
+
+import json
+
+import imageio.v2 as imageio
+import pytest
+
+import looking.experiment as experiment_module
+from looking.cli import main
+from looking.experiment import plan, run_experiment
+
+TINY = ["--preset", "smoke", "--total-env-steps", "120", "--episodes-per-target", "1", "--no-progress"]
+OVERRIDES = {"total_env_steps": 120}
+
+
+def test_plan_lists_every_run_the_table_and_figures_need():
+    from looking.config import PRESETS
+
+    base = PRESETS["smoke"]
+    names = [j.name for j in plan("table1", base, seeds=2)]
+    assert len(names) == 2 * 2 * 5 and "oracle-foveal-s1" in names and "blind-conventional-s0" in names
+    noise = plan("noise", base, seeds=1, alphas=(0.0, 0.4))
+    assert [j.base.env.sensor_noise_alpha for j in noise] == [0.0, 0.4]
+    assert all(j.base.env.camera.kind == "conventional" and j.base.env.camera.resolution == 47 for j in noise)
+    assert [j.base.env.camera.fovea_offset for j in plan("fovea", base, seeds=1)] == [-0.5, 0.0, 0.5]
+    assert plan("occluder", base, seeds=1)[0].base.env.occluder
+    with pytest.raises(ValueError, match="unknown"):
+        plan("nonsense", base, seeds=1)
+    with pytest.raises(ValueError, match="seeds"):
+        plan("table1", base, seeds=0)
+
+
+@pytest.mark.timeout(900)
+def test_commands_end_to_end(tmp_path, monkeypatch):
+    exp = tmp_path / "table1"
+    # An interrupted sweep: the third job fails; the rerun continues without redoing the first two.
+    real = experiment_module.run_baseline
+    calls: list[str] = []
+
+    def flaky(method, base, camera, seed, out, *args, **kwargs):
+        calls.append(out.name)
+        if len(calls) == 3:
+            raise KeyboardInterrupt("simulated Ctrl-C")
+        return real(method, base, camera, seed, out, *args, **kwargs)
+
+    monkeypatch.setattr(experiment_module, "run_baseline", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(
+            "table1", exp, "smoke", 1, episodes_per_target=1, progress=False, report=False, overrides=OVERRIDES, cameras=("foveal",)
+        )
+    done = {p.parent.parent.name: p.stat().st_mtime_ns for p in exp.glob("*/eval/agent.json")}
+    assert set(done) == {"blind-foveal-s0", "random-foveal-s0"}
+    monkeypatch.setattr(experiment_module, "run_baseline", real)
+    main(["experiment", "table1", "--out", str(exp), "--cameras", "foveal", "--no-report", *TINY])
+    results = {p.parent.parent.name: p for p in exp.glob("*/eval/agent.json")}
+    assert set(results) == {f"{m}-foveal-s0" for m in ("blind", "random", "geometric", "ours", "oracle")}
+    assert all(results[k].stat().st_mtime_ns == t for k, t in done.items()), "finished jobs were run again"
+    oracle = json.loads(results["oracle-foveal-s0"].read_text())
+    assert len(oracle["poses"]) == 6 and set(oracle["best_pose"]) == set(oracle["per_target"])
+    for name, path in results.items():
+        data = json.loads(path.read_text())
+        assert data["method"] == name.split("-")[0] and data["camera"] == "foveal"
+        assert all(len(rec["end_L"]) == 1 for rec in data["per_target"].values())
+
+    # One baseline on its own, the other camera.
+    blind_c = tmp_path / "blind-c"
+    main(["baseline", "blind", "--camera", "conventional", "--out", str(blind_c), *TINY])
+    assert json.loads((blind_c / "eval" / "agent.json").read_text())["config"]["env"]["camera"]["kind"] == "conventional"
+
+    # The figure experiments, then a report over everything.
+    for name, extra in (("noise", ["--alphas", "0", "0.4"]), ("fovea", ["--offsets", "-0.5", "0.5"]), ("occluder", [])):
+        main(["experiment", name, "--out", str(tmp_path / name), "--no-report", *extra, *TINY])
+    report = tmp_path / "report"
+    main(
+        [
+            "report",
+            str(exp),
+            str(blind_c),
+            str(tmp_path / "noise"),
+            str(tmp_path / "fovea"),
+            str(tmp_path / "occluder"),
+            "--out",
+            str(report),
+        ]
+    )
+    table = (report / "table1.md").read_text()
+    for row in ("Blind (c)", "Blind (f)", "Random (f)", "Geometric (f)", "Ours (f)", "Oracle (f)", "Ours (c)"):
+        assert f"| {row} [" in table
+    for fig in (
+        "fig1_view",
+        "fig4a_improvement",
+        "fig4b_mean_L",
+        "fig5_noise",
+        "fig6a_first_last",
+        "fig6bc_behavioral_fovea",
+        "fig7_fovea_offset",
+        "fig8_camera_positions",
+        "fig9_occluder",
+    ):
+        assert (report / f"{fig}.png").stat().st_size > 5_000, fig
+    assert "Not drawn" not in (report / "report.md").read_text()
+    assert (report / "table1.csv").read_text().count("\n") > 10
+    video = next(report.glob("episode_*.mp4"))
+    assert len(imageio.mimread(video, memtest=False)) == 21  # f_0 .. f_20 of a 4 s episode
+
+    # A GIF of one episode of a trained run.
+    gif = tmp_path / "ep.gif"
+    main(["video", str(exp / "ours-foveal-s0"), "--target", "wrist_flexion", "--out", str(gif)])
+    assert len(imageio.mimread(gif)) == 21
+    with pytest.raises(SystemExit, match="not one of the run's targets"):
+        main(["video", str(exp / "ours-foveal-s0"), "--target", "nose"])

@@ -1,0 +1,104 @@
+"""Table 1's arithmetic on fixed numbers, the report's inputs and errors, baseline configs."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from looking.analysis.paper_figures import binned_band
+from looking.analysis.table import build_table, find_results, mean_ci, to_csv, to_markdown, welch_p
+from looking.config import PRESETS
+from looking.evaluation.baselines import method_config, method_of, predictor_updates
+
+SENSORS = ("a", "b")
+
+
+def _result(method: str, camera: str, seed: int, end_l: dict[str, list[float]]) -> dict:
+    return {"method": method, "camera": camera, "seed": seed, "per_target": {s: {"end_L": v} for s, v in end_l.items()}}
+
+
+def test_mean_ci_and_welch_on_known_values():
+    mean, half = mean_ci([1.0, 2.0, 3.0])
+    assert mean == 2.0 and half == pytest.approx(1.96)  # std (ddof 1) of 1, 2, 3 is 1
+    assert math.isnan(mean_ci([5.0])[1])
+    # t = -3 / sqrt(2/3) = -3.674 with 4 degrees of freedom (Welch = Student here)
+    assert welch_p([1, 2, 3], [4, 5, 6]) == pytest.approx(0.021312, abs=1e-6)
+    assert welch_p([1.0, 1.1, 0.9], [1.0, 1.05, 0.95]) == pytest.approx(1.0)
+    assert math.isnan(welch_p([1.0], [2.0, 3.0]))
+    with pytest.raises(ValueError, match="no values"):
+        mean_ci([])
+
+
+def test_table_aggregates_seeds_and_marks_significance():
+    results = []
+    for seed, (o, b, r) in enumerate([(1.0, 2.0, 1.0), (1.1, 2.1, 1.05), (0.9, 1.9, 0.95)]):
+        # each seed's value is the mean over its episodes
+        results.append(_result("ours", "foveal", seed, {"a": [o - 0.1, o + 0.1], "b": [o, o]}))
+        results.append(_result("blind", "foveal", seed, {"a": [b, b], "b": [b, b]}))
+        results.append(_result("random", "foveal", seed, {"a": [r, r], "b": [r, r]}))
+    results.append(_result("oracle", "conventional", 0, {"a": [0.4, 0.6], "b": [0.5, 0.5]}))
+    table = build_table(results)
+    ours = table.cells[("ours", "foveal")]["a"]
+    assert ours.per_seed == pytest.approx([1.0, 1.1, 0.9]) and ours.mean == pytest.approx(1.0)
+    assert ours.ci == pytest.approx(1.96 * 0.1)
+    blind, random = table.cells[("blind", "foveal")]["a"], table.cells[("random", "foveal")]["a"]
+    assert blind.significant and blind.p_vs_ours < 1e-3
+    assert not random.significant and random.p_vs_ours == pytest.approx(1.0)
+    # one seed: sigma over its episodes, and no Ours with that camera to test against
+    oracle = table.cells[("oracle", "conventional")]["a"]
+    assert oracle.over == "episodes" and oracle.ci == pytest.approx(1.96 * np.std([0.4, 0.6], ddof=1))
+    assert math.isnan(oracle.p_vs_ours) and not oracle.significant
+    assert [table.row_name(k) for k in table.rows()] == ["Blind (f)", "Random (f)", "Ours (f)", "Oracle (c)"]
+
+    md = to_markdown(table)
+    assert "| Blind (f) [3 seeds] | 2.000 ± 0.196 * |" in md and "Ours (f)" in md
+    rows = list(csv.DictReader(io.StringIO(to_csv(table))))
+    assert len(rows) == 4 * len(SENSORS)
+    blind_a = next(r for r in rows if r["row"] == "Blind (f)" and r["sensor"] == "a")
+    assert float(blind_a["mean"]) == pytest.approx(2.0) and blind_a["significant"] == "1" and blind_a["seeds"] == "3"
+
+
+def test_table_rejects_mismatched_or_foreign_results(tmp_path):
+    with pytest.raises(ValueError, match="no evaluation results"):
+        build_table([])
+    with pytest.raises(ValueError, match="disagree on target sensors"):
+        build_table([_result("ours", "foveal", 0, {"a": [1.0]}), _result("blind", "foveal", 0, {"b": [1.0]})])
+    with pytest.raises(ValueError, match="has no 'method'"):
+        build_table([{"camera": "foveal", "per_target": {}}])
+    with pytest.raises(FileNotFoundError):
+        find_results([tmp_path / "missing"])
+    (tmp_path / "x" / "eval").mkdir(parents=True)
+    (tmp_path / "x" / "eval" / "agent.json").write_text(json.dumps(_result("ours", "foveal", 0, {"a": [1.0]})))
+    found = find_results([tmp_path])
+    assert len(found) == 1 and found[0]["path"].endswith("agent.json")
+
+
+def test_binned_band_means_per_run_then_across_runs():
+    runs = [
+        (np.array([0.5, 1.5, 2.5, 3.5]), np.array([1.0, 2.0, 3.0, 4.0])),
+        (np.array([0.5, 1.5, 2.5, 3.5]), np.array([3.0, 4.0, 5.0, 6.0])),
+    ]
+    x, mean, half, counts = binned_band(runs, bins=2, x_max=4.0)
+    assert x == pytest.approx([1.0, 3.0])
+    assert mean == pytest.approx([2.5, 4.5])  # run 1 bins 1.5, 3.5; run 2 bins 3.5, 5.5
+    assert half == pytest.approx([1.96 * np.std([1.5, 3.5], ddof=1)] * 2)
+    assert list(counts) == [2, 2]
+
+
+def test_baseline_configs_are_the_papers():
+    base = PRESETS["smoke"]
+    random = method_config("random", base, "conventional", 3)
+    assert random.agent.policy_lr == 0 and random.agent.critic_lr == 0 and random.env.camera.kind == "conventional" and random.seed == 3
+    geometric = method_config("geometric", base, "foveal", 0)
+    assert geometric.env.yaw_control == "look_at_hand" and geometric.agent.policy_lr == 0
+    assert [method_of(c) for c in (random, geometric, method_config("ours", base, "foveal", 0))] == ["random", "geometric", "ours"]
+    assert predictor_updates(base) == int(
+        base.replay.samples_per_insert * (base.total_env_steps - base.replay.min_size) / base.replay.batch_size
+    )
+    with pytest.raises(ValueError, match="not a training run"):
+        method_config("oracle", base, "foveal", 0)
