@@ -8,6 +8,7 @@ import json
 import imageio.v2 as imageio
 import pytest
 
+import looking.evaluation.baselines as baselines
 import looking.experiment as experiment_module
 from looking.cli import main
 from looking.experiment import plan, run_experiment
@@ -46,6 +47,7 @@ def test_commands_end_to_end(tmp_path, monkeypatch):
             raise KeyboardInterrupt("simulated Ctrl-C")
         return real(method, base, camera, seed, out, *args, **kwargs)
 
+    monkeypatch.setattr(baselines, "ORACLE_POSES", baselines.ORACLE_POSES[:2])  # a shorter sweep for CI
     monkeypatch.setattr(experiment_module, "run_baseline", flaky)
     with pytest.raises(KeyboardInterrupt):
         run_experiment(
@@ -59,7 +61,7 @@ def test_commands_end_to_end(tmp_path, monkeypatch):
     assert set(results) == {f"{m}-foveal-s0" for m in ("blind", "random", "geometric", "ours", "oracle")}
     assert all(results[k].stat().st_mtime_ns == t for k, t in done.items()), "finished jobs were run again"
     oracle = json.loads(results["oracle-foveal-s0"].read_text())
-    assert len(oracle["poses"]) == 6 and set(oracle["best_pose"]) == set(oracle["per_target"])
+    assert len(oracle["poses"]) == 2 and set(oracle["best_pose"]) == set(oracle["per_target"])
     for name, path in results.items():
         data = json.loads(path.read_text())
         assert data["method"] == name.split("-")[0] and data["camera"] == "foveal"
@@ -70,8 +72,9 @@ def test_commands_end_to_end(tmp_path, monkeypatch):
     main(["baseline", "blind", "--camera", "conventional", "--out", str(blind_c), *TINY])
     assert json.loads((blind_c / "eval" / "agent.json").read_text())["config"]["env"]["camera"]["kind"] == "conventional"
 
-    # The figure experiments, then a report over everything.
-    for name, extra in (("noise", ["--alphas", "0", "0.4"]), ("fovea", ["--offsets", "-0.5", "0.5"]), ("occluder", [])):
+    # The figure experiments (each with one run: the table's Ours run is their alpha 0 and
+    # offset 0), then a report over everything.
+    for name, extra in (("noise", ["--alphas", "0.4"]), ("fovea", ["--offsets", "0.5"]), ("occluder", [])):
         main(["experiment", name, "--out", str(tmp_path / name), "--no-report", *extra, *TINY])
     report = tmp_path / "report"
     main(
@@ -87,8 +90,9 @@ def test_commands_end_to_end(tmp_path, monkeypatch):
         ]
     )
     table = (report / "table1.md").read_text()
-    for row in ("Blind (c)", "Blind (f)", "Random (f)", "Geometric (f)", "Ours (f)", "Oracle (f)", "Ours (c)"):
+    for row in ("Blind (c)", "Blind (f)", "Random (f)", "Geometric (f)", "Ours (f)", "Oracle (f)"):
         assert f"| {row} [" in table
+    assert "| Ours (c) [" not in table  # the only conventional Ours run has sensor noise: figure 5, not Table 1
     for fig in (
         "fig1_view",
         "fig4a_improvement",

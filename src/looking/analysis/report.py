@@ -38,6 +38,12 @@ def _env(r: dict[str, Any]) -> dict[str, Any]:
     return r["config"]["env"]
 
 
+def _is_plain(r: dict[str, Any]) -> bool:
+    """Whether a result was made under Table 1's conditions."""
+    env = _env(r)
+    return env["sensor_noise_alpha"] == 0 and env["camera"]["fovea_offset"] == 0 and not env["occluder"]
+
+
 def _series(run_dir: str, metric: str, x_key: str, steps_per_episode: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per target: (x, metric) of a run's episode records; x is wall seconds or episodes."""
     out: dict[str, tuple[list, list]] = {}
@@ -81,7 +87,12 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         raise FileNotFoundError(f"no eval/agent.json under {', '.join(map(str, paths))}: run looking evaluate or looking baseline first")
     files: list[Path] = []
     skipped: dict[str, str] = {}
-    table = build_table(results)
+    # Table 1 compares methods under the paper's main conditions only: runs with sensor
+    # noise, an off-centre fovea or the occluder belong to figures 5, 7 and 9.
+    in_table = [r for r in results if _is_plain(r)]
+    if not in_table:
+        raise ValueError("no result under Table 1's conditions (no sensor noise, centred fovea, no occluder)")
+    table = build_table(in_table)
     scale_lines = sorted(
         {
             f"- {r['method']} ({r['camera']}), seed {r.get('seed')}: {r.get('env_steps', '?')} env steps, {r.get('updates', '?')} updates, preset {r.get('preset', '?')}"
@@ -100,7 +111,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
     files.append(_write(out / "table1.csv", to_csv(table)))
     sensors = table.sensors
     ours = _ours(results)
-    plain = [r for r in ours if _env(r)["sensor_noise_alpha"] == 0 and _env(r)["camera"]["fovea_offset"] == 0 and not _env(r)["occluder"]]
+    plain = [r for r in ours if _is_plain(r)]
 
     # Figure 1: the foveal view for a sample frame.
     try:

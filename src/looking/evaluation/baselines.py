@@ -116,12 +116,13 @@ def run_baseline(
     out: Path,
     episodes_per_target: int = 5,
     progress: bool = True,
-    poses: tuple[tuple[float, float, float, float], ...] = ORACLE_POSES,
+    poses: tuple[tuple[float, float, float, float], ...] | None = None,
 ) -> Path:
     """Train and evaluate one method into ``out``; returns ``out/eval/agent.json``.
 
     Resumable: a training run continues from its checkpoint, an Oracle sweep from the poses
-    already done (``out/poses/K.json``); a finished job returns at once.
+    already done (``out/poses/K.json``); a finished job returns at once. ``poses``: the
+    Oracle's sweep (default :data:`ORACLE_POSES`).
     """
     if method not in METHODS:
         raise ValueError(f"method={method!r} is unknown; allowed {', '.join(METHODS)}")
@@ -152,7 +153,7 @@ def run_baseline(
         result = evaluate_fixed_pose(cfg, episodes_per_target, seed)
         result["config"] = config_to_dict(cfg)
     else:
-        result = _oracle(base, camera, seed, out, episodes_per_target, poses)
+        result = _oracle(base, camera, seed, out, episodes_per_target, poses or ORACLE_POSES)
     result.update(meta)
     _write_json(result_path, result)
     return result_path
