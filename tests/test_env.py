@@ -344,3 +344,35 @@ def test_bad_action_is_a_clear_error():
     with pytest.raises(ValueError, match="finite"):
         e.step(np.array([0, np.nan, 0, 0]))
     e.close()
+
+
+def test_look_at_hand_yaw_keeps_the_hand_centred_and_blind_pose_sees_no_hand():
+    """The Geometric baseline's yaw servo centres the hand horizontally after every step
+    (whatever the agent's yaw action); the Blind baseline's pose never has the hand in view."""
+    from looking.evaluation.baselines import BLIND_POSE
+
+    env = LookAtEnv(EnvConfig(camera=CameraConfig(kind="conventional"), yaw_control="look_at_hand"))
+    free = LookAtEnv(EnvConfig(camera=CameraConfig(kind="conventional")))
+    offsets = []
+    for seed in range(6):
+        for e in (env, free):
+            e.reset(seed=seed)
+            for _ in range(4):
+                e.step(np.array([0.5, -0.3, 0.2, 1.0], np.float32))
+            t = e.task
+            centre = t.data.xpos[t.ids.hand_key_bodies].mean(axis=0)
+            uv, _ = t.geometry.project(t.data.cam_xpos[t.ids.camera], t.data.cam_xmat[t.ids.camera], centre[None])
+            offsets.append((e is env, abs(float(uv[0, 0, 0]))))
+    servoed = [u for is_env, u in offsets if is_env]
+    assert max(servoed) < 1e-3 and max(u for is_env, u in offsets if not is_env) > 0.1
+    env.close()
+    free.close()
+    blind = LookAtEnv(EnvConfig(camera=CameraConfig(kind="foveal"), camera_pose=BLIND_POSE))
+    for seed in range(4):
+        _, info = blind.reset(seed=seed)
+        for _ in range(5):
+            _, _, _, _, info = blind.step(np.zeros(4, np.float32))
+            assert not info["hand_in_view"]
+    blind.close()
+    with pytest.raises(ValueError, match="yaw_control"):
+        EnvConfig(yaw_control="sideways")
