@@ -38,8 +38,11 @@ def _train(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 
 
 def _start(run, total: int) -> subprocess.Popen:
+    """The driver in a session of its own, as a shell's foreground job would be."""
     cmd = [sys.executable, "-m", "looking.cli", "train", "--no-progress", "--actors", "2", "--run-dir", str(run)]
-    return subprocess.Popen([*cmd, "--total-env-steps", str(total)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [*cmd, "--total-env-steps", str(total)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
 
 
 def _assert_no_ray_left(before: set[int]) -> None:
@@ -131,7 +134,9 @@ def test_ctrl_c_checkpoints_and_stops_cleanly(tmp_path):
         while time.monotonic() < deadline and not any(r["kind"] == "actor" for r in read_metrics(run)):
             time.sleep(0.5)
         time.sleep(4.0)
-        proc.send_signal(signal.SIGINT)
+        # Ctrl-C in a terminal signals the whole process group: the driver and the Ray
+        # daemons it started (gcs_server, raylet) alike.
+        os.killpg(proc.pid, signal.SIGINT)
         out, err = proc.communicate(timeout=120)
     finally:
         proc.kill()

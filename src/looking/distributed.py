@@ -271,6 +271,7 @@ class DistributedTrainer(RunBase):
         self.actor_ray_s = 0.0
         self.actor_idle_s = 0.0
         self.actor_lag = 0
+        self._final_counters: dict[str, int] = {"inserted": 0, "sampled": 0}  # replay's, after the drain
 
     # -- setup ------------------------------------------------------------------------
 
@@ -493,8 +494,7 @@ class DistributedTrainer(RunBase):
             signal.signal(signal.SIGINT, previous)
             self.logger.flush()
             self._shutdown()
-        counters = {"inserted": self.env_steps - self.steps_offset, "sampled": 0}
-        counters = self._final_counters or counters
+        counters = self._final_counters
         return self._finish(
             self._summary(
                 samples_per_insert=counters["sampled"] / max(1, counters["inserted"]),
@@ -507,8 +507,6 @@ class DistributedTrainer(RunBase):
                 ray_overhead_fraction=self.actor_ray_s / max(self.acting_s, 1e-9),
             )
         )
-
-    _final_counters: dict[str, int] | None = None
 
     def _stop_actors(self) -> None:
         """End the acting processes (their unfinished episodes are dropped)."""
