@@ -102,3 +102,14 @@ def test_baseline_configs_are_the_papers():
     )
     with pytest.raises(ValueError, match="not a training run"):
         method_config("oracle", base, "foveal", 0)
+
+
+def test_runs_at_another_resolution_get_rows_of_their_own():
+    def at(res: int, value: float) -> dict:
+        r = _result("ours", "conventional", 0, {"a": [value], "b": [value]})
+        r["config"] = {"env": {"camera": {"resolution": res}}}
+        return r
+
+    table = build_table([at(21, 1.0), at(47, 2.0)])
+    assert [table.row_name(k) for k in table.rows()] == ["Ours (c)", "Ours (conventional 47 px)"]
+    assert table.cells[("ours", "conventional 47 px")]["a"].mean == 2.0

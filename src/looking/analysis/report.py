@@ -15,7 +15,7 @@ import numpy as np
 
 from looking.analysis import paper_figures as pf
 from looking.analysis.episodes import record_run_episode
-from looking.analysis.table import build_table, find_results, paper_markdown, to_csv, to_markdown
+from looking.analysis.table import build_table, camera_label, find_results, paper_markdown, to_csv, to_markdown
 from looking.config import run_config_from_dict
 from looking.logger import read_metrics
 
@@ -120,8 +120,9 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         skipped["fig1"] = f"{type(error).__name__}: {error}"
 
     # Figure 4: improvement and mean L against wall time, per camera.
-    by_camera = {cam: [r for r in plain if r["camera"] == cam] for cam in ("conventional", "foveal")}
-    by_camera = {k: v for k, v in by_camera.items() if v}
+    by_camera: dict[str, list] = {}
+    for r in plain:
+        by_camera.setdefault(camera_label(r), []).append(r)
     if by_camera:
         for metric, name, ylabel in (
             ("improvement", "fig4a_improvement.png", "improvement of L over an episode"),

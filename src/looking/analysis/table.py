@@ -40,6 +40,16 @@ PAPER_TABLE1: dict[str, tuple[tuple[float, float], ...]] = {
 }
 
 
+#: The paper's camera resolution; rows at another one are labelled with theirs.
+PAPER_RESOLUTION = 21
+
+
+def camera_label(r: dict[str, Any]) -> str:
+    """A result's camera for grouping: its kind, with the resolution when not the paper's."""
+    res = r.get("config", {}).get("env", {}).get("camera", {}).get("resolution", PAPER_RESOLUTION)
+    return r["camera"] if res == PAPER_RESOLUTION else f"{r['camera']} {res} px"
+
+
 def mean_ci(values: list[float] | np.ndarray, z: float = 1.96) -> tuple[float, float]:
     """Mean and ``z`` standard deviations (ddof = 1; NaN for fewer than two values)."""
     x = np.asarray(values, dtype=float)
@@ -85,7 +95,7 @@ class Table:
     def rows(self) -> list[tuple[str, str]]:
         """(method, camera) keys in the paper's order, conventional before foveal."""
         order = {m: i for i, m in enumerate(ROW_ORDER)}
-        return sorted(self.cells, key=lambda k: (order.get(k[0], 99), k[1] != "conventional", k))
+        return sorted(self.cells, key=lambda k: (order.get(k[0], 99), not k[1].startswith("conventional"), k))
 
     @staticmethod
     def row_name(key: tuple[str, str]) -> str:
@@ -106,7 +116,7 @@ def build_table(results: list[dict[str, Any]], alpha: float = 0.05) -> Table:
                 raise ValueError(f"evaluation result {r.get('path', '?')} has no {key!r}; was it written by looking evaluate/baseline?")
         if tuple(r["per_target"]) != sensors:
             raise ValueError(f"results disagree on target sensors: {tuple(r['per_target'])} vs {sensors}")
-        grouped.setdefault((r["method"], r["camera"]), []).append(r)
+        grouped.setdefault((r["method"], camera_label(r)), []).append(r)
     for key, runs in grouped.items():
         row = {}
         for s in sensors:
