@@ -23,7 +23,9 @@ import torch
 from looking.replay import Replay
 
 
-def _write_atomic_text(path: Path, text: str) -> None:
+def write_atomic_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a synced temporary file and a rename, so that a
+    reader (or a resumed run) never sees half a file."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as f:
         f.write(text)
@@ -50,7 +52,7 @@ def save_checkpoint(run_dir: Path, env_steps: int, state: dict[str, Any], replay
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
-    _write_atomic_text(root / "latest", name)
+    write_atomic_text(root / "latest", name)
     done = sorted(p for p in root.iterdir() if p.is_dir() and p.name.startswith("step_") and not p.name.endswith(".tmp"))
     for old in done[:-keep]:
         shutil.rmtree(old, ignore_errors=True)

@@ -155,15 +155,14 @@ def evaluate(
         out: JSON file (default: RUN_DIR/eval/POLICY.json).
         seed: seed of the evaluation episodes.
     """
+    from looking.checkpoint import write_atomic_text
     from looking.evaluation.rollouts import evaluate_run
 
     _setup_logging()
     result = evaluate_run(str(run_dir), episodes_per_target, policy, seed)
     path = out or run_dir / "eval" / f"{policy}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(result))
-    tmp.replace(path)
+    write_atomic_text(path, json.dumps(result))
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 
@@ -306,7 +305,7 @@ def video(
         out: .mp4 or .gif file (default RUN_DIR/videos/episode_TARGET_sSEED.mp4).
         seed: reset seed of the episode.
     """
-    from looking.analysis.episodes import record_run_episode, write_video
+    from looking.analysis.episodes import record_run_episodes, write_video
     from looking.config import run_config_from_dict
 
     _setup_logging()
@@ -315,7 +314,7 @@ def video(
     name = target or names[0]
     if name not in names:
         raise SystemExit(f"looking video: --target {name!r} is not one of the run's targets {', '.join(names)}")
-    rec = record_run_episode(str(run_dir), seed, names.index(name), overview=True)
+    (rec,) = record_run_episodes(run_dir, [{"seed": seed, "target": names.index(name)}], overview=True)
     path = write_video(rec, out or run_dir / "videos" / f"episode_{name}_s{seed}.mp4")
     print(path)
 

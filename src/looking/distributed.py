@@ -152,7 +152,6 @@ class ActorWorker:
         self.replay, self.explore = replay, explore
         self.version = 0
         self.episodes = 0
-        self._returned = time.perf_counter()
 
     def pid(self) -> int:
         """This process's id (logged, so that an operator, or a test, can find it)."""
@@ -168,11 +167,10 @@ class ActorWorker:
         """Play ``num_episodes`` episodes with the newest ``weights`` (version, agent state).
 
         Pushes them to replay in one insert (when it has one) and returns timing: seconds
-        acting, waiting for the limiter, inside Ray calls, and idle since the last call.
+        acting, waiting for the limiter, and inside the insert call.
         Episodes are returned only when there is no replay (the evaluator).
         """
-        start = time.perf_counter()
-        stats = {"steps": 0, "episodes": 0, "acting_s": 0.0, "wait_s": 0.0, "ray_s": 0.0, "idle_s": start - self._returned}
+        stats = {"steps": 0, "episodes": 0, "acting_s": 0.0, "wait_s": 0.0, "ray_s": 0.0}
         if weights is not None:
             self.version = int(weights[0])
             self.agent.load_state_dict(weights[1])
@@ -196,11 +194,9 @@ class ActorWorker:
             t0 = time.perf_counter()
             out["counters"] = ray.get(self.replay.insert.remote(chunk))
             stats["ray_s"] += time.perf_counter() - t0
-            # can_insert calls are Ray calls too: count the part that was not waiting
         else:
             out["episodes"] = chunk
         out["stats"] = stats
-        self._returned = time.perf_counter()
         return out
 
 
@@ -221,6 +217,31 @@ def init_ray(address: str | None, num_cpus: int | None = None) -> bool:
         return False
     ray.init(num_cpus=num_cpus, **kwargs)
     return True
+
+
+def start_replay_service(
+    cfg: RunConfig, frame_shape: tuple[int, ...], capacity: int | None = None, limited: bool = True, seed: int | None = None
+) -> Any:
+    """The run's :class:`ReplayService` as a Ray actor on this node (see
+    :func:`replay_service_options`), sized and limited by ``cfg.replay``; its sampling seed
+    is ``cfg.seed + 1`` unless given."""
+    r = cfg.replay
+    return (
+        ray.remote(ReplayService)
+        .options(**replay_service_options())
+        .remote(
+            capacity or r.capacity,
+            frame_shape,
+            len(cfg.env.target_sensors),
+            cfg.agent.n_step,
+            cfg.seed + 1 if seed is None else seed,
+            r.samples_per_insert,
+            r.min_size,
+            r.batch_size,
+            r.spi_tolerance,
+            limited,
+        )
+    )
 
 
 def replay_service_options() -> dict[str, Any]:
@@ -269,7 +290,6 @@ class DistributedTrainer(RunBase):
         self.learner_wait_s = 0.0
         self.actor_wait_s = 0.0
         self.actor_ray_s = 0.0
-        self.actor_idle_s = 0.0
         self.actor_lag = 0
         self._final_counters: dict[str, int] = {"inserted": 0, "sampled": 0}  # replay's, after the drain
 
@@ -284,22 +304,7 @@ class DistributedTrainer(RunBase):
         if cfg.ray_address is None and cfg.actors > cpus:
             log.warning("%d actors on %d cores: they will share cores", cfg.actors, cpus)
         self._owns_ray = init_ray(cfg.ray_address, num_cpus=None if cfg.ray_address else max(cpus, cfg.actors))
-        r = cfg.replay
-        self.service = (
-            ray.remote(ReplayService)
-            .options(**replay_service_options())
-            .remote(
-                r.capacity,
-                frame_shape,
-                len(cfg.env.target_sensors),
-                cfg.agent.n_step,
-                cfg.seed + 1,
-                r.samples_per_insert,
-                r.min_size,
-                r.batch_size,
-                r.spi_tolerance,
-            )
-        )
+        self.service = start_replay_service(cfg, frame_shape)
         self.steps_offset = 0  # env steps before a resume whose replay was not saved
         return bounds, frame_shape
 
@@ -386,7 +391,6 @@ class DistributedTrainer(RunBase):
                 self.acting_s += s["acting_s"]
                 self.actor_wait_s += s["wait_s"]
                 self.actor_ray_s += s["ray_s"]
-                self.actor_idle_s += s["idle_s"]
                 self.env_steps = self.steps_offset + out["counters"]["inserted"]
                 self.actor_lag = self.learner.updates - out["version"]  # weights' age when the push ended
                 self.episodes = out["counters"]["episodes"]

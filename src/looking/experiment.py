@@ -24,7 +24,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from looking.checkpoint import latest_checkpoint
+from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import PRESETS, RunConfig
 from looking.evaluation.baselines import TRAINED_METHODS, run_baseline
 
@@ -119,9 +119,7 @@ def run_experiment(
             _clear_unstarted(path)
         run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress)
         status["jobs"][job.name] = "done"
-        tmp = status_path.with_name(status_path.name + ".tmp")
-        tmp.write_text(json.dumps(status, indent=2))
-        tmp.replace(status_path)
+        write_atomic_text(status_path, json.dumps(status, indent=2))
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
     if report:
         from looking.analysis.report import make_report

@@ -22,7 +22,7 @@ import torch
 from tqdm import tqdm
 
 from looking.actor import Actor, run_episode
-from looking.checkpoint import latest_checkpoint, load_state, save_checkpoint
+from looking.checkpoint import latest_checkpoint, load_state, save_checkpoint, write_atomic_text
 from looking.config import RunConfig, config_to_dict, run_config_from_dict
 from looking.env.gym import LookAtEnv
 from looking.learner import Learner, TrainingDiverged, prediction_errors
@@ -127,9 +127,7 @@ class RunBase:
             log.info("resumed %s at %d env steps, %d updates", checkpoint, self.env_steps, self.learner.updates)
         else:
             self.run_dir.mkdir(parents=True, exist_ok=True)
-            tmp = self.run_dir / "config.json.tmp"
-            tmp.write_text(json.dumps(config_to_dict(cfg), indent=2))
-            tmp.replace(self.run_dir / "config.json")
+            write_atomic_text(self.run_dir / "config.json", json.dumps(config_to_dict(cfg), indent=2))
         self.logger = RunLogger(self.run_dir, resume_env_steps=self.env_steps if checkpoint else None, wall_offset=wall_offset)
         self._stop = False
 

@@ -20,20 +20,19 @@ from looking.env.gym import LookAtEnv
 from looking.learner import Learner
 
 
-def load_run(run_dir: str | Path) -> tuple[RunConfig, Learner, dict[str, Any], Path]:
-    """A run's config and a CPU learner holding its latest checkpoint (and that state)."""
+def load_run(run_dir: str | Path) -> tuple[RunConfig, Learner, dict[str, Any], Path, LookAtEnv]:
+    """A run's config, a CPU learner holding its latest checkpoint, that state and
+    checkpoint, and an environment of the run's config (the caller closes it)."""
     run = Path(run_dir)
     checkpoint = latest_checkpoint(run)
     if checkpoint is None:
         raise FileNotFoundError(f"no complete checkpoint under {run / 'checkpoints'}")
     cfg = run_config_from_dict(json.loads((run / "config.json").read_text()))
     state = load_state(checkpoint)
-    probe = LookAtEnv(cfg.env)
-    bounds = probe.task.sensors.bounds
-    probe.close()
-    learner = Learner(cfg, bounds, device="cpu")
+    env = LookAtEnv(cfg.env)
+    learner = Learner(cfg, env.task.sensors.bounds, device="cpu")
     learner.load_state_dict(state["learner"])
-    return cfg, learner, state, checkpoint
+    return cfg, learner, state, checkpoint, env
 
 
 @dataclass
@@ -118,12 +117,21 @@ def write_video(rec: Recording, path: str | Path, fps: int = 5) -> Path:
     return out
 
 
-def record_run_episode(run_dir: str | Path, seed: int, target: int, overview: bool = False, hide_occluder: bool = False) -> Recording:
-    """:func:`record_episode` with a run's latest policy in a fresh environment of its config."""
-    cfg, learner, _, _ = load_run(run_dir)
-    env = LookAtEnv(cfg.env)
-    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed))
+def record_run_episodes(run_dir: str | Path, episodes: list[dict[str, Any]], overview: bool = False) -> list[Recording]:
+    """:func:`record_episode` for each of ``episodes`` (dicts of ``seed``, ``target`` and
+    optionally ``hide_occluder``) with a run's latest policy, loading the run once."""
+    cfg, learner, _, _, env = load_run(run_dir)
     try:
-        return record_episode(env, actor, seed, target, overview_size=(480, 360) if overview else None, hide_occluder=hide_occluder)
+        return [
+            record_episode(
+                env,
+                Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(e["seed"])),
+                e["seed"],
+                e["target"],
+                overview_size=(480, 360) if overview else None,
+                hide_occluder=e.get("hide_occluder", False),
+            )
+            for e in episodes
+        ]
     finally:
         env.close()

@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from looking.analysis import paper_figures as pf
-from looking.analysis.episodes import record_run_episode
+from looking.analysis.episodes import record_run_episodes
 from looking.analysis.table import build_table, camera_label, find_results, paper_markdown, to_csv, to_markdown
+from looking.checkpoint import write_atomic_text
 from looking.config import run_config_from_dict
 from looking.logger import read_metrics
 
@@ -23,9 +24,7 @@ log = logging.getLogger(__name__)
 
 
 def _write(path: Path, text: str) -> Path:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    write_atomic_text(path, text)
     return path
 
 
@@ -220,7 +219,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         from looking.analysis.episodes import write_video
 
         r = next((x for x in plain if x["camera"] == "foveal"), plain[0])
-        rec = record_run_episode(r["run_dir"], seed, 0, overview=True)
+        (rec,) = record_run_episodes(r["run_dir"], [{"seed": seed, "target": 0}], overview=True)
         files.append(write_video(rec, out / f"episode_{sensors[0]}.mp4"))
 
     lines = [
@@ -261,18 +260,17 @@ def _figure1(results: list[dict[str, Any]], path: Path, seed: int) -> Path:
 
 
 def _figure6a(r: dict[str, Any], sensors: tuple[str, ...], path: Path, seed: int) -> Path:
-    panels = {}
-    for k, name in enumerate(sensors):
-        rec = record_run_episode(r["run_dir"], seed + k, k)
-        panels[name] = (rec.frames[0][0], rec.frames[-1][0], rec.uv[0][0], rec.uv[-1][0])
+    recs = record_run_episodes(r["run_dir"], [{"seed": seed + k, "target": k} for k in range(len(sensors))])
+    panels = {name: (rec.frames[0][0], rec.frames[-1][0], rec.uv[0][0], rec.uv[-1][0]) for name, rec in zip(sensors, recs)}
     return pf.first_last_frames(panels, path, f"Figure 6a: first and last frames (widest scale, {r['camera']}), target circled")
 
 
 def _figure9(r: dict[str, Any], path: Path, seed: int) -> Path:
-    runs = []
-    for hide, label in ((False, "with the occluder"), (True, "occluder removed")):
-        rec = record_run_episode(r["run_dir"], seed, 0, hide_occluder=hide)
-        runs.append({"label": label, "trajectory": np.array(rec.camera_pos), "occluder": rec.occluder})
+    recs = record_run_episodes(r["run_dir"], [{"seed": seed, "target": 0, "hide_occluder": hide} for hide in (False, True)])
+    runs = [
+        {"label": label, "trajectory": np.array(rec.camera_pos), "occluder": rec.occluder}
+        for label, rec in zip(("with the occluder", "occluder removed"), recs)
+    ]
     target = r["config"]["env"]["target_sensors"][0]
     return pf.occluder_trajectories(
         runs, _hand_center(r), path, f"Figure 9: camera trajectories from the same initial conditions (target {target})"

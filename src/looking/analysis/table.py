@@ -75,9 +75,13 @@ class Cell:
     episodes: list[float]
     mean: float = math.nan
     ci: float = math.nan
-    over: str = "seeds"
     p_vs_ours: float = math.nan
     significant: bool = False
+
+    @property
+    def over(self) -> str:
+        """What sigma and the test are taken over: ``seeds``, or ``episodes`` with one seed."""
+        return "seeds" if len(self.per_seed) >= 2 else "episodes"
 
     def samples(self) -> list[float]:
         """What the spread and the test are computed over."""
@@ -122,7 +126,7 @@ def build_table(results: list[dict[str, Any]], alpha: float = 0.05) -> Table:
         for s in sensors:
             per_seed = [float(np.mean(r["per_target"][s]["end_L"])) for r in runs]
             episodes = [float(v) for r in runs for v in r["per_target"][s]["end_L"]]
-            cell = Cell(per_seed, episodes, over="seeds" if len(per_seed) >= 2 else "episodes")
+            cell = Cell(per_seed, episodes)
             cell.mean = float(np.mean(per_seed))
             cell.ci = mean_ci(cell.samples())[1]
             row[s] = cell

@@ -18,7 +18,7 @@ import numpy as np
 import ray
 
 from looking.config import PRESETS
-from looking.distributed import CALLS_IN_FLIGHT, ActorWorker, ReplayService, init_ray, replay_service_options
+from looking.distributed import CALLS_IN_FLIGHT, ActorWorker, init_ray, start_replay_service
 
 
 def _measure(workers: list[Any], weights: Any, seconds: float, episodes_per_push: int) -> dict[str, float]:
@@ -86,23 +86,7 @@ def run(seconds: float = 20.0, rounds: int = 2, preset: str = "cpu-small", episo
         for env in probe.envs:
             env.close()
         del probe
-        r = cfg.replay
-        service = (
-            ray.remote(ReplayService)
-            .options(**replay_service_options())
-            .remote(
-                20_000,
-                frame_shape,
-                len(cfg.env.target_sensors),
-                cfg.agent.n_step,
-                seed,
-                r.samples_per_insert,
-                r.min_size,
-                r.batch_size,
-                r.spi_tolerance,
-                False,  # the learner is paused: no limiter
-            )
-        )
+        service = start_replay_service(cfg, frame_shape, capacity=20_000, limited=False, seed=seed)  # learner paused: no limiter
         workers = [ray.remote(ActorWorker).options(num_cpus=1).remote(cfg, seed + 1 + i, service) for i in range(2)]
         ray.get([w.pid.remote() for w in workers])
         results: dict[int, list[dict[str, float]]] = {1: [], 2: []}

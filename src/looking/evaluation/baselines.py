@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from looking.actor import Actor
+from looking.checkpoint import write_atomic_text
 from looking.config import RunConfig, config_to_dict
 from looking.env.gym import LookAtEnv
 
@@ -103,9 +104,7 @@ def evaluate_fixed_pose(cfg: RunConfig, episodes_per_target: int, seed: int) -> 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data))
-    tmp.replace(path)  # a reader never sees half a file
+    write_atomic_text(path, json.dumps(data))
 
 
 def run_baseline(

@@ -53,8 +53,7 @@ def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agen
 
     from looking.analysis.episodes import load_run
 
-    cfg, learner, state, checkpoint = load_run(run_dir)
-    env = LookAtEnv(cfg.env)
+    cfg, learner, state, checkpoint, env = load_run(run_dir)
     actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
     with torch.no_grad():
         result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
