@@ -110,9 +110,13 @@ def test_reset_randomization():
         assert poses[:, j].max() - poses[:, j].min() > 0.5 * (hi - lo)  # covers the range
     assert len({tuple(b) for b in np.array(boxes).round(6)}) == 40
     assert set(targets) == set(range(5))
+    for seed in range(40, 400):
+        task.reset(np.random.default_rng(seed))
+        in_view.append(task.info(task.sensor_values(), task.sensor_values())["hand_in_view"])
     out_share = 1.0 - np.mean(in_view)
-    # The random yaw (and distance) put the hand out of view a large share of the time.
-    assert 0.3 <= out_share <= 0.9, out_share
+    # The random yaw puts the hand out of a 90-degree view about three quarters of the time
+    # (docs/environment.md: 72 % over 3000 resets; the paper says half); 400 resets: s.e. 0.022.
+    assert 0.62 <= out_share <= 0.82, out_share
     task.close()
 
 

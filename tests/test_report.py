@@ -113,3 +113,32 @@ def test_runs_at_another_resolution_get_rows_of_their_own():
     table = build_table([at(21, 1.0), at(47, 2.0)])
     assert [table.row_name(k) for k in table.rows()] == ["Ours (c)", "Ours (conventional 47 px)"]
     assert table.cells[("ours", "conventional 47 px")]["a"].mean == 2.0
+
+
+def test_compare_views_pairs_methods_on_the_same_hand_motion():
+    """Every method is scored on the same held-out hand motions, the paired differences
+    are those of the per-episode errors, and the strata split the random views' episodes."""
+    from looking.config import AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
+    from looking.evaluation.baselines import BLIND_POSE
+    from looking.evaluation.predictor_only import compare_views
+
+    cfg = RunConfig(
+        env=EnvConfig(camera=CameraConfig(kind="conventional"), target_sensors=("wrist_flexion",), episode_seconds=1.0),
+        predictor=PredictorConfig(torso_channels=(4,), mlp=(16,)),
+        agent=AgentConfig(n_step=1, torso_channels=(4,), policy_mlp=(8,), critic_mlp=(8,)),
+        replay=ReplayConfig(capacity=1000, batch_size=8, min_size=10),
+    )
+    r = compare_views(cfg, {"random": None, "blind": BLIND_POSE}, episodes=3, updates=2, eval_episodes=8, close_m=2.5)
+    assert r["hand_motion_paired"]
+    random_l, blind_l = np.asarray(r["per_method"]["random"]["end_L"]), np.asarray(r["per_method"]["blind"]["end_L"])
+    assert len(random_l) == len(blind_l) == 8
+    assert r["paired"]["random-blind"]["mean"] == pytest.approx(float((random_l - blind_l).mean()))
+    assert r["summary"]["random"]["end_L"] == pytest.approx(float(random_l.mean()))
+    frac = r["strata"]["informative_fraction"]
+    assert 0.0 <= frac <= 1.0
+    parts = [
+        (r["strata"][p]["random"], w)
+        for p, w in (("informative", frac), ("uninformative", 1 - frac))
+        if r["strata"][p]["random"] is not None
+    ]
+    assert sum(v * w for v, w in parts) == pytest.approx(float(random_l.mean()))  # the strata partition the episodes
