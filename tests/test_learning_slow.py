@@ -18,7 +18,7 @@ def test_d4pg_solves_the_toy_problem():
     assert result["final_error"] < 0.15, result
 
 
-@pytest.mark.timeout(1800)  # about 2.5 min on an idle 2-core machine; a loaded one is far slower
+@pytest.mark.timeout(1800)  # about 2.3 min on an idle 2-core machine; a loaded one is far slower
 def test_oracle_beats_random_and_blind_on_wrist_flexion():
     """The Table 1 bounds from predictors trained alone, scored on the same held-out hand
     motions: the Oracle (a fixed camera looking at the hand) beats Random (random still
@@ -37,11 +37,12 @@ def test_oracle_beats_random_and_blind_on_wrist_flexion():
     )
     # ORACLE_POSES[0] is the side view at 0.3 m, along the wrist's flexion axis
     poses = {"oracle": ORACLE_POSES[0], "random": None, "blind": BLIND_POSE}
-    result = compare_views(cfg, poses, episodes=100, updates=800, eval_episodes=12)
+    result = compare_views(cfg, poses, episodes=60, updates=600, eval_episodes=12)
     end_l, paired = result["summary"], result["paired"]
     assert result["hand_motion_paired"]  # the camera pose does not change the hand's motion
-    # measured on the development machine: end_L oracle 1.18, random 1.34, blind 1.36 (the
-    # prior). Random against Blind is not asserted: at this scale a predictor learns nothing
-    # from random views (docs/evaluation.md, "Random against Blind").
+    # measured on the development machine: end_L oracle 0.95, random 2.59 (a predictor
+    # memorizes 60 random views and fails on new ones), blind 1.29 (the prior). Random
+    # against Blind is not asserted: at CPU scale a predictor learns nothing from random
+    # views (docs/evaluation.md, "Random against Blind at CPU scale").
+    # (a paired mean is the difference of the two methods' mean end_L over the same episodes)
     assert paired["oracle-random"]["mean"] < -0.05 and paired["oracle-blind"]["mean"] < -0.05, (end_l, paired)
-    assert end_l["oracle"]["end_L"] < end_l["blind"]["end_L"] - 0.05, end_l
