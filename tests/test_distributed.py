@@ -147,6 +147,33 @@ def test_ctrl_c_checkpoints_and_stops_cleanly(tmp_path):
     _assert_no_ray_left(before)
 
 
+def test_ctrl_c_stops_a_parallel_sweep_and_its_runs_checkpoint(tmp_path):
+    """Ctrl-C during `looking experiment --parallel-jobs 2`: each running job (a Ray task)
+    saves a checkpoint and stops, the command exits, and no Ray process is left."""
+    before = _ray_pids()
+    out = tmp_path / "occluder"
+    cmd = [sys.executable, "-m", "looking.cli", "experiment", "occluder", "--seeds", "2", "--parallel-jobs", "2", "--out", str(out)]
+    cmd += ["--preset", "smoke", "--total-env-steps", "100000", "--episodes-per-target", "1", "--no-report", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    runs = [out / "occluder-s0", out / "occluder-s1"]
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and not all((r / "metrics.jsonl").exists() and read_metrics(r) for r in runs):
+            time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=180)
+    finally:
+        proc.kill()
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err, err[-3000:]
+    for run in runs:
+        summary = json.loads((run / "summary.json").read_text())
+        assert summary["stopped_early"] and summary["env_steps"] < 100000, summary
+        assert latest_checkpoint(run) is not None
+    status = json.loads((out / "experiment.json").read_text())
+    assert set(status["jobs"].values()) == {"pending"}
+    _assert_no_ray_left(before)
+
+
 def _episode(steps: int, shape: tuple[int, ...] = (1, 4, 4, 3)) -> Episode:
     return Episode(
         frames=np.zeros((steps + 1, *shape), np.uint8),

@@ -4,6 +4,7 @@ an interrupted sweep continuing), report with every figure, video."""
 from __future__ import annotations
 
 import json
+import os
 
 import imageio.v2 as imageio
 import pytest
@@ -74,8 +75,26 @@ def test_commands_end_to_end(tmp_path, monkeypatch):
 
     # The figure experiments (each with one run: the table's Ours run is their alpha 0 and
     # offset 0), then a report over everything.
-    for name, extra in (("noise", ["--alphas", "0.4"]), ("fovea", ["--offsets", "0.5"]), ("occluder", [])):
+    for name, extra in (("noise", ["--alphas", "0.4"]), ("fovea", ["--offsets", "0.5"])):
         main(["experiment", name, "--out", str(tmp_path / name), "--no-report", *extra, *TINY])
+    # The occluder sweep's two seeds as parallel Ray tasks; the first attempt's s1 cannot
+    # write its directory, so the sweep raises after s0 finishes; the rerun does only s1.
+    occ = tmp_path / "occluder"
+    occ.mkdir()
+    (occ / "occluder-s1").write_text("in the way")
+    parallel = ["experiment", "occluder", "--out", str(occ), "--seeds", "2", "--parallel-jobs", "2", "--no-report", *TINY]
+    with pytest.raises(RuntimeError, match="rerun the same command"):
+        main(parallel)
+    first = json.loads((occ / "experiment.json").read_text())
+    assert first["jobs"] == {"occluder-s0": "done", "occluder-s1": "pending"}
+    s0_done = (occ / "occluder-s0" / "eval" / "agent.json").stat().st_mtime_ns
+    (occ / "occluder-s1").unlink()
+    main(parallel)
+    status = json.loads((occ / "experiment.json").read_text())
+    assert status["jobs"] == {"occluder-s0": "done", "occluder-s1": "done"}
+    assert (occ / "occluder-s0" / "eval" / "agent.json").stat().st_mtime_ns == s0_done, "a finished job was run again"
+    assert set(status["runs"]) == {"occluder-s0", "occluder-s1"}  # kept across the rerun
+    assert all(run["pid"] != os.getpid() for run in status["runs"].values())  # Ray workers ran them
     report = tmp_path / "report"
     main(
         [

@@ -246,6 +246,9 @@ def experiment(
     alphas: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.4),
     offsets: tuple[float, ...] = (-0.5, 0.0, 0.5),
     total_env_steps: int | None = None,
+    parallel_jobs: int = 1,
+    cpus_per_job: float = 1.0,
+    ray_address: str | None = None,
     no_report: bool = False,
     no_progress: bool = False,
 ) -> None:
@@ -266,6 +269,10 @@ def experiment(
         alphas: noise levels of noise.
         offsets: fovea offsets of fovea.
         total_env_steps: override the preset's step budget.
+        parallel_jobs: jobs at once, as Ray tasks (1: one after the other, in process).
+        cpus_per_job: CPUs Ray reserves for each job (with parallel_jobs > 1).
+        ray_address: Ray cluster to run the jobs on (default: a local Ray); OUT must then
+            be on a filesystem every node shares.
         no_report: skip the report at the end.
         no_progress: no progress bars.
     """
@@ -285,6 +292,9 @@ def experiment(
         progress=not no_progress,
         report=not no_report,
         overrides=overrides,
+        parallel_jobs=parallel_jobs,
+        cpus_per_job=cpus_per_job,
+        ray_address=ray_address,
         **kwargs,
     )
     print(json.dumps(result, indent=2))

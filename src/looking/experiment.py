@@ -9,7 +9,12 @@ Experiments (each job is one directory under ``OUT``; a job is done when it hold
 * ``fovea``: Ours with the fovea at horizontal offsets ``offsets`` (figure 7).
 * ``occluder``: Ours trained with the occluding board (figure 9).
 
+Jobs run one after the other in this process, or with ``parallel_jobs`` > 1 as Ray tasks
+(``cpus_per_job`` CPUs each, at most ``parallel_jobs`` at once) on a local Ray or the
+cluster at ``ray_address``; on a cluster, ``OUT`` must be on a filesystem every node shares.
 Training runs use ``--actors`` Ray actors when given (``looking train --actors``).
+``OUT/experiment.json`` records each job's status and, for the jobs that ran, when, on which
+host and in which process (``runs``).
 """
 
 from __future__ import annotations
@@ -17,7 +22,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import os
 import shutil
+import socket
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +39,9 @@ from looking.evaluation.baselines import TRAINED_METHODS, run_baseline
 log = logging.getLogger(__name__)
 
 EXPERIMENTS = ("table1", "noise", "fovea", "occluder")
+
+#: Seconds a Ctrl-C waits for the running jobs to save their checkpoints and stop.
+CANCEL_WAIT_S = 120.0
 
 
 @dataclass(frozen=True)
@@ -87,6 +98,15 @@ def _clear_unstarted(path: Path) -> None:
         shutil.rmtree(path)
 
 
+def _run_job(job: Job, path: Path, episodes_per_target: int, progress: bool) -> dict[str, Any]:
+    """Run (or continue) one job into ``path``; returns where and when it ran."""
+    start = time.time()
+    if job.method in TRAINED_METHODS:
+        _clear_unstarted(path)
+    run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress)
+    return {"start": start, "end": time.time(), "host": socket.gethostname(), "pid": os.getpid()}
+
+
 def run_experiment(
     experiment: str,
     out: Path,
@@ -97,32 +117,115 @@ def run_experiment(
     progress: bool = True,
     report: bool = True,
     overrides: dict[str, Any] | None = None,
+    parallel_jobs: int = 1,
+    cpus_per_job: float = 1.0,
+    ray_address: str | None = None,
     **plan_kwargs: Any,
 ) -> dict[str, Any]:
-    """Run (or continue) every job of ``experiment`` into ``out``, then ``looking report``."""
+    """Run (or continue) every job of ``experiment`` into ``out``, then ``looking report``.
+
+    ``parallel_jobs`` > 1 runs jobs as Ray tasks (see the module docstring). A job that fails
+    stops the sweep: no new job starts, those running finish, then the error is raised;
+    rerunning continues from the finished jobs and the runs' checkpoints.
+    """
     if preset not in PRESETS:
         raise ValueError(f"preset={preset!r} is unknown; allowed {', '.join(PRESETS)}")
+    if parallel_jobs < 1:
+        raise ValueError(f"parallel_jobs={parallel_jobs} is out of range; allowed >= 1")
+    if cpus_per_job <= 0:
+        raise ValueError(f"cpus_per_job={cpus_per_job} is out of range; allowed > 0")
     base = dataclasses.replace(PRESETS[preset], preset=preset, actors=actors, **(overrides or {}))
     jobs = plan(experiment, base, seeds, **plan_kwargs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     status_path = out / "experiment.json"
-    status = {"experiment": experiment, "preset": preset, "seeds": seeds, "jobs": {j.name: "pending" for j in jobs}}
-    bar = tqdm(jobs, desc=experiment, unit="job", disable=not progress)
-    for job in bar:
-        path = out / job.name
-        bar.set_postfix_str(job.name)
-        if (path / "eval" / "agent.json").exists():
+    status: dict[str, Any] = {
+        "experiment": experiment,
+        "preset": preset,
+        "seeds": seeds,
+        "jobs": {j.name: "pending" for j in jobs},
+        "runs": json.loads(status_path.read_text()).get("runs", {}) if status_path.exists() else {},
+    }
+    todo = []
+    for job in jobs:
+        if (out / job.name / "eval" / "agent.json").exists():
             status["jobs"][job.name] = "done"
-            continue
-        if job.method in TRAINED_METHODS:
-            _clear_unstarted(path)
-        run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress)
+        else:
+            todo.append(job)
+    write_atomic_text(status_path, json.dumps(status, indent=2))
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=experiment, unit="job", disable=not progress)
+
+    def finished(job: Job, run: dict[str, Any]) -> None:
         status["jobs"][job.name] = "done"
+        status["runs"][job.name] = run
         write_atomic_text(status_path, json.dumps(status, indent=2))
+        bar.update(1)
+
+    try:
+        if parallel_jobs == 1:
+            for job in todo:
+                bar.set_postfix_str(job.name)
+                finished(job, _run_job(job, out / job.name, episodes_per_target, progress))
+        else:
+            _run_parallel(todo, out, episodes_per_target, parallel_jobs, cpus_per_job, ray_address, finished)
+    finally:
+        bar.close()
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
     if report:
         from looking.analysis.report import make_report
 
         result["report"] = make_report([out], out / "report")
     return result
+
+
+def _run_parallel(
+    todo: list[Job],
+    out: Path,
+    episodes_per_target: int,
+    parallel_jobs: int,
+    cpus_per_job: float,
+    ray_address: str | None,
+    finished: Any,
+) -> None:
+    """Run ``todo`` as Ray tasks, at most ``parallel_jobs`` at once, calling ``finished``
+    as each ends; the first failure stops new submissions and is raised once the running
+    tasks are done."""
+    import ray
+
+    from looking.distributed import init_ray
+
+    started_ray = init_ray(ray_address)
+    try:
+        remote_job = ray.remote(num_cpus=cpus_per_job, max_retries=0)(_run_job)
+        pending = list(todo)
+        running: dict[Any, Job] = {}
+        error: BaseException | None = None
+        try:
+            while pending or running:
+                while pending and error is None and len(running) < parallel_jobs:
+                    job = pending.pop(0)
+                    running[remote_job.remote(job, out / job.name, episodes_per_target, False)] = job
+                if not running:
+                    break
+                # A timeout, so that Ctrl-C reaches this loop while the jobs run.
+                ready, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
+                for ref in ready:
+                    job = running.pop(ref)
+                    try:
+                        finished(job, ray.get(ref))
+                    except ray.exceptions.RayError as exc:
+                        log.error("job %s failed: %s", job.name, exc)
+                        error = error or exc
+        except KeyboardInterrupt:
+            # Ray's cancel raises KeyboardInterrupt inside each job, as Ctrl-C would in
+            # a single run: a training run saves a checkpoint and stops.
+            log.warning("interrupted: stopping %d running jobs; rerun the same command to continue", len(running))
+            for ref in running:
+                ray.cancel(ref)
+            ray.wait(list(running), num_returns=len(running), timeout=CANCEL_WAIT_S)
+            raise
+        if error is not None:
+            raise RuntimeError(f"an experiment job failed; rerun the same command to continue: {error}") from error
+    finally:
+        if started_ray:
+            ray.shutdown()
