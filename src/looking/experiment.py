@@ -26,6 +26,7 @@ import os
 import shutil
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -185,7 +186,7 @@ def _run_parallel(
     parallel_jobs: int,
     cpus_per_job: float,
     ray_address: str | None,
-    finished: Any,
+    finished: Callable[[Job, dict[str, Any]], None],
 ) -> None:
     """Run ``todo`` as Ray tasks, at most ``parallel_jobs`` at once, calling ``finished``
     as each ends; the first failure stops new submissions and is raised once the running
