@@ -174,6 +174,18 @@ def test_ctrl_c_stops_a_parallel_sweep_and_its_runs_checkpoint(tmp_path):
     _assert_no_ray_left(before)
 
 
+def test_parallel_sweep_that_cannot_fit_is_refused_before_any_job_starts(tmp_path):
+    """Jobs whose actors would wait for CPUs the jobs themselves hold would hang: refused."""
+    from looking.experiment import run_experiment
+
+    before = _ray_pids()
+    actors = os.cpu_count() or 1  # 2 jobs x (1 + actors) CPUs > the machine's CPUs
+    with pytest.raises(ValueError, match=rf"need {2 * (1 + actors)} CPUs; the Ray cluster has \d+: lower"):
+        run_experiment("occluder", tmp_path / "occ", "smoke", seeds=2, actors=actors, progress=False, report=False, parallel_jobs=2)
+    assert not list((tmp_path / "occ").glob("occluder-s*"))
+    _assert_no_ray_left(before)
+
+
 def _episode(steps: int, shape: tuple[int, ...] = (1, 4, 4, 3)) -> Episode:
     return Episode(
         frames=np.zeros((steps + 1, *shape), np.uint8),

@@ -24,7 +24,9 @@ import json
 import logging
 import os
 import shutil
+import signal
 import socket
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -135,7 +137,8 @@ def run_experiment(
         raise ValueError(f"parallel_jobs={parallel_jobs} is out of range; allowed >= 1")
     if cpus_per_job <= 0:
         raise ValueError(f"cpus_per_job={cpus_per_job} is out of range; allowed > 0")
-    base = dataclasses.replace(PRESETS[preset], preset=preset, actors=actors, **(overrides or {}))
+    # ray_address also reaches the runs, for their actors when the jobs run one by one here.
+    base = dataclasses.replace(PRESETS[preset], preset=preset, actors=actors, ray_address=ray_address, **(overrides or {}))
     jobs = plan(experiment, base, seeds, **plan_kwargs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -197,10 +200,24 @@ def _run_parallel(
 
     started_ray = init_ray(ray_address)
     try:
+        # Jobs that wait for CPUs their own actors hold would wait forever: refuse instead.
+        actors = max(job.base.actors for job in todo) if todo else 0
+        need = min(parallel_jobs, len(todo)) * (cpus_per_job + actors)
+        have = ray.cluster_resources().get("CPU", 0.0)
+        if need > have:
+            raise ValueError(
+                f"{min(parallel_jobs, len(todo))} parallel jobs x ({cpus_per_job:g} CPUs + {actors} actors) need {need:g} CPUs; "
+                f"the Ray cluster has {have:g}: lower --parallel-jobs, --cpus-per-job or --actors"
+            )
         remote_job = ray.remote(num_cpus=cpus_per_job, max_retries=0)(_run_job)
         pending = list(todo)
         running: dict[Any, Job] = {}
         error: BaseException | None = None
+        # Ctrl-C must reach this loop even when the parent shell left SIGINT ignored (a
+        # backgrounded CI job, say); a training run's own handler does the same.
+        previous = (
+            signal.signal(signal.SIGINT, signal.default_int_handler) if threading.current_thread() is threading.main_thread() else None
+        )
         try:
             while pending or running:
                 while pending and error is None and len(running) < parallel_jobs:
@@ -225,6 +242,9 @@ def _run_parallel(
                 ray.cancel(ref)
             ray.wait(list(running), num_returns=len(running), timeout=CANCEL_WAIT_S)
             raise
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
         if error is not None:
             raise RuntimeError(f"an experiment job failed; rerun the same command to continue: {error}") from error
     finally:
