@@ -142,3 +142,16 @@ def test_compare_views_pairs_methods_on_the_same_hand_motion():
         if r["strata"][p]["random"] is not None
     ]
     assert sum(v * w for v, w in parts) == pytest.approx(float(random_l.mean()))  # the strata partition the episodes
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="needs a machine without CUDA")
+def test_predictor_only_training_uses_the_run_device():
+    """Blind and Oracle predictors train on ``RunConfig.device`` like the training runs; a
+    device this machine lacks is a clear error before any episode is collected."""
+    import dataclasses
+
+    from looking.evaluation.predictor_only import train_predictor_only
+
+    cfg = dataclasses.replace(PRESETS["smoke"], device="cuda")
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        train_predictor_only(cfg, episodes=1, updates=1)

@@ -17,17 +17,21 @@ from looking.actor import Actor, run_episode
 from looking.config import RunConfig
 from looking.env.gym import LookAtEnv
 from looking.learner import Learner
+from looking.loop import episode_metrics, resolve_device
 from looking.replay import Replay
 
 
 def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int = 0, camera_policy: str = "zero") -> Learner:
     """Fit a predictor on ``episodes`` episodes of ``camera_policy`` (zero: hold still).
 
-    Uses ``cfg.replay.batch_size`` and ``cfg.predictor``; the agent is never trained.
+    Uses ``cfg.replay.batch_size``, ``cfg.predictor`` and the learner device ``cfg.device``
+    (so on a GPU machine the Blind and Oracle predictors train where Ours does); the agent
+    is never trained.
     """
     torch.manual_seed(seed)
+    device = resolve_device(cfg.device)  # before building anything: a bad device fails at once
     env = LookAtEnv(cfg.env)
-    learner = Learner(cfg, env.task.sensors.bounds, device="cpu")
+    learner = Learner(cfg, env.task.sensors.bounds, device=device)
     replay = Replay(
         max(episodes * (cfg.env.steps_per_episode + 1), 100),
         env.observation_space["image"].shape,
@@ -71,8 +75,6 @@ def compare_views(
     than ``close_m`` at the episode's end (the views that could inform its predictor) and
     gives every method's mean end_L on each part.
     """
-    from looking.loop import episode_metrics
-
     target = cfg.env.target_sensors[0]
     per_method: dict[str, dict[str, list[float]]] = {}
     sensors_by_method: dict[str, list[np.ndarray]] = {}
