@@ -25,7 +25,8 @@ from looking.replay import Replay
 
 def write_atomic_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a synced temporary file and a rename, so that a
-    reader (or a resumed run) never sees half a file."""
+    reader (or a resumed run) never sees half a file. Creates the parent directory."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as f:
         f.write(text)

@@ -161,7 +161,6 @@ def evaluate(
     _setup_logging()
     result = evaluate_run(str(run_dir), episodes_per_target, policy, seed)
     path = out or run_dir / "eval" / f"{policy}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic_text(path, json.dumps(result))
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
@@ -195,17 +194,14 @@ def baseline(
         total_env_steps: override the preset's step budget.
         no_progress: no progress bars.
     """
-    import dataclasses
-
-    from looking.config import PRESETS
+    from looking.config import PRESETS, preset_config
     from looking.evaluation.baselines import run_baseline
 
     _setup_logging()
     if preset not in PRESETS:
         raise SystemExit(f"looking baseline: unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
-    base = dataclasses.replace(PRESETS[preset], preset=preset, actors=actors)
-    if total_env_steps is not None:
-        base = dataclasses.replace(base, total_env_steps=total_env_steps)
+    budget = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
+    base = preset_config(preset, actors=actors, **budget)
     path = out or Path("runs") / "baselines" / f"{name}-{camera}-s{seed}"
     result = run_baseline(name, base, camera, seed, path, episodes_per_target, progress=not no_progress)
     data = json.loads(result.read_text())
@@ -354,7 +350,6 @@ def _flag_fields(args: list[str]) -> list[str]:
 def train_cli(argv: list[str]) -> dict:
     """``looking train``: presets and run directories around :func:`looking.loop.train`."""
     import argparse
-    import dataclasses
     import time
 
     from looking.config import PRESETS, RunConfig
@@ -375,7 +370,7 @@ def train_cli(argv: list[str]) -> dict:
     if known.preset not in PRESETS:
         raise SystemExit(f"looking train: unknown --preset {known.preset!r}; choose one of {names}")
     base = PRESETS[known.preset]
-    cfg = tyro.cli(RunConfig, default=dataclasses.replace(base, preset=known.preset), args=rest, prog="looking train")
+    cfg = tyro.cli(RunConfig, default=base, args=rest, prog="looking train")
     _setup_logging()
     if known.resume is not None:
         given = _flag_fields(rest)

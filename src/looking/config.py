@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import tyro
 
@@ -406,6 +406,13 @@ def _paper() -> RunConfig:
 
 #: Named starting points for ``looking train --preset``; flags given after it override fields.
 PRESETS: dict[str, RunConfig] = {"smoke": _smoke(), "cpu-small": _cpu_small(), "paper": _paper()}
+
+
+def preset_config(name: str, **changes: Any) -> RunConfig:
+    """The preset ``name`` with ``changes`` (field=value) applied; a clear error for an unknown name."""
+    if name not in PRESETS:
+        raise ValueError(f"preset={name!r} is unknown; allowed {', '.join(PRESETS)}")
+    return dataclasses.replace(PRESETS[name], **changes) if changes else PRESETS[name]
 
 
 def config_to_dict(cfg: object) -> dict:

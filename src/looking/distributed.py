@@ -29,7 +29,6 @@ from __future__ import annotations
 import collections
 import logging
 import os
-import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +37,6 @@ from typing import Any
 import numpy as np
 import ray
 import torch
-from tqdm import tqdm
 
 from looking.actor import Actor, run_episode
 from looking.config import RunConfig
@@ -446,58 +444,52 @@ class DistributedTrainer(RunBase):
     def run(self) -> dict[str, Any]:
         """Train to ``total_env_steps`` on Ray; returns a summary. Raises TrainingDiverged on NaN."""
         cfg = self.cfg
-        previous = signal.signal(signal.SIGINT, self._on_sigint)
-        bar = tqdm(
-            total=cfg.total_env_steps, initial=self.env_steps, unit="step", dynamic_ncols=True, disable=not self.progress, desc="train"
-        )
-        try:
-            self._publish()
-            self.slots = [_Slot(i) for i in range(cfg.actors)]
-            for slot in self.slots:
-                self._spawn(slot)
-                for _ in range(CALLS_IN_FLIGHT):
-                    self._launch(slot)
-            if cfg.eval_every_s > 0:
-                self._spawn_evaluator(0)
-            samples: collections.deque = collections.deque()
-            eval_state: dict[str, Any] = {"ref": None, "last": time.monotonic(), "count": 0}
-            last_ckpt = time.monotonic()
-            last_published = self.learner.updates
-            metrics: dict[str, float] = {}
-            while not self._stop and self.env_steps < cfg.total_env_steps:
-                bar.update(self._poll_actors())
-                self._poll_evaluator(eval_state)
-                while len(samples) < PREFETCH:
-                    samples.append(self.service.sample.remote(cfg.replay.batch_size))
-                t0 = time.perf_counter()
-                ready, _ = ray.wait([samples[0]], timeout=0.05)
-                if not ready:
-                    self.learner_wait_s += time.perf_counter() - t0
-                    continue
-                batch, counters = ray.get(samples.popleft())
-                if batch is None:  # the limiter holds the learner: actors are behind
-                    time.sleep(0.01)
-                    self.learner_wait_s += time.perf_counter() - t0
-                    continue
-                metrics = self._learn(batch, self._update_extra(counters))
-                if self.learner.updates - last_published >= cfg.weights_every_updates:
-                    self._publish()
-                    last_published = self.learner.updates
-                bar.set_postfix(
-                    upd=self.learner.updates, pred=f"{metrics['predictor_loss']:.3g}", restarts=self.actor_restarts, refresh=False
-                )
-                if time.monotonic() - last_ckpt >= cfg.checkpoint_every_s:
-                    self.checkpoint()
-                    last_ckpt = time.monotonic()
-            self._poll_evaluator(eval_state, final=not self._stop)
-            self._stop_actors()
-            self._drain()
-            self.checkpoint()
-        finally:
-            bar.close()
-            signal.signal(signal.SIGINT, previous)
-            self.logger.flush()
-            self._shutdown()
+        with self._running() as bar:
+            try:
+                self._publish()
+                self.slots = [_Slot(i) for i in range(cfg.actors)]
+                for slot in self.slots:
+                    self._spawn(slot)
+                    for _ in range(CALLS_IN_FLIGHT):
+                        self._launch(slot)
+                if cfg.eval_every_s > 0:
+                    self._spawn_evaluator(0)
+                samples: collections.deque = collections.deque()
+                eval_state: dict[str, Any] = {"ref": None, "last": time.monotonic(), "count": 0}
+                last_ckpt = time.monotonic()
+                last_published = self.learner.updates
+                metrics: dict[str, float] = {}
+                while not self._stop and self.env_steps < cfg.total_env_steps:
+                    bar.update(self._poll_actors())
+                    self._poll_evaluator(eval_state)
+                    while len(samples) < PREFETCH:
+                        samples.append(self.service.sample.remote(cfg.replay.batch_size))
+                    t0 = time.perf_counter()
+                    ready, _ = ray.wait([samples[0]], timeout=0.05)
+                    if not ready:
+                        self.learner_wait_s += time.perf_counter() - t0
+                        continue
+                    batch, counters = ray.get(samples.popleft())
+                    if batch is None:  # the limiter holds the learner: actors are behind
+                        time.sleep(0.01)
+                        self.learner_wait_s += time.perf_counter() - t0
+                        continue
+                    metrics = self._learn(batch, self._update_extra(counters))
+                    if self.learner.updates - last_published >= cfg.weights_every_updates:
+                        self._publish()
+                        last_published = self.learner.updates
+                    bar.set_postfix(
+                        upd=self.learner.updates, pred=f"{metrics['predictor_loss']:.3g}", restarts=self.actor_restarts, refresh=False
+                    )
+                    if time.monotonic() - last_ckpt >= cfg.checkpoint_every_s:
+                        self.checkpoint()
+                        last_ckpt = time.monotonic()
+                self._poll_evaluator(eval_state, final=not self._stop)
+                self._stop_actors()
+                self._drain()
+                self.checkpoint()
+            finally:
+                self._shutdown()
         counters = self._final_counters
         return self._finish(
             self._summary(

@@ -36,7 +36,7 @@ from typing import Any
 from tqdm import tqdm
 
 from looking.checkpoint import latest_checkpoint, write_atomic_text
-from looking.config import PRESETS, RunConfig
+from looking.config import RunConfig, preset_config
 from looking.evaluation.baselines import TRAINED_METHODS, run_baseline
 
 log = logging.getLogger(__name__)
@@ -131,14 +131,12 @@ def run_experiment(
     stops the sweep: no new job starts, those running finish, then the error is raised;
     rerunning continues from the finished jobs and the runs' checkpoints.
     """
-    if preset not in PRESETS:
-        raise ValueError(f"preset={preset!r} is unknown; allowed {', '.join(PRESETS)}")
     if parallel_jobs < 1:
         raise ValueError(f"parallel_jobs={parallel_jobs} is out of range; allowed >= 1")
     if cpus_per_job <= 0:
         raise ValueError(f"cpus_per_job={cpus_per_job} is out of range; allowed > 0")
     # ray_address also reaches the runs, for their actors when the jobs run one by one here.
-    base = dataclasses.replace(PRESETS[preset], preset=preset, actors=actors, ray_address=ray_address, **(overrides or {}))
+    base = preset_config(preset, actors=actors, ray_address=ray_address, **(overrides or {}))
     jobs = plan(experiment, base, seeds, **plan_kwargs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -170,7 +168,7 @@ def run_experiment(
             for job in todo:
                 bar.set_postfix_str(job.name)
                 finished(job, _run_job(job, out / job.name, episodes_per_target, progress))
-        else:
+        elif todo:  # (nothing left to do needs no Ray)
             _run_parallel(todo, out, episodes_per_target, parallel_jobs, cpus_per_job, ray_address, finished)
     finally:
         bar.close()
@@ -191,7 +189,7 @@ def _run_parallel(
     ray_address: str | None,
     finished: Callable[[Job, dict[str, Any]], None],
 ) -> None:
-    """Run ``todo`` as Ray tasks, at most ``parallel_jobs`` at once, calling ``finished``
+    """Run ``todo`` (not empty) as Ray tasks, at most ``parallel_jobs`` at once, calling ``finished``
     as each ends; the first failure stops new submissions and is raised once the running
     tasks are done."""
     import ray
@@ -199,25 +197,25 @@ def _run_parallel(
     from looking.distributed import init_ray
 
     started_ray = init_ray(ray_address)
+    # Ctrl-C must reach this loop even when the parent shell left SIGINT ignored (a
+    # backgrounded CI job, say); a training run's own handler does the same.
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler) if in_main else None
     try:
         # Jobs that wait for CPUs their own actors hold would wait forever: refuse instead.
-        actors = max(job.base.actors for job in todo) if todo else 0
-        need = min(parallel_jobs, len(todo)) * (cpus_per_job + actors)
+        actors = max(job.base.actors for job in todo)
+        at_once = min(parallel_jobs, len(todo))
+        need = at_once * (cpus_per_job + actors)
         have = ray.cluster_resources().get("CPU", 0.0)
         if need > have:
             raise ValueError(
-                f"{min(parallel_jobs, len(todo))} parallel jobs x ({cpus_per_job:g} CPUs + {actors} actors) need {need:g} CPUs; "
+                f"{at_once} parallel jobs x ({cpus_per_job:g} CPUs + {actors} actors) need {need:g} CPUs; "
                 f"the Ray cluster has {have:g}: lower --parallel-jobs, --cpus-per-job or --actors"
             )
         remote_job = ray.remote(num_cpus=cpus_per_job, max_retries=0)(_run_job)
         pending = list(todo)
         running: dict[Any, Job] = {}
         error: BaseException | None = None
-        # Ctrl-C must reach this loop even when the parent shell left SIGINT ignored (a
-        # backgrounded CI job, say); a training run's own handler does the same.
-        previous = (
-            signal.signal(signal.SIGINT, signal.default_int_handler) if threading.current_thread() is threading.main_thread() else None
-        )
         try:
             while pending or running:
                 while pending and error is None and len(running) < parallel_jobs:
@@ -242,11 +240,10 @@ def _run_parallel(
                 ray.cancel(ref)
             ray.wait(list(running), num_returns=len(running), timeout=CANCEL_WAIT_S)
             raise
-        finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
         if error is not None:
             raise RuntimeError(f"an experiment job failed; rerun the same command to continue: {error}") from error
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
         if started_ray:
             ray.shutdown()

@@ -9,11 +9,13 @@ uninterrupted one would have.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
 import signal
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -171,6 +173,21 @@ class RunBase:
         self._stop = True
         log.warning("interrupt: checkpointing and stopping (press Ctrl-C again to abort)")
 
+    @contextlib.contextmanager
+    def _running(self) -> Iterator[tqdm]:
+        """The frame of a run's loop: Ctrl-C asks it to stop, a progress bar over env
+        steps; on the way out the bar closes, the handler is restored, logs are flushed."""
+        previous = signal.signal(signal.SIGINT, self._on_sigint)
+        bar = tqdm(
+            total=self.cfg.total_env_steps, initial=self.env_steps, unit="step", dynamic_ncols=True, disable=not self.progress, desc="train"
+        )
+        try:
+            yield bar
+        finally:
+            bar.close()
+            signal.signal(signal.SIGINT, previous)
+            self.logger.flush()
+
     # -- learning ---------------------------------------------------------------------
 
     def _learn(self, batch: Batch, extra: dict[str, float] | None = None) -> dict[str, float]:
@@ -219,7 +236,7 @@ class RunBase:
         }
 
     def _finish(self, summary: dict[str, Any]) -> dict[str, Any]:
-        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_atomic_text(self.run_dir / "summary.json", json.dumps(summary, indent=2))
         from looking.analysis.curves import plot_run
 
         plot_run(self.run_dir)
@@ -286,13 +303,9 @@ class Trainer(RunBase):
         """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN."""
         cfg = self.cfg
         actor = Actor(self.learner.agent, len(cfg.env.target_sensors), cfg.agent.sigma, self.actor_rng)
-        previous = signal.signal(signal.SIGINT, self._on_sigint)
-        bar = tqdm(
-            total=cfg.total_env_steps, initial=self.env_steps, unit="step", dynamic_ncols=True, disable=not self.progress, desc="train"
-        )
         last_ckpt = time.monotonic()
         last_update_metrics: dict[str, float] = {}
-        try:
+        with self._running() as bar:
             while self.env_steps < cfg.total_env_steps and not self._stop:
                 # Actors wait while the learner is behind its ratio (only after a resume
                 # without replay can this be true in one process).
@@ -320,10 +333,6 @@ class Trainer(RunBase):
                     self.checkpoint()
                     last_ckpt = time.monotonic()
             self.checkpoint()
-        finally:
-            bar.close()
-            signal.signal(signal.SIGINT, previous)
-            self.logger.flush()
         return self._finish(self._summary(samples_per_insert=self.replay.sampled / max(1, self.replay.inserted)))
 
     def _learn_one(self) -> dict[str, float]:

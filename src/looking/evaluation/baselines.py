@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from looking.actor import Actor
-from looking.checkpoint import write_atomic_text
+from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import RunConfig, config_to_dict
 from looking.env.gym import LookAtEnv
 
@@ -102,11 +102,6 @@ def evaluate_fixed_pose(cfg: RunConfig, episodes_per_target: int, seed: int) -> 
     return result
 
 
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic_text(path, json.dumps(data))
-
-
 def run_baseline(
     method: str,
     base: RunConfig,
@@ -138,8 +133,6 @@ def run_baseline(
         from looking.loop import train
 
         cfg = method_config(method, base, camera, seed)
-        from looking.checkpoint import latest_checkpoint
-
         resume = latest_checkpoint(out) is not None
         if not resume and (out / "config.json").exists():
             raise FileExistsError(f"{out} holds a run without a checkpoint (killed at its start?); remove it to start again")
@@ -154,7 +147,7 @@ def run_baseline(
     else:
         result = _oracle(base, camera, seed, out, episodes_per_target, poses or ORACLE_POSES)
     result.update(meta)
-    _write_json(result_path, result)
+    write_atomic_text(result_path, json.dumps(result))
     return result_path
 
 
@@ -171,7 +164,7 @@ def _oracle(
         log.info("oracle pose %d/%d: %s", k + 1, len(poses), pose)
         cfg = _fixed_pose(base, camera, seed, pose)
         res = evaluate_fixed_pose(cfg, episodes_per_target, seed)
-        _write_json(path, res)
+        write_atomic_text(path, json.dumps(res))
         per_pose.append(res)
     names = list(per_pose[0]["per_target"])
     per_target, summary, best = {}, {}, {}

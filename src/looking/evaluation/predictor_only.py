@@ -94,8 +94,8 @@ def compare_views(
             rec["end_L"].append(m["end_L"])
             rec["mean_L"].append(m["mean_L"])
             sensors_by_method[name].append(episode.sensors)
-            wrist = env.task.sensors.locations(env.task.data)[0]
-            flags.append(bool(traj.target_visible[-1][0]) and float(np.linalg.norm(traj.camera_pos[-1] - wrist)) < close_m)
+            target_pos = env.task.sensors.locations(env.task.data)[0]
+            flags.append(bool(traj.target_visible[-1][0]) and float(np.linalg.norm(traj.camera_pos[-1] - target_pos)) < close_m)
         env.close()
         per_method[name] = rec
         if pose is None:

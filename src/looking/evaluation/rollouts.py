@@ -52,15 +52,14 @@ def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agen
     import torch
 
     from looking.analysis.episodes import load_run
+    from looking.config import config_to_dict
+    from looking.evaluation.baselines import method_of
 
     cfg, learner, state, checkpoint, env = load_run(run_dir)
     actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
     with torch.no_grad():
         result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
     env.close()
-    from looking.config import config_to_dict
-    from looking.evaluation.baselines import method_of
-
     result.update(
         method=method_of(cfg),
         camera=cfg.env.camera.kind,
