@@ -13,9 +13,9 @@ import numpy as np
 import torch
 
 from looking.actor import Actor
-from looking.analysis.frames import composite_frame
 from looking.checkpoint import latest_checkpoint, load_state
 from looking.config import RunConfig, run_config_from_dict
+from looking.env.frames import composite_frame
 from looking.env.gym import LookAtEnv
 from looking.learner import Learner
 

@@ -10,8 +10,8 @@ matplotlib.use("Agg")  # headless: figures are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from looking.analysis.frames import nested, upsample  # noqa: E402
 from looking.env.camera import CameraGeometry  # noqa: E402
+from looking.env.frames import nested, upsample  # noqa: E402
 
 
 def figure1(

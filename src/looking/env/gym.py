@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium import spaces
 
 from looking.config import CameraConfig, EnvConfig
+from looking.env.frames import composite_frame
 from looking.env.task import LookAtTask
 
 ENV_ID = "looking/LookAt-v0"
@@ -97,8 +98,6 @@ class LookAtEnv(gymnasium.Env):
         """Third-person view with the agent's scales below it, (H, W, 3) uint8."""
         if self.render_mode != "rgb_array":
             return None
-        from looking.analysis.frames import composite_frame
-
         return composite_frame(self.task.render_overview(), self.task.render_agent())
 
     def close(self) -> None:

@@ -1,6 +1,9 @@
-"""Image composition for figures and videos: nested foveal views, side-by-side strips.
+"""Image composition for the render mode, figures and videos: nested foveal views,
+side-by-side strips, the video frame.
 
-Pure numpy on uint8 arrays; imports no training code and no renderer.
+Pure numpy on uint8 arrays; imports no training code and no renderer. It lives beside the
+environment because the environment's ``render()`` composes its frame with it, and the
+analysis figures import it from here (analysis depends on env, never the reverse).
 """
 
 from __future__ import annotations

@@ -1,0 +1,46 @@
+"""A training run, in this process or on Ray: the one switch between the two trainers.
+
+:func:`train` sits above :mod:`looking.loop` (the in-process :class:`~looking.loop.Trainer`)
+and :mod:`looking.distributed` (the Ray :class:`~looking.distributed.DistributedTrainer`,
+which builds on the loop's :class:`~looking.loop.RunBase`), so neither imports the other's
+caller. Ray is imported only when a run asks for actors.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from looking.config import RunConfig
+from looking.loop import RunBase, Trainer, resolve_run
+
+
+def train(
+    cfg: RunConfig | None,
+    run_dir: Path,
+    resume: bool = False,
+    progress: bool = True,
+    total_env_steps: int | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) a training run to completion; returns its summary.
+
+    ``cfg.actors > 0`` runs it on Ray (:class:`looking.distributed.DistributedTrainer`),
+    otherwise in this process. ``overrides`` (resume only) may change the fields in
+    :data:`RESUME_OVERRIDES`; ``total_env_steps`` is a shorthand for one of them.
+    """
+    overrides = dict(overrides or {})
+    if total_env_steps is not None:
+        overrides["total_env_steps"] = total_env_steps
+    resolved, checkpoint = resolve_run(cfg, run_dir, resume, overrides)
+    trainer: RunBase
+    if resolved.actors > 0:
+        from looking.distributed import DistributedTrainer  # imports ray
+
+        trainer = DistributedTrainer(resolved, run_dir, checkpoint, progress=progress)
+    else:
+        trainer = Trainer(cfg, run_dir, resume=resume, progress=progress, overrides=overrides)
+    try:
+        return trainer.run()
+    finally:
+        trainer.close()
