@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium
 import mujoco
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 import looking
-from looking.config import CameraConfig, EnvConfig
+from looking.config import PRESETS, CameraConfig, EnvConfig
 from looking.env.camera import CameraGeometry
 from looking.env.driver import PerlinDriver
 from looking.env.gym import ENV_ID, LookAtEnv
@@ -94,30 +96,55 @@ def test_spec_conformance_and_truncation(env):
 
 
 def test_reset_randomization():
-    task = LookAtTask(EnvConfig())
-    poses, boxes, targets, in_view = [], [], [], []
+    cfg = EnvConfig()
+    task = LookAtTask(cfg)
+    poses, boxes, targets = [], [], []
     for seed in range(40):
         task.reset(np.random.default_rng(seed))
         poses.append(task.data.qpos[task.ids.cambot_qpos].copy())
         boxes.append(task.model.geom_size[task.ids.box_geom].copy())
         targets.append(task.target_index)
-        info = task.info(task.sensor_values(), task.sensor_values())
-        in_view.append(info["hand_in_view"])
     poses = np.array(poses)
     assert len({tuple(p) for p in poses.round(6)}) == 40
-    for j, (lo, hi) in enumerate(CAMBOT_RANGES):
+    assert cfg.cambot_reset_ranges[3] == pytest.approx((-math.pi / 2, math.pi / 2))  # the paper's "out of view half the time"
+    for j, (lo, hi) in enumerate(cfg.cambot_reset_ranges):
         assert poses[:, j].min() >= lo - 1e-3 and poses[:, j].max() <= hi + 1e-3
         assert poses[:, j].max() - poses[:, j].min() > 0.5 * (hi - lo)  # covers the range
     assert len({tuple(b) for b in np.array(boxes).round(6)}) == 40
     assert set(targets) == set(range(5))
-    for seed in range(40, 400):
-        task.reset(np.random.default_rng(seed))
-        in_view.append(task.info(task.sensor_values(), task.sensor_values())["hand_in_view"])
-    out_share = 1.0 - np.mean(in_view)
-    # The random yaw puts the hand out of a 90-degree view about three quarters of the time
-    # (docs/environment.md: 72 % over 3000 resets; the paper says half); 400 resets: s.e. 0.022.
-    assert 0.62 <= out_share <= 0.82, out_share
     task.close()
+
+
+def test_hand_in_view_about_half_the_time():
+    """Paper 4.1: the random yaw puts the hand entirely out of view half the time.
+
+    Measured over 1,200 resets of the conventional 90-degree camera (docs/environment.md):
+    any key body of the hand in view about 56 %, the wrist about 50 % (s.e. 0.014).
+    """
+    task = LookAtTask(EnvConfig(camera=CameraConfig(kind="conventional"), target_sensors=("wrist_flexion",)))
+    any_body, wrist = [], []
+    for seed in range(1200):
+        task.reset(np.random.default_rng(seed))
+        info = task.info(task.sensor_values(), task.sensor_values())
+        any_body.append(info["hand_in_view"])
+        wrist.append(bool(info["target_visible"][0]))
+    assert 0.49 <= np.mean(any_body) <= 0.63, np.mean(any_body)
+    assert 0.43 <= np.mean(wrist) <= 0.57, np.mean(wrist)
+    task.close()
+
+
+def test_reset_ranges_are_configurable_and_validated():
+    cfg = EnvConfig(reset_azimuth=(0.1, 0.2), reset_elevation=(0.5, 0.6), reset_distance=(0.3, 0.4), reset_yaw=(0.0, 0.0))
+    task = LookAtTask(cfg)
+    for seed in range(20):
+        task.reset(np.random.default_rng(seed))
+        q = task.data.qpos[task.ids.cambot_qpos]
+        for j, (lo, hi) in enumerate(cfg.cambot_reset_ranges):
+            assert lo - 1e-3 <= q[j] <= hi + 1e-3, (j, q[j])
+    task.close()
+    for name, bad in (("azimuth", (-4.0, 0.0)), ("elevation", (1.0, 0.5)), ("distance", (0.1, 0.5)), ("yaw", (0.0, float("nan")))):
+        with pytest.raises(ValueError, match=f"EnvConfig.reset_{name}="):
+            EnvConfig(**{f"reset_{name}": bad})
 
 
 def _step_many(task: LookAtTask, action: np.ndarray, steps: int) -> np.ndarray:
@@ -147,25 +174,55 @@ def test_azimuth_action_direction_and_limits():
     task.close()
 
 
-def test_small_random_actions_barely_move_the_camera():
-    task = LookAtTask(EnvConfig())
+def test_inertia_not_a_dead_band_keeps_brownian_and_untrained_actions_small():
+    """Paper 4.2.1: Brownian actions hardly move the high-inertia camera bot. Over an episode,
+    an untrained agent's deterministic policy and N(0, 0.3) actions move each joint much
+    less than saturated actions do; and with no dead band small actions still move it,
+    in proportion (the critic gets a slope where an untrained policy acts)."""
+    from looking.actor import Actor
+    from looking.learner import build_networks
+
+    cfg = EnvConfig()
+    assert cfg.cambot_deadband == 0.0
+    env = LookAtEnv(cfg)
+    task = env.task
+    torch.manual_seed(0)
+    _, agent = build_networks(dataclasses.replace(PRESETS["cpu-demo"], env=cfg))  # the demo's small networks
+    actor = Actor(agent, len(cfg.target_sensors), 0.0, np.random.default_rng(0))
     rng = np.random.default_rng(0)
-    moved_random, moved_full = [], []
-    for seed in range(4):
-        task.reset(np.random.default_rng(seed))
-        task.data.qpos[task.ids.cambot_qpos] = [0.0, 1.5, 1.0, 0.0]
-        q0 = task.data.qpos[task.ids.cambot_qpos].copy()
-        for _ in range(20):
-            task.step(np.clip(rng.normal(0, 0.3, 4), -1, 1))
-        moved_random.append(np.abs(task.data.qpos[task.ids.cambot_qpos] - q0))
+    q0 = np.array([0.0, 1.5, 1.0, 0.0])
+    steps = cfg.steps_per_episode
+
+    def moved(policy: str, seed: int) -> np.ndarray:
+        obs, _ = env.reset(seed=seed)
         task.data.qpos[task.ids.cambot_qpos] = q0
-        task.data.qvel[task.ids.cambot_dof] = 0
-        for _ in range(20):
-            task.step(np.array([1.0, 1.0, 1.0, 1.0]) * (1 if seed % 2 else -1))
-        moved_full.append(np.abs(task.data.qpos[task.ids.cambot_qpos] - q0))
-    ratio = np.mean(moved_random, axis=0) / np.mean(moved_full, axis=0)
-    assert np.all(ratio < 0.2), ratio
-    task.close()
+        mujoco.mj_forward(task.model, task.data)
+        obs = env._observation()
+        actor.begin_episode(obs)
+        for _ in range(steps):
+            if policy == "agent":
+                action = actor.act(obs, explore=False)
+            elif policy == "noise":
+                action = np.clip(rng.normal(0.0, 0.3, 4), -1, 1)
+            else:
+                action = np.full(4, 1.0 if seed % 2 else -1.0)
+            obs, *_ = env.step(action)
+        return np.abs(task.data.qpos[task.ids.cambot_qpos] - q0)
+
+    full = np.mean([moved("full", s) for s in range(4)], axis=0)
+    for policy in ("agent", "noise"):
+        ratio = np.mean([moved(policy, s) for s in range(4)], axis=0) / full
+        assert np.all(ratio < 0.25), (policy, ratio)
+    # No dead band: 0.05 and 0.1 move the azimuth 1:2 (a dead band of 0.2 swallowed both).
+    small = []
+    for a in (0.05, 0.1):
+        env.reset(seed=0)
+        task.data.qpos[task.ids.cambot_qpos] = q0
+        mujoco.mj_forward(task.model, task.data)
+        q = _step_many(task, np.array([a, 0.0, 0.0, 0.0]), 10)
+        small.append(q[-1, 0] - q0[0])
+    assert small[0] > 0.05 and small[1] / small[0] == pytest.approx(2.0, rel=0.05), small
+    env.close()
 
 
 def test_foveal_scales_nest():

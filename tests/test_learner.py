@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import torch
 
 from looking.config import PRESETS, AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
 from looking.learner import Learner, TrainingDiverged, prediction_errors
+from looking.losses import categorical_td_loss
 from looking.nets.impala import frames_to_input
 from looking.replay import Episode, Replay
 
@@ -80,11 +82,11 @@ def test_each_loss_moves_only_its_own_parameters(fused, rates, moves):
     assert changed == moves
 
 
-@pytest.mark.parametrize("n_step", [1, 3])
-def test_reward_time_indexing_on_a_hand_made_sequence(n_step):
-    """r_{t+i} = -L^{target}_{t+i+1}: the error at the view the action led to."""
+@pytest.mark.parametrize("n_step,reward", [(1, "ce"), (3, "ce"), (1, "kl")])
+def test_reward_time_indexing_on_a_hand_made_sequence(n_step, reward):
+    """r_{t+i} = -L^{target}_{t+i+1}: the error at the view the action led to, in the chosen unit."""
     torch.manual_seed(0)
-    cfg = tiny_config(n_step=n_step)
+    cfg = tiny_config(n_step=n_step, reward=reward)
     learner = Learner(cfg, BOUNDS)
     rng = np.random.default_rng(1)
     episode = random_episode(rng, steps=10, target=1)
@@ -94,7 +96,8 @@ def test_reward_time_indexing_on_a_hand_made_sequence(n_step):
     frames = torch.from_numpy(episode.frames)
     prev = torch.cat([frames[:1], frames[:-1]])
     x = frames_to_input(torch.stack([prev, frames], 1), channels_last=True)
-    errors = prediction_errors(learner.predictor, x, torch.from_numpy(episode.sensors[1:]), learner.sup)[:, 1].numpy()
+    both = prediction_errors(learner.predictor, x, torch.from_numpy(episode.sensors[1:]), learner.sup)
+    errors = (both.L if reward == "ce" else both.KL)[:, 1].numpy()
     batch = replay.sample(64)
     starts = np.array([np.where((episode.frames == b[1]).all(axis=(1, 2, 3, 4)))[0][0] for b in batch.frames])
     rewards = learner.rewards(batch).numpy()
@@ -134,3 +137,34 @@ def test_bf16_update_matches_fp32_closely():
     for key in ("predictor_loss", "critic_loss"):
         assert np.isfinite(losses["bf16"][key])
         assert losses["bf16"][key] == pytest.approx(losses["fp32"][key], rel=0.05), key
+
+
+def test_L_is_the_td_loss_and_KL_is_L_minus_the_target_entropy():
+    """The paper's L is the distributional TD loss value itself (a cross-entropy); KL = L - H(target) >= 0."""
+    torch.manual_seed(0)
+    cfg = tiny_config(n_step=1)
+    learner = Learner(cfg, BOUNDS)
+    episode = random_episode(np.random.default_rng(2), steps=8)
+    frames = torch.from_numpy(episode.frames)
+    x = frames_to_input(torch.stack([torch.cat([frames[:1], frames[:-1]]), frames], 1), channels_last=True)
+    s_next = torch.from_numpy(episode.sensors[1:])
+    errors = prediction_errors(learner.predictor, x, s_next, learner.sup)
+    with torch.no_grad():
+        logits = learner.predictor(x)
+        atoms = learner.sup.sensor_atoms
+        td = categorical_td_loss(logits[:-1], atoms, s_next, torch.full_like(s_next, learner.sup.gamma_pred), logits[1:], atoms)
+    torch.testing.assert_close(errors.L, td, rtol=1e-5, atol=1e-5)
+    assert torch.all(errors.KL >= -1e-5) and torch.all(errors.L - errors.KL >= -1e-5)
+    # An untrained predictor is near uniform: its CE is near ln K, its KL much smaller.
+    assert abs(float(errors.L.mean()) - math.log(cfg.predictor.num_atoms)) < 0.5
+    assert float(errors.KL.mean()) < float(errors.L.mean()) - 1.0
+
+
+def test_reward_bound_follows_the_reward_unit():
+    k = 51
+    ce = Learner(tiny_config(), BOUNDS).sup
+    kl = Learner(tiny_config(reward="kl"), BOUNDS).sup
+    assert ce.reward_bound == pytest.approx(1.5 * math.log(k)) and kl.reward_bound == pytest.approx(1.25 * math.log(k))
+    assert float(ce.critic_atoms[0]) == pytest.approx(-1.5 * math.log(k) / (1 - 0.95))
+    with pytest.raises(ValueError, match="AgentConfig.reward"):
+        AgentConfig(reward="mse")

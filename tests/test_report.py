@@ -155,3 +155,13 @@ def test_predictor_only_training_uses_the_run_device():
     cfg = dataclasses.replace(PRESETS["smoke"], device="cuda")
     with pytest.raises(ValueError, match="CUDA is not available"):
         train_predictor_only(cfg, episodes=1, updates=1)
+
+
+def test_paper_table_shows_only_the_columns_asked_for():
+    from looking.analysis.table import paper_markdown
+
+    md = paper_markdown(("wrist_flexion", "wrist_deviation"))
+    assert md.splitlines()[0] == "| paper | wrist_flexion | wrist_deviation |"
+    blind = next(line for line in md.splitlines() if line.startswith("| Blind (c)"))
+    assert blind == "| Blind (c) | 3.84 ± 0.059 | 4.08 ± 0.051 |"
+    assert "none of these" in paper_markdown(("joint:LFJ0",))

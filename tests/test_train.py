@@ -19,7 +19,8 @@ from looking.cli import main
 from looking.config import PRESETS
 from looking.learner import Learner, TrainingDiverged
 from looking.logger import read_metrics
-from looking.loop import Trainer, train
+from looking.loop import Trainer
+from looking.training import train
 
 SMOKE = PRESETS["smoke"]
 
@@ -45,7 +46,7 @@ def test_cli_train_leaves_checkpoint_logs_and_plot(tmp_path):
     update = next(r for r in records if r["kind"] == "update")
     for key in ("predictor_loss", "critic_loss", "policy_loss", "q_mean", "env_steps_per_s", "updates_per_s", "replay_size"):
         assert key in update
-    assert any(k.startswith("predictor_kl/") for k in update)
+    assert any(k.startswith("predictor_L/") for k in update) and any(k.startswith("predictor_KL/") for k in update)
 
     # the run can be evaluated, with its policy and with a random camera
     for policy in ("agent", "random"):

@@ -62,6 +62,33 @@ def sensors(env: EnvConfig = EnvConfig()) -> None:
         print(f"{name:40s} {spec.kind:6s} [{lo:+.3f}, {hi:+.3f}] {spec.units:4s} {spec.description}")
 
 
+def calibrate(
+    episodes: int = 300,
+    seed: int = 0,
+    env: EnvConfig = EnvConfig(),
+    out: Path | None = None,
+) -> None:
+    """The Blind predictor's error at its TD fixed point, per target, beside the paper's
+    Blind (c) row (both the distributional TD loss L, nats; KL too). Computed from the
+    hand's sensor sequences with a still camera: no network, no rendering.
+
+    Args:
+        episodes: episodes of sensor readings (12 s each by default).
+        seed: seed of the resets and the hand's motion.
+        env: environment configuration (targets, hand speed, episode length, ...).
+        out: also write the JSON here.
+    """
+    from looking.checkpoint import write_atomic_text
+    from looking.evaluation.calibration import calibrate_blind, calibration_markdown
+
+    _setup_logging()
+    result = calibrate_blind(env, episodes=episodes, seed=seed)
+    if out is not None:
+        write_atomic_text(out, json.dumps(result, indent=2))
+    print(calibration_markdown(result))
+    print(json.dumps(result, indent=2))
+
+
 def bench(
     which: Annotated[Literal["env", "learner", "replay", "nstep", "actors"], tyro.conf.Positional],
     steps: int = 240,
@@ -232,12 +259,12 @@ def report(
 
 
 def experiment(
-    name: Annotated[Literal["table1", "noise", "fovea", "occluder"], tyro.conf.Positional],
-    seeds: int = 1,
-    preset: str = "smoke",
+    name: Annotated[Literal["table1", "noise", "fovea", "occluder", "demo"], tyro.conf.Positional],
+    seeds: int | None = None,
+    preset: str | None = None,
     out: Path | None = None,
     actors: int = 0,
-    episodes_per_target: int = 5,
+    episodes_per_target: int | None = None,
     cameras: tuple[Literal["conventional", "foveal"], ...] = ("conventional", "foveal"),
     alphas: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.4),
     offsets: tuple[float, ...] = (-0.5, 0.0, 0.5),
@@ -252,15 +279,19 @@ def experiment(
 
     table1: Blind, Random, Geometric, Ours, Oracle per camera and seed. noise: Ours at
     each sensor-noise alpha (figure 5, conventional 47 px camera). fovea: Ours at each
-    fovea offset (figure 7). occluder: Ours with the occluder (figure 9).
+    fovea offset (figure 7). occluder: Ours with the occluder (figure 9). demo: Ours,
+    Random and Blind per seed, then the paired tests of learning to look (agent against
+    a random-action policy and a still camera, end L against Random and Blind) and their
+    report in OUT/report/demo.md (docs/results-cpu-demo.md).
 
     Args:
         name: the experiment.
-        seeds: seeds 0 .. SEEDS-1.
-        preset: budgets and networks of every run (looking train --preset).
+        seeds: seeds 0 .. SEEDS-1 (default 2 for demo, else 1).
+        preset: budgets and networks of every run (looking train --preset; default cpu-demo
+            for demo, else smoke).
         out: experiment directory (default runs/experiments/NAME-PRESET).
         actors: Ray actors per training run (0: in process).
-        episodes_per_target: evaluation episodes per target sensor.
+        episodes_per_target: evaluation episodes per target sensor (default 48 for demo, else 5).
         cameras: cameras of table1.
         alphas: noise levels of noise.
         offsets: fovea offsets of fovea.
@@ -272,9 +303,15 @@ def experiment(
         no_report: skip the report at the end.
         no_progress: no progress bars.
     """
-    from looking.experiment import run_experiment
+    from looking.config import PRESETS
+    from looking.experiment import experiment_default, run_experiment
 
     _setup_logging()
+    seeds = seeds if seeds is not None else experiment_default(name, "seeds")
+    preset = preset or experiment_default(name, "preset")
+    episodes_per_target = episodes_per_target if episodes_per_target is not None else experiment_default(name, "episodes_per_target")
+    if preset not in PRESETS:
+        raise SystemExit(f"looking experiment: unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     path = out or Path("runs") / "experiments" / f"{name}-{preset}"
     overrides = {"total_env_steps": total_env_steps} if total_env_steps is not None else None
     kwargs = {"table1": {"cameras": cameras}, "noise": {"alphas": alphas}, "fovea": {"offsets": offsets}}.get(name, {})
@@ -293,6 +330,8 @@ def experiment(
         ray_address=ray_address,
         **kwargs,
     )
+    if name == "demo" and not no_report:
+        print(Path(result["report"]).read_text())
     print(json.dumps(result, indent=2))
 
 
@@ -348,12 +387,13 @@ def _flag_fields(args: list[str]) -> list[str]:
 
 
 def train_cli(argv: list[str]) -> dict:
-    """``looking train``: presets and run directories around :func:`looking.loop.train`."""
+    """``looking train``: presets and run directories around :func:`looking.training.train`."""
     import argparse
     import time
 
     from looking.config import PRESETS, RunConfig
-    from looking.loop import RESUME_OVERRIDES, train
+    from looking.loop import RESUME_OVERRIDES
+    from looking.training import train
 
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--preset", default="smoke")
@@ -398,6 +438,7 @@ def main(argv: list[str] | None = None) -> None:
         {
             "view": view,
             "sensors": sensors,
+            "calibrate": calibrate,
             "bench": bench,
             "evaluate": evaluate,
             "train": _train_placeholder,

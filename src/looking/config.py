@@ -28,6 +28,17 @@ PAPER_TARGETS: tuple[str, ...] = (
 
 #: Camera bot joint ranges in action order: azimuth, elevation (rad), distance (m), yaw (rad).
 CAMBOT_RANGES: tuple[tuple[float, float], ...] = ((-math.pi, math.pi), (0.0, math.pi), (0.2, 2.0), (-math.pi, math.pi))
+#: Names of the camera bot's joints, in action order.
+CAMBOT_JOINT_NAMES: tuple[str, ...] = ("azimuth", "elevation", "distance", "yaw")
+#: Default reset ranges: every joint's full range, except yaw within a quarter turn of the
+#: hand, so that the hand is out of view about half the time (paper 4.1; measured in
+#: docs/environment.md: any key body in view 56 %, the wrist 50 %).
+CAMBOT_RESET_RANGES: tuple[tuple[float, float], ...] = (
+    (-math.pi, math.pi),
+    (0.0, math.pi),
+    (0.2, 2.0),
+    (-math.pi / 2, math.pi / 2),
+)
 
 
 def _check_range(obj: object, name: str, lo: float, hi: float, *, lo_open: bool = False) -> None:
@@ -115,9 +126,21 @@ class EnvConfig:
     """Joint velocity for action +1 (azimuth rad/s, elevation rad/s, distance m/s, yaw rad/s)."""
     cambot_time_constant: float = 0.5
     """Seconds for the camera bot's joints to reach 63% of a commanded velocity step (its inertia)."""
-    cambot_deadband: float = 0.2
-    """Fraction of the action range that static friction swallows: actions with
-    |a| below it barely move the bot (the paper's Random baseline relies on its inertia)."""
+    cambot_deadband: float = 0.0
+    """Fraction of the action range that static friction swallows (actions with |a| below
+    it barely move the bot). 0 by default: the paper's camera bot has inertia, not a dead
+    band, and a dead band flattens the critic where an untrained policy acts (|a| <= 0.05),
+    so DPG gets no slope there. Inertia alone keeps Brownian actions from moving it much."""
+    reset_azimuth: tuple[float, float] = CAMBOT_RESET_RANGES[0]
+    """Reset range (min, max) of the camera bot's azimuth, rad, within [-pi, pi]."""
+    reset_elevation: tuple[float, float] = CAMBOT_RESET_RANGES[1]
+    """Reset range of the elevation, rad, within [0, pi] (pi/2 is straight above the hand)."""
+    reset_distance: tuple[float, float] = CAMBOT_RESET_RANGES[2]
+    """Reset range of the distance from the hand, m, within [0.2, 2]."""
+    reset_yaw: tuple[float, float] = CAMBOT_RESET_RANGES[3]
+    """Reset range of the yaw, rad, within [-pi, pi] (0 faces the hand). Default [-pi/2,
+    pi/2]: the hand out of view about half the time (paper 4.1); the joint itself keeps
+    its full turn."""
     box_size_range: tuple[float, float] = (0.015, 0.035)
     """Half-extent range of the box prop along each axis, in metres."""
     occluder: bool = False
@@ -137,6 +160,11 @@ class EnvConfig:
     """Who turns the camera's yaw: the agent, or (the Geometric baseline, paper 4.2.1) a
     controller that points the camera at the hand's current centre, computed from the
     hand's geometry, at reset and after every step (the agent's yaw action is ignored)."""
+
+    @property
+    def cambot_reset_ranges(self) -> tuple[tuple[float, float], ...]:
+        """The four reset ranges in action order (azimuth, elevation, distance, yaw)."""
+        return (self.reset_azimuth, self.reset_elevation, self.reset_distance, self.reset_yaw)
 
     @property
     def steps_per_episode(self) -> int:
@@ -165,6 +193,14 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.cambot_max_velocity={self.cambot_max_velocity!r} is invalid; expected 4 values in (0, 10]")
         _check_range(self, "cambot_time_constant", 0.0, 100.0, lo_open=True)
         _check_range(self, "cambot_deadband", 0.0, 0.9)
+        for (lo, hi), name in zip(CAMBOT_RANGES, CAMBOT_JOINT_NAMES):
+            pair = getattr(self, f"reset_{name}")
+            ok = len(pair) == 2 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in pair)
+            if not ok or not lo - 1e-9 <= pair[0] <= pair[1] <= hi + 1e-9:
+                raise ValueError(
+                    f"EnvConfig.reset_{name}={tuple(pair)!r} is invalid; expected (min, max) with {lo:.4g} <= min <= max <= {hi:.4g}"
+                )
+            object.__setattr__(self, f"reset_{name}", (float(pair[0]), float(pair[1])))
         _check_interval(self, "box_size_range", 0.005, 0.1)
         _check_interval(self, "occluder_size_range", 0.05, 2.0)
         _check_interval(self, "occluder_distance_range", 0.2, 2.0)
@@ -173,7 +209,7 @@ class EnvConfig:
         if self.camera_pose is not None:
             if len(self.camera_pose) != 4:
                 raise ValueError(f"EnvConfig.camera_pose={self.camera_pose!r} must have 4 values (azimuth, elevation, distance, yaw)")
-            for value, (lo, hi), name in zip(self.camera_pose, CAMBOT_RANGES, ("azimuth", "elevation", "distance", "yaw")):
+            for value, (lo, hi), name in zip(self.camera_pose, CAMBOT_RANGES, CAMBOT_JOINT_NAMES):
                 if not lo <= value <= hi:
                     raise ValueError(f"EnvConfig.camera_pose {name}={value} is out of range; allowed [{lo:.4g}, {hi:.4g}]")
 
@@ -228,9 +264,15 @@ class AgentConfig:
     """n of the n-step return. 1: on the toy problem (`looking bench nstep`) n = 1 learned best
     (final error 0.02 against 0.13 for n = 3 and 0.16 for n = 5 after 600 updates), and each
     window costs n + 2 predictor passes: the update runs 17% faster than with n = 3 (docs/learning.md)."""
+    reward: Literal["ce", "kl"] = "ce"
+    """What the learned reward r_t = -L_t measures. ``ce``: the distributional TD loss
+    itself, the cross-entropy of the prediction against the projected target (paper eq. 3
+    and Table 1's "TD error"); ``kl``: that cross-entropy minus the target's entropy."""
     reward_bound: float | None = None
-    """Largest |reward|; rewards are clipped to [-reward_bound, 0]. None: 1.25 ln(num_atoms
-    of the predictor), a little above the KL of a point target against a uniform guess."""
+    """Largest |reward|; rewards are clipped to [-reward_bound, 0]. None: 1.5 ln(num_atoms
+    of the predictor) for ``ce`` (a uniform guess scores ln K; a prior-level one about
+    3.8 of ln 51 = 3.93), 1.25 ln(num_atoms) for ``kl`` (a little above the KL of a point
+    target against a uniform guess)."""
     v_min: float | None = None
     """Lowest critic atom. None: -reward_bound * (1 + gamma + ... ) = -reward_bound / (1 - gamma)."""
     v_max: float = 0.0
@@ -263,6 +305,8 @@ class AgentConfig:
         _check_range(self, "critic_lr", 0.0, 1.0)
         _check_range(self, "target_tau", 0.0, 1.0, lo_open=True)
         _check_range(self, "preact_penalty", 0.0, 1e3)
+        if self.reward not in ("ce", "kl"):
+            raise ValueError(f"AgentConfig.reward={self.reward!r} is invalid; allowed 'ce' or 'kl'")
         if self.reward_bound is not None:
             _check_range(self, "reward_bound", 0.0, 1e6, lo_open=True)
         if self.grad_clip is not None:
@@ -394,6 +438,44 @@ def _cpu_small() -> RunConfig:
     )
 
 
+def _cpu_demo() -> RunConfig:
+    """The smallest honest version of the paper's experiment in which the camera agent
+    learns to look on a 2-core CPU (docs/results-cpu-demo.md).
+
+    The method is unchanged: a predictor learned from pixels and a D4PG agent rewarded by
+    minus its TD loss, trained together from scratch. Reduced, against the paper:
+
+    - the conventional 21 px camera, and two targets, wrist flexion and wrist deviation
+      (the sensors the paper's agent learns first, figure 4a);
+    - a frontal, closer reset: azimuth within pi/4 of the hand's front, elevation 0.3 to
+      1.4 rad, distance 0.3 to 0.6 m, yaw within pi/8 of the hand (a predictor trained at
+      this budget generalizes across these views but not across the whole sphere: measured
+      with ``compare_views``, docs/learning.md);
+    - smaller networks (torsos (8, 16, 16), predictor MLP (128,), policy (64, 64), critic
+      (128, 128)), batch 32, a 100k replay, predictor and policy learning rates 3e-4;
+    - 150,000 agent steps (2,500 episodes, about 37,000 updates).
+    """
+    targets = ("wrist_flexion", "wrist_deviation")
+    quarter = math.pi / 4
+    return RunConfig(
+        env=EnvConfig(
+            camera=CameraConfig(kind="conventional"),
+            target_sensors=targets,
+            reset_azimuth=(-quarter, quarter),
+            reset_elevation=(0.3, 1.4),
+            reset_distance=(0.3, 0.6),
+            reset_yaw=(-math.pi / 8, math.pi / 8),
+        ),
+        predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=3e-4),
+        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4),
+        replay=ReplayConfig(capacity=100_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
+        total_env_steps=150_000,
+        checkpoint_every_s=300.0,
+        log_every_updates=100,
+        preset="cpu-demo",
+    )
+
+
 def _paper() -> RunConfig:
     return RunConfig(
         env=EnvConfig(camera=CameraConfig(kind="foveal")),
@@ -405,7 +487,7 @@ def _paper() -> RunConfig:
 
 
 #: Named starting points for ``looking train --preset``; flags given after it override fields.
-PRESETS: dict[str, RunConfig] = {"smoke": _smoke(), "cpu-small": _cpu_small(), "paper": _paper()}
+PRESETS: dict[str, RunConfig] = {"smoke": _smoke(), "cpu-small": _cpu_small(), "cpu-demo": _cpu_demo(), "paper": _paper()}
 
 
 def preset_config(name: str, **changes: Any) -> RunConfig:

@@ -8,6 +8,10 @@ Experiments (each job is one directory under ``OUT``; a job is done when it hold
   conventional 47 x 47 camera).
 * ``fovea``: Ours with the fovea at horizontal offsets ``offsets`` (figure 7).
 * ``occluder``: Ours trained with the occluding board (figure 9).
+* ``demo``: for each seed, Ours, the Random baseline and Blind on the preset's camera
+  (default preset ``cpu-demo``); then Ours' own predictor with a random-action policy and
+  a still camera on the same evaluation episodes, the paired tests of "learning to look,
+  observed" and their report (:mod:`looking.analysis.demo`).
 
 Jobs run one after the other in this process, or with ``parallel_jobs`` > 1 as Ray tasks
 (``cpus_per_job`` CPUs each, at most ``parallel_jobs`` at once) on a local Ray or the
@@ -41,7 +45,20 @@ from looking.evaluation.baselines import TRAINED_METHODS, run_baseline
 
 log = logging.getLogger(__name__)
 
-EXPERIMENTS = ("table1", "noise", "fovea", "occluder")
+EXPERIMENTS = ("table1", "noise", "fovea", "occluder", "demo")
+
+#: Per experiment, defaults that differ from the others': ``demo`` trains the cpu-demo
+#: preset on two seeds and evaluates 48 paired episodes per target.
+EXPERIMENT_DEFAULTS: dict[str, dict[str, Any]] = {
+    "demo": {"preset": "cpu-demo", "seeds": 2, "episodes_per_target": 48},
+}
+DEFAULTS = {"preset": "smoke", "seeds": 1, "episodes_per_target": 5}
+
+
+def experiment_default(experiment: str, name: str) -> Any:
+    """The default of ``name`` (preset, seeds, episodes_per_target) for ``experiment``."""
+    return EXPERIMENT_DEFAULTS.get(experiment, {}).get(name, DEFAULTS[name])
+
 
 #: Seconds a Ctrl-C waits for the running jobs to save their checkpoints and stop.
 CANCEL_WAIT_S = 120.0
@@ -84,6 +101,10 @@ def plan(
             for alpha in alphas:
                 cfg = dataclasses.replace(base, env=env.replace(camera=camera, sensor_noise_alpha=float(alpha)))
                 jobs.append(Job(f"noise{alpha:g}-s{seed}", "ours", "conventional", seed, cfg))
+        elif experiment == "demo":
+            camera = env.camera.kind
+            for method in ("ours", "random", "blind"):
+                jobs.append(Job(f"{method}-s{seed}", method, camera, seed, base))
         elif experiment == "fovea":
             for offset in offsets:
                 cfg = dataclasses.replace(base, env=env.replace(camera=dataclasses.replace(env.camera, fovea_offset=float(offset))))
@@ -173,11 +194,36 @@ def run_experiment(
     finally:
         bar.close()
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
+    if experiment == "demo":
+        _evaluate_demo_policies(out, seeds, episodes_per_target)
+        if report:
+            from looking.analysis.demo import make_demo_report
+
+            analysis = make_demo_report(out, list(range(seeds)), preset, episodes_per_target)
+            result["report"] = str(out / "report" / "demo.md")
+            result["observed"] = analysis["observed"]
+        return result
     if report:
         from looking.analysis.report import make_report
 
         result["report"] = make_report([out], out / "report")
     return result
+
+
+def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> None:
+    """Ours' predictor with a random-action policy and a still camera, on the very episodes
+    its agent was evaluated on (``ours-sK/eval/{random,zero}.json``; done ones are kept)."""
+    from looking.evaluation.baselines import EVAL_SEED_OFFSET
+    from looking.evaluation.rollouts import evaluate_run
+
+    for seed in range(seeds):
+        run = out / f"ours-s{seed}"
+        for policy in ("random", "zero"):
+            path = run / "eval" / f"{policy}.json"
+            if not path.exists():
+                log.info("evaluating %s with the %s camera policy", run, policy)
+                result = evaluate_run(str(run), episodes_per_target, policy, seed + EVAL_SEED_OFFSET)
+                write_atomic_text(path, json.dumps(result))
 
 
 def _run_parallel(

@@ -8,9 +8,11 @@ f_j, a_t the action chosen from x_t. With gamma_pred the predictor's discount:
   s^i_{j+k+1}. Its TD loss at x_j bootstraps from the same predictor at x_{j+1}:
   L^i_j = CE(proj(s^i_{j+1} + gamma_pred Z^i(x_{j+1})), Z^i(x_j)). The window trains it
   at every position j = t .. t+n, and the predictor loss is the sum over sensors.
-- Learned reward. The prediction error (a KL divergence, the paper's L) on the episode's
-  target sensor i* at the view the action led to: r_t = -L^{i*}_{t+1}, evaluated with the
-  current predictor and no gradient into it. It needs x_{t+1}, x_{t+2} and s_{t+2}.
+- Learned reward. The prediction error L on the episode's target sensor i* at the view the
+  action led to: r_t = -L^{i*}_{t+1}, evaluated with the current predictor and no gradient
+  into it. L is the distributional TD loss value above (a cross-entropy, the paper's eq. 3
+  and Table 1 unit), or with ``AgentConfig.reward="kl"`` that minus the target's entropy.
+  It needs x_{t+1}, x_{t+2} and s_{t+2}.
 - Critic. Distributional n-step TD: target r_t + gamma r_{t+1} + ... + gamma^{n-1}
   r_{t+n-1} + gamma^n Z_target(x_{t+n}, pi_target(x_{t+n})). Episodes end by time limit
   only, so there is no terminal state: it always bootstraps.
@@ -27,6 +29,7 @@ from __future__ import annotations
 import copy
 import warnings
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -69,7 +72,7 @@ def make_supports(cfg: RunConfig, sensor_bounds: np.ndarray) -> Supports:
     """Supports for a run: sensors span [s_min, s_max] / (1 - gamma_pred), the critic
     [v_min, v_max] with v_min = -reward_bound / (1 - gamma) unless given."""
     gamma_pred = cfg.predictor.gamma_pred(cfg.env.control_dt)
-    bound = cfg.agent.reward_bound or default_reward_bound(cfg.predictor.num_atoms)
+    bound = cfg.agent.reward_bound or default_reward_bound(cfg.predictor.num_atoms, cfg.agent.reward)
     v_min = cfg.agent.v_min if cfg.agent.v_min is not None else -bound / (1.0 - cfg.agent.gamma)
     return Supports(
         gamma_pred=gamma_pred,
@@ -91,22 +94,35 @@ def build_networks(cfg: RunConfig) -> tuple[Predictor, Agent]:
     return predictor, agent
 
 
-def prediction_errors(predictor: nn.Module, x: torch.Tensor, sensors_next: torch.Tensor, sup: Supports) -> torch.Tensor:
-    """KL prediction error L^i_j of every sensor along a sequence, no gradient.
+class PredictionErrors(NamedTuple):
+    """Prediction errors of every sensor along a sequence, [P - 1, S] each.
+
+    ``L``: the distributional TD loss value, the cross-entropy of the prediction against
+    its projected TD target (the paper's L, in nats; Table 1). ``KL``: the same minus the
+    target's entropy (0 for a perfect prediction; figure 4's caption calls L a KL).
+    """
+
+    L: torch.Tensor
+    KL: torch.Tensor
+
+
+def prediction_errors(predictor: nn.Module, x: torch.Tensor, sensors_next: torch.Tensor, sup: Supports) -> PredictionErrors:
+    """Prediction errors L^i_j and KL^i_j of every sensor along a sequence, no gradient.
 
     Args:
         x: [P, C, H, W] observations x_0 .. x_{P-1} of one episode (or any sequence).
         sensors_next: [P - 1, S] readings s_1 .. s_{P-1}.
 
     Returns:
-        [P - 1, S]: L_j for j = 0 .. P-2.
+        [P - 1, S] each: the errors at j = 0 .. P-2.
     """
     with torch.no_grad():
-        logits = predictor(x)
+        logits = predictor(x).float()
         atoms = sup.sensor_atoms.to(logits.device)
         discount = torch.full_like(sensors_next, sup.gamma_pred)
         target = categorical_td_target(sensors_next, discount, logits[1:], atoms, atoms)
-        return categorical_kl(target, logits[:-1])
+        kl = categorical_kl(target, logits[:-1])
+        return PredictionErrors(L=kl + entropy(target), KL=kl)
 
 
 def clip_grads(params: object, max_norm: float | None) -> float:
@@ -253,6 +269,7 @@ class Learner:
         self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=cfg.predictor.learning_rate)
         self.updates = 0
         self.sensor_names = cfg.env.target_sensors
+        self.reward_kind = cfg.agent.reward
         if cfg.compile:
             # In place (nn.Module.compile), so state_dict keys and checkpoints are unchanged.
             for module in (self.predictor, self.agent.torso, self.agent_target.torso):
@@ -276,8 +293,8 @@ class Learner:
 
     def _predictor_terms(
         self, logits: torch.Tensor, sensors: torch.Tensor, target_idx: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Predictor loss, learned rewards [B, n] and KL errors [B, P-1, S] from logits [B, P, S, K]."""
+    ) -> tuple[torch.Tensor, torch.Tensor, PredictionErrors]:
+        """Predictor loss, learned rewards [B, n] and the errors [B, P-1, S] from logits [B, P, S, K]."""
         sup, n = self.sup, self.sup.n_step
         bsz, positions = logits.shape[:2]
         # 1. Predictor: TD losses at x_t .. x_{t+n}, each bootstrapping from the next position.
@@ -287,13 +304,21 @@ class Learner:
         target_dist = categorical_td_target(s_next, discount, logits[:, 1:], self.sensor_atoms, self.sensor_atoms)
         td = -(target_dist * torch.log_softmax(logits[:, :-1], dim=-1)).sum(dim=-1)  # [B, P-1, S]
         predictor_loss = td.mean(dim=(0, 1)).sum()
-        # 2. Learned reward r_{t+i} = -L^{target}_{t+i+1}, i = 0 .. n-1, with L the KL
-        #    (cross-entropy minus the target's entropy), no gradient.
+        # 2. Learned reward r_{t+i} = -L^{target}_{t+i+1}, i = 0 .. n-1, no gradient. L is the
+        #    TD loss value itself (cross-entropy), or for reward="kl" minus the target's entropy.
         with torch.no_grad():
-            kl = td.detach() - entropy(target_dist)  # [B, P-1, S]
-            kl_target = kl.gather(2, target_idx.view(bsz, 1, 1).expand(bsz, positions - 1, 1)).squeeze(2)  # [B, P-1]
-            rewards = -kl_target[:, 1 : n + 1].clamp(max=sup.reward_bound)  # [B, n]
-        return predictor_loss, rewards, kl
+            errors = PredictionErrors(L=td.detach(), KL=td.detach() - entropy(target_dist))  # [B, P-1, S]
+            chosen = errors.L if self.reward_kind == "ce" else errors.KL
+            at_target = chosen.gather(2, target_idx.view(bsz, 1, 1).expand(bsz, positions - 1, 1)).squeeze(2)  # [B, P-1]
+            rewards = -at_target[:, 1 : n + 1].clamp(max=sup.reward_bound)  # [B, n]
+        return predictor_loss, rewards, errors
+
+    def _error_metrics(self, errors: PredictionErrors) -> dict[str, float]:
+        """Per-sensor batch means of L and KL at x_t."""
+        per_l, per_kl = errors.L[:, 0].mean(dim=0), errors.KL[:, 0].mean(dim=0)
+        metrics = {f"predictor_L/{name}": float(per_l[i]) for i, name in enumerate(self.sensor_names)}
+        metrics.update({f"predictor_KL/{name}": float(per_kl[i]) for i, name in enumerate(self.sensor_names)})
+        return metrics
 
     def rewards(self, batch: Batch) -> torch.Tensor:
         """The learned rewards r_t .. r_{t+n-1} of a batch, [B, n], as :meth:`step` computes them."""
@@ -304,7 +329,7 @@ class Learner:
     def predictor_step(self, batch: Batch) -> dict[str, float]:
         """An update of the predictor alone (the Blind and Oracle baselines, fixed-camera studies)."""
         x, sensors, _, target_idx = self._window(batch)
-        predictor_loss, _, kl = self._predictor_terms(self._predict(x), sensors, target_idx)
+        predictor_loss, _, errors = self._predictor_terms(self._predict(x), sensors, target_idx)
         if not torch.isfinite(predictor_loss):
             raise TrainingDiverged(f"predictor_loss became {predictor_loss.item()} at update {self.updates}")
         self.predictor_opt.zero_grad(set_to_none=True)
@@ -312,10 +337,7 @@ class Learner:
         clip_grads(self.predictor.parameters(), self.cfg.agent.grad_clip)
         self.predictor_opt.step()
         self.updates += 1
-        per_sensor = kl[:, 0].mean(dim=0)
-        metrics = {"predictor_loss": float(predictor_loss.detach())}
-        metrics.update({f"predictor_kl/{name}": float(per_sensor[i]) for i, name in enumerate(self.sensor_names)})
-        return metrics
+        return {"predictor_loss": float(predictor_loss.detach()), **self._error_metrics(errors)}
 
     def step(self, batch: Batch) -> dict[str, float]:
         """One update of all three networks; returns scalar metrics."""
@@ -325,7 +347,7 @@ class Learner:
         onehot = nn.functional.one_hot(target_idx, len(self.sensor_names)).float()
 
         # 1-2. Predictor loss and the learned rewards, from one forward over every position.
-        predictor_loss, rewards, kl = self._predictor_terms(self._predict(x), sensors, target_idx)
+        predictor_loss, rewards, errors = self._predictor_terms(self._predict(x), sensors, target_idx)
         with torch.no_grad():
             powers = sup.gamma ** torch.arange(n, device=dev, dtype=torch.float32)
             n_step_return = (rewards * powers).sum(dim=1)
@@ -350,9 +372,7 @@ class Learner:
         self.updates += 1
 
         metrics = {k: float(v.detach()) for k, v in losses.items()}
-        per_sensor = kl[:, 0].mean(dim=0)
-        for i, name in enumerate(self.sensor_names):
-            metrics[f"predictor_kl/{name}"] = float(per_sensor[i])
+        metrics.update(self._error_metrics(errors))
         metrics.update(
             q_mean=float(categorical_mean(logits_q.detach(), self.critic_atoms).mean()),
             reward_mean=float(rewards.mean()),

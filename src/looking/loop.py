@@ -47,19 +47,31 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def episode_metrics(learner: Learner, episode: Episode) -> dict[str, float]:
-    """The target sensor's prediction error L along an episode (paper figure 4).
+#: Per-episode quantities of :func:`episode_metrics`, in the paper's L and in KL.
+EPISODE_METRICS: tuple[str, ...] = ("mean_L", "start_L", "end_L", "improvement", "mean_KL", "start_KL", "end_KL", "improvement_KL")
 
-    ``mean_L``: mean over the episode; ``start_L`` / ``end_L``: mean over its first / last
-    EDGE_STEPS steps (``end_L`` is Table 1's quantity); ``improvement = start_L - end_L``.
+
+def episode_metrics(learner: Learner, episode: Episode) -> dict[str, float]:
+    """The target sensor's prediction error along an episode (paper figure 4).
+
+    L is the distributional TD loss value (a cross-entropy in nats, the paper's Table 1
+    unit); KL is L minus the TD target's entropy. ``mean_L``: mean over the episode;
+    ``start_L`` / ``end_L``: mean over its first / last EDGE_STEPS steps (``end_L`` is
+    Table 1's quantity); ``improvement = start_L - end_L`` (figure 4a); the same four with
+    ``_KL`` for the KL.
     """
     frames = torch.from_numpy(episode.frames)
     prev = torch.cat([frames[:1], frames[:-1]])  # f_{-1} = f_0
     x = frames_to_input(torch.stack([prev, frames], dim=1), channels_last=learner.fused).to(learner.device)
     sensors_next = torch.from_numpy(episode.sensors[1:]).to(learner.device)
-    errors = prediction_errors(learner.predictor, x, sensors_next, learner.sup)[:, episode.target].cpu().numpy()
-    start, end = float(errors[:EDGE_STEPS].mean()), float(errors[-EDGE_STEPS:].mean())
-    return {"mean_L": float(errors.mean()), "start_L": start, "end_L": end, "improvement": start - end}
+    errors = prediction_errors(learner.predictor, x, sensors_next, learner.sup)
+    out: dict[str, float] = {}
+    for unit, values in (("L", errors.L), ("KL", errors.KL)):
+        e = values[:, episode.target].cpu().numpy()
+        start, end = float(e[:EDGE_STEPS].mean()), float(e[-EDGE_STEPS:].mean())
+        suffix = "" if unit == "L" else "_KL"
+        out.update({f"mean_{unit}": float(e.mean()), f"start_{unit}": start, f"end_{unit}": end, f"improvement{suffix}": start - end})
+    return out
 
 
 #: Fields a resumed run may change (everything else is the saved config's).
@@ -345,34 +357,3 @@ class Trainer(RunBase):
         for env in self.envs:
             env.close()
         super().close()
-
-
-def train(
-    cfg: RunConfig | None,
-    run_dir: Path,
-    resume: bool = False,
-    progress: bool = True,
-    total_env_steps: int | None = None,
-    overrides: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Run (or resume) a training run to completion; returns its summary.
-
-    ``cfg.actors > 0`` runs it on Ray (:class:`looking.distributed.DistributedTrainer`),
-    otherwise in this process. ``overrides`` (resume only) may change the fields in
-    :data:`RESUME_OVERRIDES`; ``total_env_steps`` is a shorthand for one of them.
-    """
-    overrides = dict(overrides or {})
-    if total_env_steps is not None:
-        overrides["total_env_steps"] = total_env_steps
-    resolved, checkpoint = resolve_run(cfg, run_dir, resume, overrides)
-    trainer: RunBase
-    if resolved.actors > 0:
-        from looking.distributed import DistributedTrainer
-
-        trainer = DistributedTrainer(resolved, run_dir, checkpoint, progress=progress)
-    else:
-        trainer = Trainer(cfg, run_dir, resume=resume, progress=progress, overrides=overrides)
-    try:
-        return trainer.run()
-    finally:
-        trainer.close()

@@ -80,8 +80,9 @@ def categorical_td_loss(
 def categorical_kl(target: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
     """KL(target || softmax(logits)) over the last axis: cross-entropy minus the target's entropy.
 
-    This is the paper's prediction error L (Table 1, figure 4): unitless, 0 for a perfect
-    prediction, independent of the sensor's numerical range.
+    0 for a perfect prediction. Reported beside the paper's L (the cross-entropy that
+    :func:`categorical_td_loss` returns) as ``*_KL``: figure 4's caption calls L a KL, but
+    Table 1's values are cross-entropies (docs/learning.md).
     """
     return -(target * F.log_softmax(logits, dim=-1)).sum(dim=-1) - entropy(target)
 
@@ -120,6 +121,14 @@ def sensor_supports(bounds: torch.Tensor, gamma_pred: float, num_atoms: int) -> 
     return lo[:, None] + (hi - lo)[:, None] * steps[None, :]
 
 
-def default_reward_bound(num_atoms: int) -> float:
-    """1.25 ln K: slightly above the KL of a point target against a uniform prediction."""
-    return 1.25 * math.log(num_atoms)
+def default_reward_bound(num_atoms: int, reward: str = "ce") -> float:
+    """Largest |reward| the critic's support is sized for.
+
+    ``ce``: 1.5 ln K; a uniform prediction scores ln K and a prior-level (Blind) one about
+    0.97 ln K on the joints, so per-step rewards lie in about [-1.2 ln K, 0] and the clip
+    only cuts confidently wrong predictions. ``kl``: 1.25 ln K, slightly above the KL of a
+    point target against a uniform prediction.
+    """
+    if reward not in ("ce", "kl"):
+        raise ValueError(f"reward={reward!r} is invalid; allowed 'ce' or 'kl'")
+    return (1.5 if reward == "ce" else 1.25) * math.log(num_atoms)

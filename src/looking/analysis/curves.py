@@ -46,10 +46,10 @@ def plot_run(run_dir: Path, path: Path | None = None) -> Path:
     ax = axes[0, 0]
     if updates:
         steps = np.array([r["env_steps"] for r in updates])
-        for key in sorted(k for k in updates[-1] if k.startswith("predictor_kl/")):
+        for key in sorted(k for k in updates[-1] if k.startswith("predictor_L/")):
             ax.plot(steps, smooth(np.array([r.get(key, np.nan) for r in updates], float), 5), label=key.split("/", 1)[1])
         ax.legend(fontsize=7)
-    ax.set(title="predictor KL at x_t, per sensor", xlabel="env steps", ylabel="KL")
+    ax.set(title="predictor L (TD cross-entropy) at x_t, per sensor", xlabel="env steps", ylabel="L (nats)")
     for ax, key, title in ((axes[0, 1], "critic_loss", "critic loss (cross-entropy)"), (axes[0, 2], "q_mean", "mean Q")):
         if updates:
             ax.plot(steps, smooth(np.array([r.get(key, np.nan) for r in updates], float), 5))
@@ -68,7 +68,7 @@ def plot_run(run_dir: Path, path: Path | None = None) -> Path:
             ax.plot(x, smooth(y, 20), label=target)
         if metric == "improvement":
             ax.axhline(0.0, color="k", lw=0.5)
-        ax.set(title=title, xlabel="env steps", ylabel="KL")
+        ax.set(title=title, xlabel="env steps", ylabel="L (nats)")
         if series:
             ax.legend(fontsize=7)
     fig.suptitle(f"{run_dir.name}: {len(updates)} update records, {sum(r.get('kind') == 'episode' for r in records)} episodes")

@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from looking.analysis.frames import upsample  # noqa: E402
+from looking.env.frames import upsample  # noqa: E402
 
 
 def _save(fig: Any, path: str | Path) -> Path:
@@ -68,10 +68,12 @@ def curves_figure(
     title: str,
     bins: int = 20,
     zero_line: bool = False,
+    levels: dict[str, dict[str, float]] | None = None,
 ) -> Path:
     """One panel per sensor; a mean curve with a +-1.96 sigma band per group (figures 4, 5).
 
-    ``groups[label][sensor]`` is a list of (x, y) series, one per seed.
+    ``groups[label][sensor]`` is a list of (x, y) series, one per seed; ``levels[label][sensor]``
+    draws a dashed reference line (a baseline's evaluated level, say).
     """
     fig, axes = plt.subplots(1, len(sensors), figsize=(3.6 * len(sensors), 3.4), squeeze=False)
     for ax, sensor in zip(axes[0], sensors):
@@ -85,6 +87,9 @@ def curves_figure(
             ax.fill_between(x[ok], (m - h)[ok], (m + h)[ok], color=line.get_color(), alpha=0.25)
         if zero_line:
             ax.axhline(0.0, color="k", lw=0.5)
+        for k, (label, per_sensor_level) in enumerate((levels or {}).items()):
+            if sensor in per_sensor_level:
+                ax.axhline(per_sensor_level[sensor], color=f"C{k + 3}", ls="--", lw=1.2, label=label)
         ax.set(title=sensor, xlabel=xlabel)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)

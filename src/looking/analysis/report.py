@@ -56,7 +56,9 @@ def _series(run_dir: str, metric: str, x_key: str, steps_per_episode: int) -> di
     return {k: (np.array(x, float), np.array(y, float)) for k, (x, y) in out.items()}
 
 
-def _curve_groups(runs: dict[str, list[dict[str, Any]]], metric: str, x_key: str) -> dict[str, dict[str, list]]:
+def curve_groups(runs: dict[str, list[dict[str, Any]]], metric: str, x_key: str) -> dict[str, dict[str, list]]:
+    """``{label: {sensor: [(x, y) per run]}}`` of an episode metric for :func:`~looking.analysis.paper_figures.curves_figure`;
+    ``x_key`` ``wall_s`` (seconds) or ``episodes``."""
     groups: dict[str, dict[str, list]] = {}
     for label, rs in runs.items():
         per_sensor: dict[str, list] = {}
@@ -127,7 +129,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
             ("improvement", "fig4a_improvement.png", "improvement of L over an episode"),
             ("mean_L", "fig4b_mean_L.png", "L, episode mean"),
         ):
-            groups = _curve_groups(by_camera, metric, "wall_s")
+            groups = curve_groups(by_camera, metric, "wall_s")
             files.append(
                 pf.curves_figure(
                     groups,
@@ -148,7 +150,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         if _env(r)["camera"]["fovea_offset"] == 0 and not _env(r)["occluder"]:
             by_alpha.setdefault(f"α = {_env(r)['sensor_noise_alpha']:g} ({r['camera']})", []).append(r)
     if len({_env(r)["sensor_noise_alpha"] for rs in by_alpha.values() for r in rs}) >= 2:
-        groups = _curve_groups(dict(sorted(by_alpha.items())), "improvement", "episodes")
+        groups = curve_groups(dict(sorted(by_alpha.items())), "improvement", "episodes")
         files.append(
             pf.curves_figure(
                 groups, sensors, out / "fig5_noise.png", "improvement of L", "actor episodes", "Figure 5: sensor noise", zero_line=True
@@ -170,7 +172,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
             )
         )
         try:
-            files.append(_figure6a(plain[-1], sensors, out / "fig6a_first_last.png", seed))
+            files.append(figure6a(plain[-1], sensors, out / "fig6a_first_last.png", seed))
         except Exception as error:
             skipped["fig6a"] = f"{type(error).__name__}: {error}"
     else:
@@ -196,7 +198,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         files.append(
             pf.camera_positions(
                 positions,
-                _hand_center(r),
+                hand_center(r),
                 out / "fig8_camera_positions.png",
                 f"Figure 8: camera end positions ({r['camera']}, seed {r['seed']})",
             )
@@ -244,7 +246,8 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
 # -- figures that render episodes ---------------------------------------------------------
 
 
-def _hand_center(r: dict[str, Any]) -> np.ndarray:
+def hand_center(r: dict[str, Any]) -> np.ndarray:
+    """World position of the hand's centre in a result's scene."""
     from looking.env.scene import build_scene
 
     cfg = run_config_from_dict(r["config"])
@@ -259,7 +262,8 @@ def _figure1(results: list[dict[str, Any]], path: Path, seed: int) -> Path:
     return render_figure1(cfg.env.replace(camera_pose=None), path, seed=seed)
 
 
-def _figure6a(r: dict[str, Any], sensors: tuple[str, ...], path: Path, seed: int) -> Path:
+def figure6a(r: dict[str, Any], sensors: tuple[str, ...], path: Path, seed: int) -> Path:
+    """Figure 6a of a result's run: one episode per target (reset seed ``seed + k``), first and last frame."""
     recs = record_run_episodes(r["run_dir"], [{"seed": seed + k, "target": k} for k in range(len(sensors))])
     panels = {name: (rec.frames[0][0], rec.frames[-1][0], rec.uv[0][0], rec.uv[-1][0]) for name, rec in zip(sensors, recs)}
     return pf.first_last_frames(panels, path, f"Figure 6a: first and last frames (widest scale, {r['camera']}), target circled")
@@ -273,5 +277,5 @@ def _figure9(r: dict[str, Any], path: Path, seed: int) -> Path:
     ]
     target = r["config"]["env"]["target_sensors"][0]
     return pf.occluder_trajectories(
-        runs, _hand_center(r), path, f"Figure 9: camera trajectories from the same initial conditions (target {target})"
+        runs, hand_center(r), path, f"Figure 9: camera trajectories from the same initial conditions (target {target})"
     )

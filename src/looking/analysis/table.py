@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from looking.config import PAPER_TARGETS
+
 #: Row order of the paper's Table 1.
 ROW_ORDER = ("blind", "random", "geometric", "ours", "oracle")
 ROW_NAMES = {"blind": "Blind", "random": "Random", "geometric": "Geometric", "ours": "Ours", "oracle": "Oracle"}
@@ -161,6 +163,7 @@ def to_markdown(table: Table, note: str = "") -> str:
         )
     legend = (
         f"\nMean over seeds of the target's prediction error L at episode end (lower is better) ± 1.96 σ. "
+        f"L is the distributional TD loss (cross-entropy against the projected target, nats), the paper's unit. "
         f"σ over seeds (ddof 1); rows with one seed take σ over its evaluation episodes. "
         f"`*`: differs from Ours with the same camera by Welch's t-test, p < {table.alpha}.\n"
     )
@@ -168,9 +171,13 @@ def to_markdown(table: Table, note: str = "") -> str:
 
 
 def paper_markdown(sensors: tuple[str, ...]) -> str:
-    """The paper's Table 1 as Markdown (its five default target sensors)."""
-    head = "| paper | " + " | ".join(sensors) + " |\n|---|" + "---|" * len(sensors) + "\n"
-    rows = [f"| {name} | " + " | ".join(f"{m:.3g} ± {c:.3g}" for m, c in vals) + " |" for name, vals in PAPER_TABLE1.items()]
+    """The paper's Table 1 as Markdown, for those of ``sensors`` that are its five targets."""
+    shown = [s for s in sensors if s in PAPER_TARGETS]
+    if not shown:
+        return "(none of these targets is in the paper's Table 1)\n"
+    cols = [PAPER_TARGETS.index(s) for s in shown]
+    head = "| paper | " + " | ".join(shown) + " |\n|---|" + "---|" * len(shown) + "\n"
+    rows = [f"| {name} | " + " | ".join(f"{vals[i][0]:.3g} ± {vals[i][1]:.3g}" for i in cols) + " |" for name, vals in PAPER_TABLE1.items()]
     return head + "\n".join(rows) + "\n"
 
 

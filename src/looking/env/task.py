@@ -17,7 +17,6 @@ from looking.config import EnvConfig
 from looking.env.camera import CameraGeometry, SceneRenderer
 from looking.env.driver import PerlinDriver
 from looking.env.scene import (
-    CAMBOT_RANGES,
     COLLISION_GROUP,
     FLOOR_GROUP,
     MARKER_GROUP,
@@ -118,7 +117,7 @@ class LookAtTask:
         mujoco.mj_resetData(m, d)
         lo, hi = ids.hand_joint_ranges[:, 0], ids.hand_joint_ranges[:, 1]
         d.qpos[ids.hand_qpos] = rng.uniform(lo, hi)
-        random_pose = [rng.uniform(a, b) for a, b in CAMBOT_RANGES]  # drawn always: same RNG stream
+        random_pose = [rng.uniform(a, b) for a, b in cfg.cambot_reset_ranges]  # drawn always: same RNG stream
         d.qpos[ids.cambot_qpos] = random_pose if cfg.camera_pose is None else cfg.camera_pose
         # Box: above the palm and fingers, where curling fingers reach it.
         c = ids.hand_center

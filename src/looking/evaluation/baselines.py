@@ -32,12 +32,15 @@ from looking.actor import Actor
 from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import RunConfig, config_to_dict
 from looking.env.gym import LookAtEnv
+from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config, method_of
+
+__all__ = ["METHODS", "TRAINED_METHODS", "method_config", "method_of", "run_baseline", "predictor_updates", "EVAL_SEED_OFFSET"]
 
 log = logging.getLogger(__name__)
 
-METHODS = ("blind", "random", "geometric", "ours", "oracle")
-#: Methods that are training runs of the whole system (the rest train a predictor alone).
-TRAINED_METHODS = ("random", "geometric", "ours")
+#: A job of training seed K is evaluated on environment seed K + EVAL_SEED_OFFSET: held out
+#: from training, and the same for every method of that seed (paired episodes).
+EVAL_SEED_OFFSET = 10_000
 
 #: The Blind camera: high above and behind the hand, yawed half a turn to face away.
 BLIND_POSE = (0.0, 0.8, 1.0, math.pi)
@@ -51,28 +54,6 @@ ORACLE_POSES: tuple[tuple[float, float, float, float], ...] = (
     (0.0, math.pi / 2, 0.3, 0.0),
     (math.pi / 4, 0.8, 0.5, 0.0),
 )
-
-
-def method_config(method: str, base: RunConfig, camera: str, seed: int) -> RunConfig:
-    """The run configuration of a training-run method (``random``, ``geometric``, ``ours``)."""
-    if method not in TRAINED_METHODS:
-        raise ValueError(f"method={method!r} is not a training run; allowed {', '.join(TRAINED_METHODS)}")
-    env = base.env.replace(camera=dataclasses.replace(base.env.camera, kind=camera))
-    agent = base.agent
-    if method in ("random", "geometric"):
-        agent = dataclasses.replace(agent, policy_lr=0.0, critic_lr=0.0)
-    if method == "geometric":
-        env = env.replace(yaw_control="look_at_hand")
-    return dataclasses.replace(base, env=env, agent=agent, seed=seed)
-
-
-def method_of(cfg: RunConfig) -> str:
-    """Which Table 1 method a training run's config is."""
-    if cfg.env.yaw_control == "look_at_hand":
-        return "geometric"
-    if cfg.agent.policy_lr == 0.0 and cfg.agent.critic_lr == 0.0:
-        return "random"
-    return "ours"
 
 
 def predictor_updates(cfg: RunConfig) -> int:
@@ -96,7 +77,7 @@ def evaluate_fixed_pose(cfg: RunConfig, episodes_per_target: int, seed: int) -> 
     env = LookAtEnv(cfg.env)
     actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy="zero")
     with torch.no_grad():
-        result = evaluate_policy(learner, env, actor, episodes_per_target, seed + 10_000)
+        result = evaluate_policy(learner, env, actor, episodes_per_target, seed + EVAL_SEED_OFFSET)
     env.close()
     result.update(env_steps=episodes * cfg.env.steps_per_episode, updates=learner.updates, pose=list(cfg.env.camera_pose))
     return result
@@ -130,7 +111,7 @@ def run_baseline(
     meta = {"method": method, "camera": camera, "seed": seed, "preset": base.preset}
     if method in TRAINED_METHODS:
         from looking.evaluation.rollouts import evaluate_run
-        from looking.loop import train
+        from looking.training import train
 
         cfg = method_config(method, base, camera, seed)
         resume = latest_checkpoint(out) is not None
@@ -139,7 +120,7 @@ def run_baseline(
         summary = train(None if resume else cfg, out, resume=resume, progress=progress)
         if summary["stopped_early"]:  # Ctrl-C: a half-trained run must not be evaluated as done
             raise KeyboardInterrupt(f"{out} was interrupted; run the same command again to continue it")
-        result = evaluate_run(str(out), episodes_per_target, "agent", seed + 10_000)
+        result = evaluate_run(str(out), episodes_per_target, "agent", seed + EVAL_SEED_OFFSET)
     elif method == "blind":
         cfg = _fixed_pose(base, camera, seed, BLIND_POSE)
         result = evaluate_fixed_pose(cfg, episodes_per_target, seed)

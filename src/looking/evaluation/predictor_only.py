@@ -68,8 +68,9 @@ def compare_views(
     whether or not it is used, so the hand's motion, the box and the lighting are the same
     episode by episode across methods, and the differences are paired.
 
-    Returns ``{"per_method": {name: {"end_L": [...], "mean_L": [...]}}, "summary": {name:
-    {"end_L", "mean_L"}}, "paired": {"A-B": {"mean", "se"}} (end_L differences, every pair),
+    Returns ``{"per_method": {name: {"end_L": [...], "mean_L": [...], "end_KL": [...],
+    "mean_KL": [...]}}, "summary": {name: {same keys: mean}}, "paired": {"A-B": {"mean",
+    "se"}} (end_L differences, every pair; L in the paper's cross-entropy unit),
     "hand_motion_paired": bool, "strata": {...}}``. With a random-view method in ``poses``,
     ``strata`` splits its evaluation episodes by whether the target was in view and closer
     than ``close_m`` at the episode's end (the views that could inform its predictor) and
@@ -85,14 +86,14 @@ def compare_views(
         env = LookAtEnv(method_cfg.env)
         actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy="zero")
         env.reset(seed=eval_seed)
-        rec: dict[str, list[float]] = {"end_L": [], "mean_L": []}
+        rec: dict[str, list[float]] = {"end_L": [], "mean_L": [], "end_KL": [], "mean_KL": []}
         sensors_by_method[name] = []
         flags = []
         for _ in range(eval_episodes):
             episode, traj = run_episode(env, actor, explore=False, options={"target_index": 0})
             m = episode_metrics(learner, episode)
-            rec["end_L"].append(m["end_L"])
-            rec["mean_L"].append(m["mean_L"])
+            for key in rec:
+                rec[key].append(m[key])
             sensors_by_method[name].append(episode.sensors)
             target_pos = env.task.sensors.locations(env.task.data)[0]
             flags.append(bool(traj.target_visible[-1][0]) and float(np.linalg.norm(traj.camera_pos[-1] - target_pos)) < close_m)

@@ -13,36 +13,40 @@ import numpy as np
 
 from looking.actor import Actor, run_episode
 from looking.env.gym import LookAtEnv
+from looking.evaluation.methods import method_of
 from looking.learner import Learner
-from looking.loop import episode_metrics
+from looking.loop import EPISODE_METRICS, episode_metrics
 
 
 def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per_target: int, seed: int) -> dict[str, Any]:
     """Run ``episodes_per_target`` noise-free episodes for every target sensor.
 
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
-    "end_uv": [...], "end_visible": [...], "end_camera_pos": [...], "trajectories": [...]}},
-    "summary": {name: {metric: mean}}}``.
+    ... (every :data:`~looking.loop.EPISODE_METRICS`, L in the paper's cross-entropy unit
+    and the same with ``_KL``), "end_uv": [...], "end_visible": [...], "end_camera_pos":
+    [...], "trajectories": [...], "hand_digest": [...]}}, "summary": {name: {metric: mean}}}``. Episode k of
+    every target starts from the same environment state for any policy given the same
+    ``seed`` (the policy's own randomness has its own generator), so two policies'
+    results are paired episode by episode.
     """
     env.reset(seed=seed)
     per_target: dict[str, dict[str, list]] = {}
     for index, name in enumerate(env.config.target_sensors):
-        rec: dict[str, list] = {
-            k: [] for k in ("end_L", "start_L", "improvement", "mean_L", "end_uv", "end_visible", "end_camera_pos", "trajectories")
-        }
+        rec: dict[str, list] = {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "trajectories", "hand_digest")}
         for _ in range(episodes_per_target):
             episode, traj = run_episode(env, actor, explore=False, version=learner.updates, options={"target_index": index})
             m = episode_metrics(learner, episode)
-            for key in ("end_L", "start_L", "improvement", "mean_L"):
+            for key in EPISODE_METRICS:
                 rec[key].append(m[key])
             rec["end_uv"].append(np.asarray(traj.target_uv[-1]).tolist())
             rec["end_visible"].append(np.asarray(traj.target_visible[-1]).tolist())
             rec["end_camera_pos"].append(np.asarray(traj.camera_pos[-1]).tolist())
             rec["trajectories"].append(np.asarray(traj.camera_pos).round(4).tolist())
+            # The hand's motion does not depend on the camera: equal digests show two
+            # evaluations played the same episodes (the pairing of a paired test).
+            rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))
         per_target[name] = rec
-    summary = {
-        name: {key: float(np.mean(rec[key])) for key in ("end_L", "start_L", "improvement", "mean_L")} for name, rec in per_target.items()
-    }
+    summary = {name: {key: float(np.mean(rec[key])) for key in EPISODE_METRICS} for name, rec in per_target.items()}
     return {"per_target": per_target, "summary": summary}
 
 
@@ -53,7 +57,6 @@ def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agen
 
     from looking.analysis.episodes import load_run
     from looking.config import config_to_dict
-    from looking.evaluation.baselines import method_of
 
     cfg, learner, state, checkpoint, env = load_run(run_dir)
     actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)

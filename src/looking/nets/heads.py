@@ -36,12 +36,25 @@ class Predictor(nn.Module):
         return self.head(self.torso(x)).view(-1, self.num_sensors, self.num_atoms)
 
 
+#: Half-width of the uniform init of the policy's output layer (DDPG's, Lillicrap et al. 2016).
+POLICY_OUT_INIT = 3e-3
+
+
 class PolicyHead(nn.Module):
-    """[features, one-hot target] -> tanh-bounded action [B, 4]."""
+    """[features, one-hot target] -> tanh-bounded action [B, 4].
+
+    The output layer starts near zero (weights U[-3e-3, 3e-3], bias 0, as in DDPG), so an
+    untrained policy holds the camera almost still: with PyTorch's default init the small
+    CPU networks output |a| up to 0.15, which turns the yaw by 1.7 rad over an episode and
+    would make the Random baseline (the untrained agent) sweep the view instead of keeping it.
+    """
 
     def __init__(self, in_features: int, num_targets: int, hidden: tuple[int, ...], action_dim: int = 4) -> None:
         super().__init__()
         self.net = mlp(in_features + num_targets, hidden, action_dim)
+        out = self.net[-1]
+        nn.init.uniform_(out.weight, -POLICY_OUT_INIT, POLICY_OUT_INIT)
+        nn.init.zeros_(out.bias)
 
     def forward(self, features: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.preactivation(features, target))

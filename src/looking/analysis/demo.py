@@ -1,0 +1,218 @@
+"""The report of ``looking experiment demo``: is learning to look observed, by paired tests?
+
+For each training seed K the experiment directory holds ``ours-sK`` (the method), ``random-sK``
+(the Random baseline: the same run with policy and critic learning rates 0) and ``blind-sK``
+(the Blind baseline). Every evaluation of seed K uses the same environment seed and the same
+episode count, so episode k of a target shows the same hand motion in every file: the tests
+are paired (checked through the episodes' ``hand_digest`` and the camera's reset position).
+
+What counts as observed, per seed and per target (issue "Learning to look, observed"):
+
+1. the trained policy's improvement of L over an episode (figure 4a) is larger than the
+   random-action policy's and the still camera's, both with the run's own predictor, by a
+   paired t-test (two-sided p < ``alpha``, mean difference positive);
+2. its end-of-episode L is below the Random baseline's and Blind's (mean over the paired
+   episodes; the paired test is reported too).
+
+L is the paper's unit, the distributional TD loss value (a cross-entropy, nats).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from looking.checkpoint import write_atomic_text
+
+#: Evaluation files of a demo seed, by role: (job directory prefix, file under its eval/).
+ROLES: dict[str, tuple[str, str]] = {
+    "agent": ("ours", "agent.json"),
+    "random_policy": ("ours", "random.json"),
+    "still_camera": ("ours", "zero.json"),
+    "random_baseline": ("random", "agent.json"),
+    "blind": ("blind", "agent.json"),
+}
+
+
+def paired_t(a: list[float] | np.ndarray, b: list[float] | np.ndarray) -> dict[str, float]:
+    """Paired t-test of a against b (two-sided): mean and s.e. of a - b, t, p and n."""
+    from scipy import stats
+
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.shape != y.shape or x.ndim != 1 or len(x) < 2:
+        raise ValueError(f"a paired test needs two equally long series of at least 2 values, got {x.shape} and {y.shape}")
+    d = x - y
+    se = float(d.std(ddof=1) / math.sqrt(len(d)))
+    if se == 0.0:
+        t, p = (math.inf if d.mean() > 0 else -math.inf if d.mean() < 0 else 0.0), (0.0 if d.mean() != 0 else 1.0)
+    else:
+        res = stats.ttest_rel(x, y)
+        t, p = float(res.statistic), float(res.pvalue)
+    return {"mean_diff": float(d.mean()), "se": se, "t": t, "p": p, "n": int(len(d))}
+
+
+def load_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
+    """The five evaluation results of seed ``seed`` under ``out``, by role (see :data:`ROLES`)."""
+    results = {}
+    for role, (prefix, name) in ROLES.items():
+        path = Path(out) / f"{prefix}-s{seed}" / "eval" / name
+        if not path.exists():
+            raise FileNotFoundError(f"{path} is missing: run looking experiment demo (it continues where it stopped)")
+        results[role] = json.loads(path.read_text())
+    return results
+
+
+def check_paired(results: dict[str, dict[str, Any]]) -> bool:
+    """Whether every result played the same episodes: equal hand digests where recorded, and
+    the same reset camera position wherever the reset pose is random (all but Blind)."""
+    targets = list(results["agent"]["per_target"])
+    for name in targets:
+        recs = {role: r["per_target"][name] for role, r in results.items()}
+        n = len(recs["agent"]["end_L"])
+        if any(len(rec["end_L"]) != n for rec in recs.values()):
+            return False
+        digests = [np.asarray(rec["hand_digest"]) for rec in recs.values() if "hand_digest" in rec]
+        if any(not np.allclose(d, digests[0], rtol=1e-4) for d in digests[1:]):
+            return False
+        starts = [np.asarray([t[0] for t in rec["trajectories"]]) for role, rec in recs.items() if role != "blind"]
+        if any(not np.allclose(s, starts[0], atol=1e-3) for s in starts[1:]):
+            return False
+    return True
+
+
+def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dict[str, Any]:
+    """Per target: means, the paired tests of the criteria and whether each holds."""
+    per_target: dict[str, Any] = {}
+    for name in results["agent"]["per_target"]:
+        rec = {role: r["per_target"][name] for role, r in results.items()}
+        imp = {role: rec[role]["improvement"] for role in ("agent", "random_policy", "still_camera")}
+        end = {role: rec[role]["end_L"] for role in ("agent", "random_baseline", "blind")}
+        tests = {
+            "improvement_vs_random_policy": paired_t(imp["agent"], imp["random_policy"]),
+            "improvement_vs_still_camera": paired_t(imp["agent"], imp["still_camera"]),
+            "end_L_vs_random_baseline": paired_t(end["agent"], end["random_baseline"]),
+            "end_L_vs_blind": paired_t(end["agent"], end["blind"]),
+        }
+        checks = {
+            "improvement_beats_random_policy": tests["improvement_vs_random_policy"]["mean_diff"] > 0
+            and tests["improvement_vs_random_policy"]["p"] < alpha,
+            "improvement_beats_still_camera": tests["improvement_vs_still_camera"]["mean_diff"] > 0
+            and tests["improvement_vs_still_camera"]["p"] < alpha,
+            "end_L_below_random_baseline": tests["end_L_vs_random_baseline"]["mean_diff"] < 0,
+            "end_L_below_blind": tests["end_L_vs_blind"]["mean_diff"] < 0,
+        }
+        per_target[name] = {
+            "improvement": {role: float(np.mean(v)) for role, v in imp.items()},
+            "end_L": {role: float(np.mean(v)) for role, v in end.items()},
+            "end_KL": {role: float(np.mean(rec[role]["end_KL"])) for role in end if "end_KL" in rec[role]},
+            "tests": tests,
+            "checks": checks,
+            "observed": all(checks.values()),
+        }
+    return {
+        "per_target": per_target,
+        "paired": check_paired(results),
+        "env_steps": results["agent"].get("env_steps"),
+        "updates": results["agent"].get("updates"),
+        "observed": all(t["observed"] for t in per_target.values()),
+    }
+
+
+def _fmt_test(t: dict[str, float]) -> str:
+    return f"{t['mean_diff']:+.3f} ± {t['se']:.3f} (p = {t['p']:.2g})"
+
+
+def demo_markdown(analysis: dict[str, Any]) -> str:
+    """The short report: per seed and target, the numbers and the paired tests."""
+    lines = [
+        "# Learning to look, observed?",
+        "",
+        f"Preset `{analysis['preset']}`, {analysis['episodes_per_target']} paired noise-free evaluation episodes per target "
+        f"and seed. L is the distributional TD loss (cross-entropy, nats; the paper's Table 1 unit). Differences are "
+        f"mean ± s.e. of the paired per-episode differences, p from a two-sided paired t-test (criterion p < {analysis['alpha']}).",
+        "",
+        f"**Observed on every seed: {'yes' if analysis['observed'] else 'no'}.**",
+        "",
+    ]
+    for seed, res in analysis["seeds"].items():
+        lines += [
+            f"## Seed {seed} ({res['env_steps']} env steps, {res['updates']} updates; episodes paired: {res['paired']})",
+            "",
+            "| target | improvement: agent / random policy / still | agent - random policy | agent - still | "
+            "end L: agent / Random baseline / Blind | agent - Random baseline | agent - Blind | observed |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for name, t in res["per_target"].items():
+            i, e, tests = t["improvement"], t["end_L"], t["tests"]
+            lines.append(
+                f"| {name} | {i['agent']:.3f} / {i['random_policy']:.3f} / {i['still_camera']:.3f} "
+                f"| {_fmt_test(tests['improvement_vs_random_policy'])} | {_fmt_test(tests['improvement_vs_still_camera'])} "
+                f"| {e['agent']:.3f} / {e['random_baseline']:.3f} / {e['blind']:.3f} "
+                f"| {_fmt_test(tests['end_L_vs_random_baseline'])} | {_fmt_test(tests['end_L_vs_blind'])} "
+                f"| {'yes' if t['observed'] else 'no: ' + ', '.join(k for k, v in t['checks'].items() if not v)} |"
+            )
+        lines.append("")
+    lines += ["## Figures", ""] + [f"![{Path(f).stem}]({Path(f).name})" for f in analysis.get("figures", [])]
+    return "\n".join(lines) + "\n"
+
+
+def make_demo_report(out: Path, seeds: list[int], preset: str, episodes_per_target: int, alpha: float = 0.05) -> dict[str, Any]:
+    """Analyse every seed, draw figures 4a (against the random policy's and the still
+    camera's evaluated levels), 6a and 8, and write ``out/report/demo.{json,md}``."""
+    from looking.analysis import paper_figures as pf
+    from looking.analysis.report import curve_groups, figure6a, hand_center
+
+    out = Path(out)
+    report = out / "report"
+    report.mkdir(parents=True, exist_ok=True)
+    loaded = {seed: load_seed(out, seed) for seed in seeds}
+    analysis: dict[str, Any] = {
+        "preset": preset,
+        "episodes_per_target": episodes_per_target,
+        "alpha": alpha,
+        "seeds": {str(seed): analyse_seed(res, alpha) for seed, res in loaded.items()},
+    }
+    analysis["observed"] = all(s["observed"] and s["paired"] for s in analysis["seeds"].values())
+    first = loaded[seeds[0]]["agent"]
+    sensors = tuple(first["per_target"])
+    figures: list[str] = []
+    levels = {
+        "random policy (eval)": {
+            s: float(np.mean([loaded[k]["random_policy"]["summary"][s]["improvement"] for k in seeds])) for s in sensors
+        },
+        "still camera (eval)": {
+            s: float(np.mean([loaded[k]["still_camera"]["summary"][s]["improvement"] for k in seeds])) for s in sensors
+        },
+    }
+    groups = curve_groups({"Ours, training episodes": [loaded[k]["agent"] for k in seeds]}, "improvement", "episodes")
+    figures.append(
+        str(
+            pf.curves_figure(
+                groups,
+                sensors,
+                report / "fig4a_improvement.png",
+                "improvement of L over an episode (nats)",
+                "actor episodes",
+                f"Figure 4a: training episodes (with exploration noise), mean ± 1.96σ over {len(seeds)} seeds",
+                zero_line=True,
+                levels=levels,
+            )
+        )
+    )
+    figures.append(str(figure6a(first, sensors, report / "fig6a_first_last.png", seed=0)))
+    positions = {s: np.array(rec["end_camera_pos"]) for s, rec in first["per_target"].items()}
+    figures.append(
+        str(
+            pf.camera_positions(
+                positions, hand_center(first), report / "fig8_camera_positions.png", f"Figure 8: camera end positions (seed {seeds[0]})"
+            )
+        )
+    )
+    analysis["figures"] = figures
+    write_atomic_text(report / "demo.json", json.dumps(analysis, indent=2))
+    write_atomic_text(report / "demo.md", demo_markdown(analysis))
+    return analysis

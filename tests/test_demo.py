@@ -1,0 +1,126 @@
+"""``looking experiment demo``: the paired tests on known numbers, the pairing check, and the command end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from looking.analysis.demo import analyse_seed, check_paired, paired_t
+
+
+def test_paired_t_known_values():
+    a, b = [1.0, 2.0, 3.0, 4.0], [0.5, 1.0, 2.5, 2.0]
+    t = paired_t(a, b)
+    d = np.array([0.5, 1.0, 0.5, 2.0])
+    assert t["mean_diff"] == pytest.approx(1.0) and t["n"] == 4
+    assert t["se"] == pytest.approx(d.std(ddof=1) / 2.0)
+    assert t["t"] == pytest.approx(1.0 / (d.std(ddof=1) / 2.0))
+    # Two-sided p with 3 degrees of freedom, from the closed-form t CDF for df = 3:
+    # F(t) = 1/2 + (x / (1 + x^2) + atan(x)) / pi with x = t / sqrt(3).
+    x = t["t"] / math.sqrt(3)
+    assert t["p"] == pytest.approx(2 * (0.5 - (x / (1 + x * x) + math.atan(x)) / math.pi), rel=1e-6)
+    assert t["p"] == pytest.approx(0.06628, abs=1e-5)
+    with pytest.raises(ValueError, match="equally long"):
+        paired_t([1.0, 2.0], [1.0])
+    same = paired_t([1.0, 2.0], [1.0, 2.0])
+    assert same["p"] == 1.0 and same["mean_diff"] == 0.0
+
+
+def _result(improvement, end_l, starts, digests):
+    return {
+        "per_target": {
+            "wrist_flexion": {
+                "improvement": list(improvement),
+                "end_L": list(end_l),
+                "end_KL": [v - 2.5 for v in end_l],
+                "trajectories": [[list(s), [0.0, 0.0, 0.0]] for s in starts],
+                "hand_digest": list(digests),
+            }
+        },
+        "summary": {"wrist_flexion": {"improvement": float(np.mean(improvement)), "end_L": float(np.mean(end_l))}},
+        "env_steps": 100,
+        "updates": 10,
+    }
+
+
+def _seed(rng, agent_gain=0.5, n=30):
+    starts = rng.uniform(-1, 1, (n, 3))
+    digests = rng.uniform(10, 20, n)
+    noise = rng.normal(0, 0.2, n)
+
+    def jitter():
+        return noise + rng.normal(0, 0.05, n)
+
+    return {
+        "agent": _result(agent_gain + noise, 3.0 + noise, starts, digests),
+        "random_policy": _result(jitter(), 3.6 + jitter(), starts, digests),
+        "still_camera": _result(0.05 + jitter(), 3.6 + jitter(), starts, digests),
+        "random_baseline": _result(jitter(), 3.5 + jitter(), starts, digests),
+        "blind": _result(jitter(), 3.8 + jitter(), rng.uniform(-1, 1, (n, 3)), digests),  # Blind's pose is fixed: not compared
+    }
+
+
+def test_analyse_seed_passes_a_clear_effect_and_fails_none():
+    rng = np.random.default_rng(0)
+    res = analyse_seed(_seed(rng, agent_gain=0.5))
+    assert res["paired"] and res["observed"]
+    t = res["per_target"]["wrist_flexion"]
+    assert t["tests"]["improvement_vs_random_policy"]["p"] < 1e-6
+    assert t["end_L"]["blind"] == pytest.approx(3.8 + t["end_L"]["agent"] - 3.0, abs=0.05)
+    null = analyse_seed(_seed(np.random.default_rng(1), agent_gain=0.0))
+    checks = null["per_target"]["wrist_flexion"]["checks"]
+    assert not null["observed"] and not checks["improvement_beats_random_policy"] and not checks["improvement_beats_still_camera"]
+
+
+def test_unpaired_episodes_are_detected():
+    rng = np.random.default_rng(2)
+    seed = _seed(rng)
+    assert check_paired(seed)
+    moved = json.loads(json.dumps(seed))
+    moved["random_policy"]["per_target"]["wrist_flexion"]["trajectories"][3][0][0] += 0.1
+    assert not check_paired(moved)
+    other_hand = json.loads(json.dumps(seed))
+    other_hand["blind"]["per_target"]["wrist_flexion"]["hand_digest"][0] += 1.0
+    assert not check_paired(other_hand)
+    assert not math.isnan(analyse_seed(moved)["per_target"]["wrist_flexion"]["tests"]["end_L_vs_blind"]["p"])
+    assert not analyse_seed(moved)["paired"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_demo_experiment_end_to_end(tmp_path):
+    """The whole command at smoke scale: every job, the two extra policies on the agent's
+    episodes (paired), the report with its figures; a rerun does nothing again."""
+    from looking.config import preset_config
+    from looking.experiment import plan, run_experiment
+
+    jobs = plan("demo", preset_config("cpu-demo"), 2)
+    assert [j.name for j in jobs] == ["ours-s0", "random-s0", "blind-s0", "ours-s1", "random-s1", "blind-s1"]
+    assert {j.camera for j in jobs} == {"conventional"}
+    out = tmp_path / "demo"
+    overrides = {"total_env_steps": 240, "env": preset_config("cpu-demo").env.replace(episode_seconds=2.0)}
+    result = run_experiment("demo", out, preset="smoke", seeds=1, episodes_per_target=3, progress=False, overrides=overrides)
+    analysis = json.loads((out / "report" / "demo.json").read_text())
+    assert result["observed"] == analysis["observed"]
+    seed0 = analysis["seeds"]["0"]
+    assert seed0["paired"] is True
+    assert set(seed0["per_target"]) == {"wrist_flexion", "wrist_deviation"}
+    for t in seed0["per_target"].values():
+        assert set(t["tests"]) == {
+            "improvement_vs_random_policy",
+            "improvement_vs_still_camera",
+            "end_L_vs_random_baseline",
+            "end_L_vs_blind",
+        }
+        assert all(0.0 <= x["p"] <= 1.0 and x["n"] == 3 for x in t["tests"].values())
+    for name in ("fig4a_improvement.png", "fig6a_first_last.png", "fig8_camera_positions.png", "demo.md"):
+        assert (out / "report" / name).stat().st_size > 0
+    zero = json.loads((out / "ours-s0" / "eval" / "zero.json").read_text())
+    for rec in zero["per_target"].values():  # the still camera never moves
+        assert all(np.allclose(t[0], t[-1], atol=1e-4) for t in rec["trajectories"])
+    mtime = (out / "ours-s0" / "eval" / "random.json").stat().st_mtime
+    run_experiment("demo", out, preset="smoke", seeds=1, episodes_per_target=3, progress=False, overrides=overrides)
+    assert (out / "ours-s0" / "eval" / "random.json").stat().st_mtime == mtime
