@@ -63,7 +63,7 @@ def sensors(env: EnvConfig = EnvConfig()) -> None:
 
 
 def calibrate(
-    episodes: int = 300,
+    episodes: int = 100,
     seed: int = 0,
     env: EnvConfig = EnvConfig(),
     out: Path | None = None,

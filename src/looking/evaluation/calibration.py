@@ -66,7 +66,7 @@ def _targets(s_next: torch.Tensor, atoms: torch.Tensor, probs: torch.Tensor, gam
     return torch.cat(parts)
 
 
-def blind_fixed_point(readings: np.ndarray, bounds: np.ndarray, gamma_pred: float, num_atoms: int, iterations: int = 200) -> dict[str, Any]:
+def blind_fixed_point(readings: np.ndarray, bounds: np.ndarray, gamma_pred: float, num_atoms: int, iterations: int = 100) -> dict[str, Any]:
     """The Blind predictor's fixed point for each sensor of ``readings`` [E, T + 1, S].
 
     Returns per sensor: ``end_L`` and ``end_KL`` (over each episode's last END_STEPS
@@ -83,7 +83,8 @@ def blind_fixed_point(readings: np.ndarray, bounds: np.ndarray, gamma_pred: floa
         probs = torch.full((num_atoms,), 1.0 / num_atoms, dtype=torch.float64)
         for _ in range(iterations):
             new = _targets(flat, atoms, probs, gamma_pred).mean(dim=0)
-            done = float((new - probs).abs().max()) < 1e-10
+            # The map contracts by gamma_pred per iteration (0.25 by default): 1e-9 in about 15.
+            done = float((new - probs).abs().max()) < 1e-9
             probs = new
             if done:
                 break
@@ -104,7 +105,7 @@ def blind_fixed_point(readings: np.ndarray, bounds: np.ndarray, gamma_pred: floa
 
 
 def calibrate_blind(
-    env: EnvConfig | None = None, episodes: int = 300, seed: int = 0, predictor: PredictorConfig | None = None
+    env: EnvConfig | None = None, episodes: int = 100, seed: int = 0, predictor: PredictorConfig | None = None
 ) -> dict[str, Any]:
     """Blind fixed points of ``env``'s targets (default: the paper's five) beside the paper's Blind (c) row."""
     env = env or EnvConfig(target_sensors=PAPER_TARGETS)
