@@ -124,3 +124,17 @@ def test_demo_experiment_end_to_end(tmp_path):
     mtime = (out / "ours-s0" / "eval" / "random.json").stat().st_mtime
     run_experiment("demo", out, preset="smoke", seeds=1, episodes_per_target=3, progress=False, overrides=overrides)
     assert (out / "ours-s0" / "eval" / "random.json").stat().st_mtime == mtime
+
+
+def test_demo_defaults_and_help(capsys):
+    from looking.cli import main
+    from looking.experiment import experiment_default
+
+    assert experiment_default("demo", "preset") == "cpu-demo" and experiment_default("demo", "seeds") == 2
+    assert experiment_default("demo", "episodes_per_target") >= 24  # the minimum of paired episodes
+    assert experiment_default("table1", "preset") == "smoke"
+    with pytest.raises(SystemExit):
+        main(["experiment", "--help"])
+    assert "demo" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="unknown --preset"):
+        main(["experiment", "demo", "--preset", "nope"])

@@ -134,10 +134,10 @@ def _run_job(job: Job, path: Path, episodes_per_target: int, progress: bool) -> 
 def run_experiment(
     experiment: str,
     out: Path,
-    preset: str = "smoke",
-    seeds: int = 1,
+    preset: str | None = None,
+    seeds: int | None = None,
     actors: int = 0,
-    episodes_per_target: int = 5,
+    episodes_per_target: int | None = None,
     progress: bool = True,
     report: bool = True,
     overrides: dict[str, Any] | None = None,
@@ -148,10 +148,17 @@ def run_experiment(
 ) -> dict[str, Any]:
     """Run (or continue) every job of ``experiment`` into ``out``, then ``looking report``.
 
+    ``preset``, ``seeds`` and ``episodes_per_target`` default per experiment
+    (:func:`experiment_default`: cpu-demo, 2 and 48 for ``demo``; smoke, 1 and 5 otherwise).
+
     ``parallel_jobs`` > 1 runs jobs as Ray tasks (see the module docstring). A job that fails
     stops the sweep: no new job starts, those running finish, then the error is raised;
     rerunning continues from the finished jobs and the runs' checkpoints.
     """
+    preset = preset or experiment_default(experiment, "preset")
+    seeds = seeds if seeds is not None else experiment_default(experiment, "seeds")
+    if episodes_per_target is None:
+        episodes_per_target = experiment_default(experiment, "episodes_per_target")
     if parallel_jobs < 1:
         raise ValueError(f"parallel_jobs={parallel_jobs} is out of range; allowed >= 1")
     if cpus_per_job <= 0:
