@@ -13,7 +13,8 @@ import pytest
 from looking.analysis.paper_figures import binned_band
 from looking.analysis.table import build_table, find_results, mean_ci, to_csv, to_markdown, welch_p
 from looking.config import PRESETS
-from looking.evaluation.baselines import method_config, method_of, predictor_updates
+from looking.evaluation.baselines import predictor_updates
+from looking.evaluation.methods import method_config, method_of
 
 SENSORS = ("a", "b")
 

@@ -182,13 +182,10 @@ def evaluate(
         out: JSON file (default: RUN_DIR/eval/POLICY.json).
         seed: seed of the evaluation episodes.
     """
-    from looking.checkpoint import write_atomic_text
-    from looking.evaluation.rollouts import evaluate_run
+    from looking.evaluation.rollouts import write_evaluation
 
     _setup_logging()
-    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed)
-    path = out or run_dir / "eval" / f"{policy}.json"
-    write_atomic_text(path, json.dumps(result))
+    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out)
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 
@@ -307,9 +304,7 @@ def experiment(
     from looking.experiment import experiment_default, run_experiment
 
     _setup_logging()
-    seeds = seeds if seeds is not None else experiment_default(name, "seeds")
-    preset = preset or experiment_default(name, "preset")
-    episodes_per_target = episodes_per_target if episodes_per_target is not None else experiment_default(name, "episodes_per_target")
+    preset = preset or experiment_default(name, "preset")  # it names the default directory
     if preset not in PRESETS:
         raise SystemExit(f"looking experiment: unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     path = out or Path("runs") / "experiments" / f"{name}-{preset}"

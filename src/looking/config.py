@@ -194,13 +194,7 @@ class EnvConfig:
         _check_range(self, "cambot_time_constant", 0.0, 100.0, lo_open=True)
         _check_range(self, "cambot_deadband", 0.0, 0.9)
         for (lo, hi), name in zip(CAMBOT_RANGES, CAMBOT_JOINT_NAMES):
-            pair = getattr(self, f"reset_{name}")
-            ok = len(pair) == 2 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in pair)
-            if not ok or not lo - 1e-9 <= pair[0] <= pair[1] <= hi + 1e-9:
-                raise ValueError(
-                    f"EnvConfig.reset_{name}={tuple(pair)!r} is invalid; expected (min, max) with {lo:.4g} <= min <= max <= {hi:.4g}"
-                )
-            object.__setattr__(self, f"reset_{name}", (float(pair[0]), float(pair[1])))
+            _check_interval(self, f"reset_{name}", lo, hi)
         _check_interval(self, "box_size_range", 0.005, 0.1)
         _check_interval(self, "occluder_size_range", 0.05, 2.0)
         _check_interval(self, "occluder_distance_range", 0.2, 2.0)
@@ -450,7 +444,7 @@ def _cpu_demo() -> RunConfig:
     - a frontal, closer reset: azimuth within pi/4 of the hand's front, elevation 0.3 to
       1.4 rad, distance 0.3 to 0.6 m, yaw within pi/8 of the hand (a predictor trained at
       this budget generalizes across these views but not across the whole sphere: measured
-      with ``compare_views``, docs/learning.md);
+      with ``compare_views``, docs/evaluation.md);
     - smaller networks (torsos (8, 16, 16), predictor MLP (128,), policy (64, 64), critic
       (128, 128)), batch 32, a 100k replay, predictor and policy learning rates 3e-4;
     - 150,000 agent steps (2,500 episodes, about 37,000 updates).

@@ -41,7 +41,8 @@ from tqdm import tqdm
 
 from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import RunConfig, preset_config
-from looking.evaluation.baselines import TRAINED_METHODS, run_baseline
+from looking.evaluation.baselines import run_baseline
+from looking.evaluation.methods import TRAINED_METHODS
 
 log = logging.getLogger(__name__)
 
@@ -221,16 +222,14 @@ def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> 
     """Ours' predictor with a random-action policy and a still camera, on the very episodes
     its agent was evaluated on (``ours-sK/eval/{random,zero}.json``; done ones are kept)."""
     from looking.evaluation.baselines import EVAL_SEED_OFFSET
-    from looking.evaluation.rollouts import evaluate_run
+    from looking.evaluation.rollouts import write_evaluation
 
     for seed in range(seeds):
         run = out / f"ours-s{seed}"
         for policy in ("random", "zero"):
-            path = run / "eval" / f"{policy}.json"
-            if not path.exists():
+            if not (run / "eval" / f"{policy}.json").exists():
                 log.info("evaluating %s with the %s camera policy", run, policy)
-                result = evaluate_run(str(run), episodes_per_target, policy, seed + EVAL_SEED_OFFSET)
-                write_atomic_text(path, json.dumps(result))
+                write_evaluation(run, episodes_per_target, policy, seed + EVAL_SEED_OFFSET)
 
 
 def _run_parallel(

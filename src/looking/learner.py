@@ -37,7 +37,6 @@ from torch import nn
 
 from looking.config import RunConfig
 from looking.losses import (
-    categorical_kl,
     categorical_mean,
     categorical_td_loss,
     categorical_td_target,
@@ -105,6 +104,12 @@ class PredictionErrors(NamedTuple):
     L: torch.Tensor
     KL: torch.Tensor
 
+    @classmethod
+    def of(cls, ce: torch.Tensor, target: torch.Tensor) -> PredictionErrors:
+        """Both errors from the TD cross-entropy [...] and the projected target [..., K] (no gradient)."""
+        ce = ce.detach()
+        return cls(L=ce, KL=ce - entropy(target))
+
 
 def prediction_errors(predictor: nn.Module, x: torch.Tensor, sensors_next: torch.Tensor, sup: Supports) -> PredictionErrors:
     """Prediction errors L^i_j and KL^i_j of every sensor along a sequence, no gradient.
@@ -121,8 +126,7 @@ def prediction_errors(predictor: nn.Module, x: torch.Tensor, sensors_next: torch
         atoms = sup.sensor_atoms.to(logits.device)
         discount = torch.full_like(sensors_next, sup.gamma_pred)
         target = categorical_td_target(sensors_next, discount, logits[1:], atoms, atoms)
-        kl = categorical_kl(target, logits[:-1])
-        return PredictionErrors(L=kl + entropy(target), KL=kl)
+        return PredictionErrors.of(-(target * torch.log_softmax(logits[:-1], dim=-1)).sum(dim=-1), target)
 
 
 def clip_grads(params: object, max_norm: float | None) -> float:
@@ -307,17 +311,17 @@ class Learner:
         # 2. Learned reward r_{t+i} = -L^{target}_{t+i+1}, i = 0 .. n-1, no gradient. L is the
         #    TD loss value itself (cross-entropy), or for reward="kl" minus the target's entropy.
         with torch.no_grad():
-            errors = PredictionErrors(L=td.detach(), KL=td.detach() - entropy(target_dist))  # [B, P-1, S]
+            errors = PredictionErrors.of(td, target_dist)  # [B, P-1, S]
             chosen = errors.L if self.reward_kind == "ce" else errors.KL
             at_target = chosen.gather(2, target_idx.view(bsz, 1, 1).expand(bsz, positions - 1, 1)).squeeze(2)  # [B, P-1]
             rewards = -at_target[:, 1 : n + 1].clamp(max=sup.reward_bound)  # [B, n]
         return predictor_loss, rewards, errors
 
     def _error_metrics(self, errors: PredictionErrors) -> dict[str, float]:
-        """Per-sensor batch means of L and KL at x_t."""
-        per_l, per_kl = errors.L[:, 0].mean(dim=0), errors.KL[:, 0].mean(dim=0)
-        metrics = {f"predictor_L/{name}": float(per_l[i]) for i, name in enumerate(self.sensor_names)}
-        metrics.update({f"predictor_KL/{name}": float(per_kl[i]) for i, name in enumerate(self.sensor_names)})
+        """Per-sensor batch means of L and KL at x_t (one device-to-host copy)."""
+        per_l, per_kl = torch.stack([errors.L[:, 0].mean(dim=0), errors.KL[:, 0].mean(dim=0)]).tolist()
+        metrics = {f"predictor_L/{name}": v for name, v in zip(self.sensor_names, per_l)}
+        metrics.update({f"predictor_KL/{name}": v for name, v in zip(self.sensor_names, per_kl)})
         return metrics
 
     def rewards(self, batch: Batch) -> torch.Tensor:

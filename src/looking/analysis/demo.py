@@ -97,11 +97,13 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dic
             "end_L_vs_random_baseline": paired_t(end["agent"], end["random_baseline"]),
             "end_L_vs_blind": paired_t(end["agent"], end["blind"]),
         }
+
+        def significantly_larger(test: dict[str, float]) -> bool:
+            return test["mean_diff"] > 0 and test["p"] < alpha
+
         checks = {
-            "improvement_beats_random_policy": tests["improvement_vs_random_policy"]["mean_diff"] > 0
-            and tests["improvement_vs_random_policy"]["p"] < alpha,
-            "improvement_beats_still_camera": tests["improvement_vs_still_camera"]["mean_diff"] > 0
-            and tests["improvement_vs_still_camera"]["p"] < alpha,
+            "improvement_beats_random_policy": significantly_larger(tests["improvement_vs_random_policy"]),
+            "improvement_beats_still_camera": significantly_larger(tests["improvement_vs_still_camera"]),
             "end_L_below_random_baseline": tests["end_L_vs_random_baseline"]["mean_diff"] < 0,
             "end_L_below_blind": tests["end_L_vs_blind"]["mean_diff"] < 0,
         }
@@ -181,12 +183,10 @@ def make_demo_report(out: Path, seeds: list[int], preset: str, episodes_per_targ
     sensors = tuple(first["per_target"])
     figures: list[str] = []
     levels = {
-        "random policy (eval)": {
-            s: float(np.mean([loaded[k]["random_policy"]["summary"][s]["improvement"] for k in seeds])) for s in sensors
-        },
-        "still camera (eval)": {
-            s: float(np.mean([loaded[k]["still_camera"]["summary"][s]["improvement"] for k in seeds])) for s in sensors
-        },
+        f"{role.replace('_', ' ')} (eval)": {
+            s: float(np.mean([loaded[k][role]["summary"][s]["improvement"] for k in seeds])) for s in sensors
+        }
+        for role in ("random_policy", "still_camera")
     }
     groups = curve_groups({"Ours, training episodes": [loaded[k]["agent"] for k in seeds]}, "improvement", "episodes")
     figures.append(

@@ -32,9 +32,7 @@ from looking.actor import Actor
 from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import RunConfig, config_to_dict
 from looking.env.gym import LookAtEnv
-from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config, method_of
-
-__all__ = ["METHODS", "TRAINED_METHODS", "method_config", "method_of", "run_baseline", "predictor_updates", "EVAL_SEED_OFFSET"]
+from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config
 
 log = logging.getLogger(__name__)
 

@@ -18,6 +18,7 @@ import torch
 
 from looking.config import PAPER_TARGETS, EnvConfig, PredictorConfig
 from looking.env.task import LookAtTask
+from looking.loop import EDGE_STEPS
 from looking.losses import categorical_l2_project, entropy, sensor_supports
 
 #: The paper's Table 1, Blind (c): end-of-episode L per target (10 seeds, ±1.96σ omitted).
@@ -28,9 +29,6 @@ PAPER_BLIND_C: dict[str, float] = {
     "wrist_flexion": 3.84,
     "wrist_deviation": 4.08,
 }
-
-#: Steps averaged at an episode's end, as for ``end_L`` (looking.loop.EDGE_STEPS).
-END_STEPS = 3
 
 
 def sensor_sequences(env: EnvConfig, episodes: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
@@ -69,7 +67,7 @@ def _targets(s_next: torch.Tensor, atoms: torch.Tensor, probs: torch.Tensor, gam
 def blind_fixed_point(readings: np.ndarray, bounds: np.ndarray, gamma_pred: float, num_atoms: int, iterations: int = 100) -> dict[str, Any]:
     """The Blind predictor's fixed point for each sensor of ``readings`` [E, T + 1, S].
 
-    Returns per sensor: ``end_L`` and ``end_KL`` (over each episode's last END_STEPS
+    Returns per sensor: ``end_L`` and ``end_KL`` (over each episode's last EDGE_STEPS
     predictions, as Table 1's ``end_L``), ``mean_L`` / ``mean_KL`` over every step, the
     prior's entropy, and the fraction of non-zero readings (for touch sensors).
     """
@@ -92,7 +90,7 @@ def blind_fixed_point(readings: np.ndarray, bounds: np.ndarray, gamma_pred: floa
         log_p = torch.log(probs.clamp_min(1e-300))
         ce = -(targets * log_p).sum(dim=-1)  # [E, T]
         kl = ce - entropy(targets)
-        end = slice(t1 - 1 - END_STEPS, t1 - 1)
+        end = slice(t1 - 1 - EDGE_STEPS, t1 - 1)
         out[i] = {
             "end_L": float(ce[:, end].mean()),
             "end_KL": float(kl[:, end].mean()),

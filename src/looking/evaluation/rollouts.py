@@ -7,6 +7,8 @@ target's image location at the episode's end per scale, and the camera's traject
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -76,3 +78,16 @@ def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agen
         policy=policy,
     )
     return result
+
+
+def write_evaluation(
+    run_dir: str | Path, episodes_per_target: int, policy: str, seed: int, out: Path | None = None
+) -> tuple[Path, dict[str, Any]]:
+    """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``,
+    where ``looking report`` and ``looking experiment demo`` look); returns (path, result)."""
+    from looking.checkpoint import write_atomic_text
+
+    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed)
+    path = Path(out) if out is not None else Path(run_dir) / "eval" / f"{policy}.json"
+    write_atomic_text(path, json.dumps(result))
+    return path, result
