@@ -17,5 +17,6 @@ __version__ = "0.1.0"
 
 from looking.config import CameraConfig, EnvConfig  # noqa: E402
 from looking.env.gym import make_env  # noqa: E402
+from looking.env.vector import make_vec_env  # noqa: E402
 
-__all__ = ["CameraConfig", "EnvConfig", "make_env", "__version__"]
+__all__ = ["CameraConfig", "EnvConfig", "make_env", "make_vec_env", "__version__"]

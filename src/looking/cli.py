@@ -103,6 +103,9 @@ def bench(
     seconds: float = 20.0,
     rounds: int = 2,
     episodes_per_push: int = 1,
+    backend: Literal["mujoco", "warp"] = "mujoco",
+    num_worlds: int = 4,
+    camera: Literal["conventional", "foveal"] = "foveal",
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
@@ -126,9 +129,21 @@ def bench(
         seconds: seconds per measurement (actors).
         rounds: measurements of each actor count, alternating (actors).
         episodes_per_push: episodes per Ray call (actors).
+        backend: ``warp``: the batched MuJoCo Warp environment (env; needs ``pip install -e
+            ".[warp]"``): agent steps/s, physics-only steps/s and render share on ``--device``
+            (auto: cuda when available, else warp's CPU device).
+        num_worlds: worlds stepped together (env with --backend warp).
+        camera: the camera (env with --backend warp).
     """
     _setup_logging()
-    if which == "env":
+    if which == "env" and backend == "warp":
+        import torch
+
+        from looking.bench.env import run_warp
+
+        warp_device = ("cuda" if torch.cuda.is_available() else "cpu") if device == "auto" else device
+        result = run_warp(num_worlds=num_worlds, steps=steps, device=warp_device, camera=camera, seed=seed)
+    elif which == "env":
         from looking.bench.env import run
 
         result = run(steps=steps, naive_steps=naive_steps, seed=seed)

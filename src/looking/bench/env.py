@@ -128,3 +128,68 @@ def run(steps: int = 240, naive_steps: int = 30, seed: int = 0, block: int = 10)
     result["steps"] = steps
     result["naive_steps"] = naive_steps
     return result
+
+
+def run_warp(num_worlds: int = 4, steps: int = 10, device: str = "cpu", camera: str = "foveal", seed: int = 0) -> dict[str, Any]:
+    """``looking bench env --backend warp``: the batched environment on one device.
+
+    Times ``steps`` vector steps of ``num_worlds`` worlds (random actions, resets untimed),
+    the physics alone over the same simulated time (the hand driver and ``mujoco_warp``
+    steps, no rendering or readings), and rendering alone; the first reset, which compiles
+    warp's kernels when they are not cached, is reported separately.
+    """
+    import torch
+
+    from looking.env.warp_backend import WarpVecEnv
+
+    cfg = EnvConfig(camera=CameraConfig(kind=camera))  # type: ignore[arg-type]
+    t0 = time.perf_counter()
+    env = WarpVecEnv(cfg, num_worlds, device=device, seed=seed)
+    env.reset(seed=seed)
+    first_reset_s = time.perf_counter() - t0
+    sync = (lambda: torch.cuda.synchronize(env.device)) if env.device.type == "cuda" else (lambda: None)
+    gen = torch.Generator(device=env.device).manual_seed(seed)
+    episode = env.max_episode_steps
+
+    def timed(fn: Callable[[], object], n: int) -> float:
+        total = 0.0
+        for _ in range(n):
+            if env.step_count >= episode - 1:
+                env.reset()
+            sync()
+            t = time.perf_counter()
+            fn()
+            sync()
+            total += time.perf_counter() - t
+        return total
+
+    def env_step() -> None:
+        env.step(torch.rand((num_worlds, 4), generator=gen, device=env.device) * 2 - 1)
+
+    def physics_step() -> None:
+        dt = env.substeps_per_control * env.model.opt.timestep
+        for _ in range(env.controls_per_step):
+            env.ctrl[:, env._hand_act] = env.driver.step(dt)
+            env._physics(env.substeps_per_control)
+        env.step_count += 1
+
+    env_step()  # warm
+    env_s = timed(env_step, steps)
+    physics_s = timed(physics_step, steps)
+    render_s = timed(env.render_agent, steps)
+    return {
+        "backend": "warp",
+        "device": str(env.device),
+        "device_name": torch.cuda.get_device_name(env.device) if env.device.type == "cuda" else "cpu (warp's CPU device)",
+        "renderer": "mujoco_warp ray tracer",
+        "camera": camera,
+        "num_worlds": num_worlds,
+        "steps": steps,
+        "agent_steps_per_s": num_worlds * steps / env_s,
+        "physics_steps_per_s": num_worlds * steps / physics_s,
+        "render_share": render_s / env_s,
+        "env_over_physics": physics_s / env_s,
+        "mj_steps_per_agent_step": env.controls_per_step * env.substeps_per_control,
+        "first_reset_s": first_reset_s,
+        "targets": {"agent_steps_per_s (foveal, H100, N >= 2048)": 20_000},
+    }

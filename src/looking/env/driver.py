@@ -10,8 +10,19 @@ generator so the hand's motion never depends on what the camera agent does.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+
+
+def catmull_rom(p0: Any, p1: Any, p2: Any, p3: Any, f: Any) -> Any:
+    """Catmull-Rom interpolation between p1 (f = 0) and p2 (f = 1).
+
+    Arithmetic only, so it serves numpy arrays (:class:`PerlinDriver`) and torch tensors
+    (the batched driver of :mod:`looking.env.warp_backend`) alike.
+    """
+    f2, f3 = f * f, f * f * f
+    return 0.5 * (2 * p1 + (-p0 + p2) * f + (2 * p0 - 5 * p1 + 4 * p2 - p3) * f2 + (-p0 + 3 * p1 - 3 * p2 + p3) * f3)
 
 
 class PerlinDriver:
@@ -50,8 +61,7 @@ class PerlinDriver:
         f = s - i
         # keypoints[j + 1] is keypoint time j; the segment [i, i+1] uses i-1 .. i+2.
         p0, p1, p2, p3 = (self.keypoints[min(max(i + j, 0), self.num_keypoints - 1)] for j in range(4))
-        f2, f3 = f * f, f * f * f
-        return 0.5 * (2 * p1 + (-p0 + p2) * f + (2 * p0 - 5 * p1 + 4 * p2 - p3) * f2 + (-p0 + 3 * p1 - 3 * p2 + p3) * f3)
+        return catmull_rom(p0, p1, p2, p3, f)
 
     def step(self, dt: float) -> np.ndarray:
         """Advance by ``dt`` seconds (midpoint rule) and return the new targets; (A,)."""

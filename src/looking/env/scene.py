@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from looking.config import CAMBOT_RANGES, EnvConfig
+from looking.env.camera import CameraGeometry
 
 #: Camera bot joint names, in action order.
 CAMBOT_JOINTS: tuple[str, ...] = ("cambot:azimuth", "cambot:elevation", "cambot:distance", "cambot:yaw")
@@ -39,6 +40,10 @@ FLOOR_GROUP = 2
 MARKER_GROUP = 5
 #: The agent's camera name.
 CAMERA_NAME = "cambot:eye"
+#: Name of scale k's own camera (``cambot:scale<k>``), co-located with :data:`CAMERA_NAME`:
+#: the batched ray tracer (:mod:`looking.env.warp_backend`) renders one model camera per
+#: scale, where the OpenGL renderer re-frusta one camera per tile.
+SCALE_CAMERA_PREFIX = "cambot:scale"
 #: Third-person camera, for ``looking view`` and videos.
 OVERVIEW_CAMERA_NAME = "overview"
 #: Bodies whose positions stand for "the hand" when deciding whether it is in view.
@@ -90,6 +95,8 @@ class SceneIds:
     """Id of the agent's camera."""
     overview_camera: int
     """Id of the third-person camera."""
+    scale_cameras: np.ndarray
+    """Ids of the per-scale cameras, widest first (see :func:`_add_scale_cameras`)."""
     box_mocap: int
     """Mocap index of the box prop."""
     box_geom: int
@@ -172,6 +179,7 @@ def _add_cambot(spec: mujoco.MjSpec, cfg: EnvConfig, center: np.ndarray) -> None
     mujoco.mju_mat2Quat(quat, np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float).reshape(-1))
     fovy = cfg.camera.fov_deg
     parent.add_camera(name=CAMERA_NAME, quat=quat, fovy=fovy)
+    _add_scale_cameras(parent, cfg, quat)
     parent.add_geom(
         name="cambot:marker",
         type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -193,6 +201,25 @@ def _add_cambot(spec: mujoco.MjSpec, cfg: EnvConfig, center: np.ndarray) -> None
         conaffinity=0,
         mass=0,
     )
+
+
+def _add_scale_cameras(body: mujoco.MjsBody, cfg: EnvConfig, quat: np.ndarray) -> None:
+    """One camera per scale at the agent's camera, its extent given by intrinsics.
+
+    Scale k covers the tangent-plane square [c_k - h_k, c_k + h_k] x [-h_k, h_k] (see
+    :mod:`looking.env.camera`). With focal length 1 and a sensor 2 h_k wide, a principal
+    point offset c_k shifts that square sideways: the off-centre fovea of paper figure 7.
+    The OpenGL path ignores these cameras; they add nothing to the physics.
+    """
+    geometry = CameraGeometry.from_config(cfg.camera)
+    res = cfg.camera.resolution
+    for k in range(geometry.num_scales):
+        h, c = float(geometry.half_widths[k]), float(geometry.centers[k])
+        cam = body.add_camera(name=f"{SCALE_CAMERA_PREFIX}{k}", quat=quat)
+        cam.sensor_size = [2.0 * h, 2.0 * h]
+        cam.focal_length = [1.0, 1.0]
+        cam.principal_length = [c, 0.0]
+        cam.resolution = [res, res]
 
 
 def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjModel, SceneIds]:
@@ -310,6 +337,9 @@ def _collect_ids(model: mujoco.MjModel, cfg: EnvConfig, center: np.ndarray) -> S
         hand_joint_ranges=model.jnt_range[hand_joints].copy(),
         camera=_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME),
         overview_camera=_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, OVERVIEW_CAMERA_NAME),
+        scale_cameras=np.array(
+            [_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, f"{SCALE_CAMERA_PREFIX}{k}") for k in range(cfg.camera.scales)]
+        ),
         box_mocap=int(model.body_mocapid[_name2id(model, B, "prop:box")]),
         box_geom=_name2id(model, G, "prop:box"),
         occluder_mocap=int(model.body_mocapid[occ_body]) if occ_body >= 0 else -1,

@@ -1,0 +1,467 @@
+"""The batched environment on MuJoCo Warp: every world on one device, as torch tensors.
+
+:class:`WarpVecEnv` runs ``num_worlds`` copies of the look-at task of
+:mod:`looking.env.task` in one ``mujoco_warp`` data object, with the hand's Perlin
+driver, reset randomization, sensors, noise and the analysis ``info`` computed in torch on
+the same device, and the cameras ray-traced by ``mujoco_warp``'s batched renderer (one model
+camera per scale, see :func:`looking.env.scene._add_scale_cameras`). Nothing leaves the
+device unless the caller moves it.
+
+Semantics, and where they differ from :class:`looking.env.gym.LookAtEnv`:
+
+- Every world resets together. Episodes end only by the time limit, so worlds that start
+  together stay in lockstep; the vector API's ``NEXT_STEP`` autoreset then means: the
+  ``step`` after a truncation resets every world and returns the first observation (reward
+  0, no termination or truncation).
+- Physics runs in float32 (``mujoco_warp``'s precision); C MuJoCo uses float64.
+- The ray tracer draws no transparency and no sites (the agent's camera draws neither
+  anyway: our hand geoms are opaque, touch pads are sites), and samples one ray per pixel
+  unless ``samples_per_pixel`` asks for more (the checker floor then aliases less).
+- Random numbers come from a torch generator on the device: the same seed gives the same
+  worlds, but not the same worlds as the CPU environment with that seed (the
+  distributions are the same; ``tests/test_warp_backend.py`` checks both).
+
+``warp`` and ``mujoco_warp`` are imported only when this backend is built; without them
+:func:`require_warp` says how to install them.
+"""
+
+from __future__ import annotations
+
+import math
+from types import ModuleType
+from typing import Any
+
+import mujoco
+import numpy as np
+import torch
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from looking.config import EnvConfig
+from looking.env.camera import CameraGeometry
+from looking.env.driver import catmull_rom
+from looking.env.scene import COLLISION_GROUP, FLOOR_GROUP, PROP_GROUP, VISUAL_GROUP, build_scene
+from looking.env.sensors import SensorReader, build_registry, resolve
+from looking.env.task import SETTLE_SECONDS, LookAtTask
+
+#: The mujoco-warp release this backend is written against (its API changes between releases).
+MUJOCO_WARP_VERSION = "4.0.0"
+#: Contacts and constraint rows allocated per world: measured maxima in 300 Perlin-driven
+#: steps of the CPU environment are 14 contacts and 75 rows; these leave 3-4x headroom.
+NCONMAX_PER_WORLD = 48
+NJMAX_PER_WORLD = 320
+
+INSTALL_HINT = 'pip install -e ".[warp]"  (or: pip install "mujoco-warp==4.0.0" warp-lang)'
+
+
+def require_warp() -> tuple[ModuleType, ModuleType]:
+    """Import ``warp`` and ``mujoco_warp``, or raise ImportError saying how to install them."""
+    try:
+        import mujoco_warp
+        import warp
+    except ImportError as exc:
+        raise ImportError(
+            f"the warp backend needs the optional packages warp-lang and mujoco-warp ({exc}); install them with: {INSTALL_HINT}"
+        ) from exc
+    version = getattr(mujoco_warp, "__version__", None)
+    if version is None:
+        from importlib.metadata import version as dist_version
+
+        version = dist_version("mujoco-warp")
+    if version != MUJOCO_WARP_VERSION:
+        raise ImportError(
+            f"the warp backend is written for mujoco-warp {MUJOCO_WARP_VERSION}, found {version}; install it with: {INSTALL_HINT}"
+        )
+    warp.config.quiet = True
+    warp.init()
+    return warp, mujoco_warp
+
+
+class BatchedPerlinDriver:
+    """:class:`looking.env.driver.PerlinDriver` for W worlds at once, in torch.
+
+    All worlds share the time (they reset together); each has its own keypoints.
+    """
+
+    def __init__(
+        self, ctrl_range: np.ndarray, speed: float, keypoint_dt: float, duration: float, num_worlds: int, device: torch.device
+    ) -> None:
+        self.lo = torch.as_tensor(ctrl_range[:, 0], dtype=torch.float32, device=device)
+        self.hi = torch.as_tensor(ctrl_range[:, 1], dtype=torch.float32, device=device)
+        self.vmax = speed * (self.hi - self.lo)
+        self.keypoint_dt = keypoint_dt
+        self.num_keypoints = int(math.ceil(duration / keypoint_dt)) + 3
+        self.keypoints = torch.zeros(num_worlds, self.num_keypoints, len(self.lo), device=device)
+        self.target = torch.zeros(num_worlds, len(self.lo), device=device)
+        self.time = 0.0
+
+    def reset(self, generator: torch.Generator, initial_target: torch.Tensor) -> torch.Tensor:
+        """New velocity curves for every world; returns the (W, A) targets."""
+        u = torch.rand(self.keypoints.shape, generator=generator, device=self.keypoints.device) * 2.0 - 1.0
+        self.keypoints = u * self.vmax
+        self.target = torch.clamp(initial_target.to(torch.float32), self.lo, self.hi)
+        self.time = 0.0
+        return self.target.clone()
+
+    def step(self, dt: float) -> torch.Tensor:
+        """Advance every world by ``dt`` (midpoint rule); returns the (W, A) targets."""
+        s = (self.time + 0.5 * dt) / self.keypoint_dt
+        i = min(int(math.floor(s)), self.num_keypoints - 4)
+        f = s - i
+        p = [self.keypoints[:, min(max(i + j, 0), self.num_keypoints - 1)] for j in range(4)]
+        v = catmull_rom(p[0], p[1], p[2], p[3], f)
+        self.target = torch.clamp(self.target + v * dt, self.lo, self.hi)
+        self.time += dt
+        return self.target.clone()
+
+
+def project_batched(
+    geometry: CameraGeometry, cam_pos: torch.Tensor, cam_xmat: torch.Tensor, points: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:meth:`CameraGeometry.project` for W cameras: (W, 3), (W, 3, 3), (W, P, 3) ->
+    uv (W, N, P, 2) and visible (W, N, P)."""
+    local = torch.einsum("wpi,wij->wpj", points - cam_pos[:, None], cam_xmat)
+    depth = -local[..., 2]
+    safe = torch.where(depth.abs() > 1e-9, depth, torch.full_like(depth, 1e-9))
+    tx, ty = local[..., 0] / safe, local[..., 1] / safe  # (W, P)
+    centers = torch.as_tensor(geometry.centers, dtype=points.dtype, device=points.device)[None, :, None]
+    half = torch.as_tensor(geometry.half_widths, dtype=points.dtype, device=points.device)[None, :, None]
+    u = (tx[:, None] - centers) / half
+    v = -ty[:, None] / half
+    visible = (depth[:, None] > 0) & (u.abs() <= 1.0) & (v.abs() <= 1.0)
+    return torch.stack([u, v], dim=-1), visible
+
+
+class WarpVecEnv(VectorEnv):
+    """``num_worlds`` look-at worlds on one device (see the module docstring).
+
+    Args:
+        config: the environment configuration (the same as the CPU environment's).
+        num_worlds: worlds W stepped in parallel.
+        device: warp device, ``"cpu"`` or ``"cuda[:i]"``; torch tensors live on the
+            matching torch device.
+        seed: seeds the torch generator when ``reset`` gets no seed.
+        samples_per_pixel: rays per pixel and axis (1: one ray; 2: 4 rays averaged).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self, config: EnvConfig, num_worlds: int, device: str = "cpu", seed: int | None = None, samples_per_pixel: int = 1
+    ) -> None:
+        if not isinstance(num_worlds, int) or num_worlds < 1:
+            raise ValueError(f"num_worlds={num_worlds!r} must be a positive integer")
+        wp, mjw = require_warp()
+        self._wp, self._mjw = wp, mjw
+        self.config = cfg = config
+        self.num_envs = num_worlds
+        self.wp_device = wp.get_device(device)
+        self.device = torch.device(wp.device_to_torch(self.wp_device))
+        self.model, self.ids = build_scene(cfg)
+        m, ids = self.model, self.ids
+        self.registry = build_registry(m)
+        self.sensors = SensorReader(resolve(self.registry, cfg.target_sensors), m)
+        self.geometry = CameraGeometry.from_config(cfg.camera)
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(0 if seed is None else int(seed))
+        timestep = m.opt.timestep
+        self.substeps_per_control = max(1, int(round(cfg.hand_control_dt / timestep)))
+        self.controls_per_step = max(1, int(round(cfg.control_dt / (self.substeps_per_control * timestep))))
+        self.settle_steps = max(1, int(round(SETTLE_SECONDS / timestep)))
+        W = num_worlds
+        with wp.ScopedDevice(self.wp_device):
+            self.mw = mjw.put_model(m)
+            self.dw = mjw.make_data(m, nworld=W, nconmax=NCONMAX_PER_WORLD, njmax=NJMAX_PER_WORLD)
+            # Per-world model fields that reset randomizes (box, occluder, lights).
+            for name in ("geom_size", "geom_rbound", "geom_aabb", "geom_rgba", "light_dir", "light_diffuse"):
+                arr = getattr(self.mw, name)
+                host = arr.numpy()
+                setattr(self.mw, name, wp.array(np.repeat(host[:1], W, axis=0), dtype=arr.dtype))
+            groups = [PROP_GROUP, FLOOR_GROUP, COLLISION_GROUP if cfg.camera.render_geometry == "collision" else VISUAL_GROUP]
+            self.rc = mjw.create_render_context(
+                m,
+                nworld=W,
+                cam_res=(cfg.camera.resolution, cfg.camera.resolution),
+                render_rgb=True,
+                render_depth=False,
+                render_seg=False,
+                enabled_geom_groups=groups,
+                cam_active=[int(c) for c in ids.scale_cameras],
+                render_skybox=True,
+                use_shadows=False,
+                samples_per_pixel=samples_per_pixel,
+            )
+        t = wp.to_torch
+        d, mw = self.dw, self.mw
+        self.qpos, self.qvel, self.ctrl, self.act = t(d.qpos), t(d.qvel), t(d.ctrl), t(d.act)
+        self.qacc_warmstart, self.time = t(d.qacc_warmstart), t(d.time)
+        self.mocap_pos, self.mocap_quat = t(d.mocap_pos), t(d.mocap_quat)
+        self.sensordata, self.xpos, self.xmat = t(d.sensordata), t(d.xpos), t(d.xmat)
+        self.xanchor, self.site_xpos = t(d.xanchor), t(d.site_xpos)
+        self.cam_xpos, self.cam_xmat = t(d.cam_xpos), t(d.cam_xmat)
+        self.geom_size, self.geom_rbound, self.geom_aabb = t(mw.geom_size), t(mw.geom_rbound), t(mw.geom_aabb)
+        self.geom_rgba, self.light_dir, self.light_diffuse = t(mw.geom_rgba), t(mw.light_dir), t(mw.light_diffuse)
+        self._rgb_packed = t(self.rc.rgb_data).view(torch.int32)
+        dev = self.device
+        self._hand_act_qpos = torch.as_tensor(m.jnt_qposadr[m.actuator_trnid[ids.hand_actuators, 0]], device=dev)
+        self._hand_qpos = torch.as_tensor(ids.hand_qpos, device=dev)
+        self._hand_lo = torch.as_tensor(ids.hand_joint_ranges[:, 0], dtype=torch.float32, device=dev)
+        self._hand_hi = torch.as_tensor(ids.hand_joint_ranges[:, 1], dtype=torch.float32, device=dev)
+        self._cambot_qpos = torch.as_tensor(ids.cambot_qpos, device=dev)
+        self._cambot_dof = torch.as_tensor(ids.cambot_dof, device=dev)
+        self._cambot_act = torch.as_tensor(ids.cambot_actuators, device=dev)
+        self._hand_act = torch.as_tensor(ids.hand_actuators, device=dev)
+        self._action_scale = torch.as_tensor(
+            np.asarray(cfg.cambot_max_velocity) / (1.0 - cfg.cambot_deadband), dtype=torch.float32, device=dev
+        )
+        self._center = torch.as_tensor(ids.hand_center, dtype=torch.float32, device=dev)
+        self._key_bodies = torch.as_tensor(ids.hand_key_bodies, device=dev)
+        self._sensor_adr = [torch.as_tensor([m.sensor_adr[i] for i in s.sensor_ids], device=dev) for s in self.sensors.specs]
+        self.sensor_bounds = torch.as_tensor(self.sensors.bounds, dtype=torch.float32, device=dev)
+        self._sigma = cfg.sensor_noise_alpha * (self.sensor_bounds[:, 1] - self.sensor_bounds[:, 0]) / 2.0
+        self._yaw_parent = int(m.body_parentid[m.joint("cambot:yaw").bodyid[0]])
+        self.driver = BatchedPerlinDriver(
+            m.actuator_ctrlrange[ids.hand_actuators], cfg.hand_speed, cfg.hand_keypoint_dt, cfg.episode_seconds, W, dev
+        )
+        self.target_index = torch.zeros(W, dtype=torch.long, device=dev)
+        self.step_count = 0
+        self._needs_reset = True
+
+        n, res, S = cfg.camera.scales, cfg.camera.resolution, len(cfg.target_sensors)
+        self.single_observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0, 255, shape=(n, res, res, 3), dtype=np.uint8),
+                "target": spaces.Box(0.0, 1.0, shape=(S,), dtype=np.float32),
+            }
+        )
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, W)
+        self.action_space = batch_space(self.single_action_space, W)
+
+    # -- helpers -------------------------------------------------------------------
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Agent steps before truncation."""
+        return self.config.steps_per_episode
+
+    def _uniform(self, lo: Any, hi: Any, shape: tuple[int, ...]) -> torch.Tensor:
+        u = torch.rand(shape, generator=self.generator, device=self.device)
+        return torch.as_tensor(lo, dtype=torch.float32, device=self.device) + u * (
+            torch.as_tensor(hi, dtype=torch.float32, device=self.device) - torch.as_tensor(lo, dtype=torch.float32, device=self.device)
+        )
+
+    def _launch(self, fn: Any, *args: Any) -> None:
+        with self._wp.ScopedDevice(self.wp_device):
+            fn(self.mw, self.dw, *args)
+
+    def _physics(self, nstep: int) -> None:
+        with self._wp.ScopedDevice(self.wp_device):
+            for _ in range(nstep):
+                self._mjw.step(self.mw, self.dw)
+
+    def _set_box(self, half: torch.Tensor) -> None:
+        g = self.ids.box_geom
+        self.geom_size[:, g] = half
+        self.geom_rbound[:, g] = half.norm(dim=-1)
+        self.geom_aabb[:, g, 0] = 0.0
+        self.geom_aabb[:, g, 1] = half
+
+    def _point_at_hand(self) -> None:
+        """Batched :meth:`LookAtTask._point_at_hand` (the Geometric baseline's yaw)."""
+        p = self._yaw_parent
+        v = torch.einsum("wji,wj->wi", self.xmat[:, p], self.xpos[:, self._key_bodies].mean(dim=1) - self.xpos[:, p])
+        self.qpos[:, self._cambot_qpos[3]] = torch.atan2(-v[:, 1], -v[:, 0])
+        self.qvel[:, self._cambot_dof[3]] = 0.0
+        self._launch(self._mjw.forward)
+
+    # -- reset / step --------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """Reset every world. ``options={"target_index": i or (W,) ints}`` fixes the targets."""
+        if seed is not None:
+            self.generator.manual_seed(int(seed))
+        cfg, ids, W = self.config, self.ids, self.num_envs
+        self._launch(self._mjw.reset_data)
+        self.qpos[:, self._hand_qpos] = self._uniform(self._hand_lo, self._hand_hi, (W, len(self._hand_lo)))
+        lo = [a for a, _ in cfg.cambot_reset_ranges]
+        hi = [b for _, b in cfg.cambot_reset_ranges]
+        pose = self._uniform(lo, hi, (W, 4))  # drawn always, as the CPU task does
+        if cfg.camera_pose is not None:
+            pose = torch.as_tensor(cfg.camera_pose, dtype=torch.float32, device=self.device).expand(W, 4)
+        self.qpos[:, self._cambot_qpos] = pose
+        offset = self._uniform([-0.04, -0.07, 0.05], [0.04, 0.02, 0.09], (W, 3))
+        self.mocap_pos[:, ids.box_mocap] = self._center + offset
+        self._set_box(self._uniform(*cfg.box_size_range, (W, 3)))
+        yaw = self._uniform(-math.pi, math.pi, (W,))
+        zero = torch.zeros_like(yaw)
+        self.mocap_quat[:, ids.box_mocap] = torch.stack([torch.cos(yaw / 2), zero, zero, torch.sin(yaw / 2)], dim=-1)
+        if cfg.randomize_lighting:
+            for light in ids.lights:
+                xy = self._uniform(-1.0, 1.0, (W, 2))
+                direction = torch.cat([xy, -self._uniform(0.5, 1.5, (W, 1))], dim=-1)
+                self.light_dir[:, light] = direction / direction.norm(dim=-1, keepdim=True)
+                self.light_diffuse[:, light] = self._uniform(0.3, 0.7, (W, 1)).expand(W, 3)
+        if ids.occluder_mocap >= 0:
+            self._place_occluder()
+        S = len(cfg.target_sensors)
+        chosen = None if options is None else options.get("target_index")
+        drawn = torch.randint(S, (W,), generator=self.generator, device=self.device)
+        if chosen is None:
+            self.target_index = drawn
+        else:
+            self.target_index = torch.as_tensor(chosen, dtype=torch.long, device=self.device).expand(W).clone()
+            if bool(((self.target_index < 0) | (self.target_index >= S)).any()):
+                raise ValueError(f"target_index={chosen!r} is out of range; allowed [0, {S - 1}]")
+        self.ctrl[:, self._hand_act] = self.driver.reset(self.generator, self.qpos[:, self._hand_act_qpos])
+        self.ctrl[:, self._cambot_act] = 0.0
+        self._physics(self.settle_steps)
+        self.qvel[:, self._cambot_dof] = 0.0
+        self.time.zero_()
+        self._launch(self._mjw.forward)
+        if cfg.yaw_control == "look_at_hand":
+            self._point_at_hand()
+        self.step_count = 0
+        self._needs_reset = False
+        return self._observation(), self._info()
+
+    def _place_occluder(self) -> None:
+        cfg, ids, W = self.config, self.ids, self.num_envs
+        g = ids.occluder_geom
+        wh = self._uniform(*cfg.occluder_size_range, (W, 2))
+        size = torch.cat([wh / 2, torch.full((W, 1), 0.005, device=self.device)], dim=-1)
+        self.geom_size[:, g] = size
+        self.geom_rbound[:, g] = size.norm(dim=-1)
+        self.geom_aabb[:, g, 0] = 0.0
+        self.geom_aabb[:, g, 1] = size
+        self.geom_rgba[:, g] = torch.cat([self._uniform(0.0, 1.0, (W, 3)), torch.ones(W, 1, device=self.device)], dim=-1)
+        az = self._uniform(-math.pi, math.pi, (W,))
+        el = self._uniform(0.0, math.pi, (W,))
+        dist = self._uniform(*cfg.occluder_distance_range, (W,))
+        unit = torch.stack([torch.cos(el) * torch.cos(az), torch.cos(el) * torch.sin(az), torch.sin(el)], dim=-1)
+        pos = self._center + dist[:, None] * unit
+        self.mocap_pos[:, ids.occluder_mocap] = pos
+        self.mocap_quat[:, ids.occluder_mocap] = _look_at_quat_batched(pos, self._center)
+
+    def step(self, actions: Any) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        """One control period in every world; rewards are 0 (the learner computes them)."""
+        W = self.num_envs
+        zeros = torch.zeros(W, device=self.device)
+        false = torch.zeros(W, dtype=torch.bool, device=self.device)
+        if self._needs_reset:  # NEXT_STEP autoreset: every world truncated together
+            obs, info = self.reset()
+            return obs, zeros, false, false.clone(), info
+        a = torch.as_tensor(actions, dtype=torch.float32, device=self.device)
+        if a.shape != (W, 4):
+            raise ValueError(f"actions must have shape ({W}, 4), got {tuple(a.shape)}")
+        if not bool(torch.isfinite(a).all()):
+            raise ValueError("actions must be finite")
+        self.ctrl[:, self._cambot_act] = a.clamp(-1.0, 1.0) * self._action_scale
+        dt = self.substeps_per_control * self.model.opt.timestep
+        for _ in range(self.controls_per_step):
+            self.ctrl[:, self._hand_act] = self.driver.step(dt)
+            self._physics(self.substeps_per_control)
+        if self.config.yaw_control == "look_at_hand":
+            self._point_at_hand()
+        self.step_count += 1
+        truncated = self.step_count >= self.max_episode_steps
+        self._needs_reset = truncated
+        return self._observation(), zeros, false, torch.full((W,), truncated, dtype=torch.bool, device=self.device), self._info()
+
+    # -- observation and readings --------------------------------------------------
+
+    def render_agent(self) -> torch.Tensor:
+        """Every world's scales, (W, N, R, R, 3) uint8 on the device."""
+        with self._wp.ScopedDevice(self.wp_device):
+            self._mjw.refit_bvh(self.mw, self.dw, self.rc)
+            self._mjw.render(self.mw, self.dw, self.rc)
+        n, r = self.config.camera.scales, self.config.camera.resolution
+        packed = self._rgb_packed.reshape(self.num_envs, n, r, r)
+        return torch.stack([(packed >> 16) & 255, (packed >> 8) & 255, packed & 255], dim=-1).to(torch.uint8)
+
+    def _observation(self) -> dict[str, torch.Tensor]:
+        target = torch.nn.functional.one_hot(self.target_index, len(self.config.target_sensors)).to(torch.float32)
+        return {"image": self.render_agent(), "target": target}
+
+    def sensor_values(self) -> torch.Tensor:
+        """(W, S) noise-free readings, summed per sensor and clamped to its bounds."""
+        raw = torch.stack([self.sensordata[:, adr].sum(dim=1) for adr in self._sensor_adr], dim=1)
+        return torch.clamp(raw, self.sensor_bounds[:, 0], self.sensor_bounds[:, 1])
+
+    def sensor_locations(self) -> torch.Tensor:
+        """(W, S, 3) joint anchor or mean touch-site position of each sensor."""
+        locs = []
+        for spec in self.sensors.specs:
+            locs.append(self.xanchor[:, spec.joint_id] if spec.joint_id >= 0 else self.site_xpos[:, list(spec.site_ids)].mean(dim=1))
+        return torch.stack(locs, dim=1)
+
+    def _info(self) -> dict[str, Any]:
+        true = self.sensor_values()
+        noisy = true
+        if self.config.sensor_noise_alpha > 0.0:
+            noise = torch.randn(true.shape, generator=self.generator, device=self.device) * self._sigma
+            noisy = torch.clamp(true + noise, self.sensor_bounds[:, 0], self.sensor_bounds[:, 1])
+        cam = self.ids.camera
+        cam_pos, cam_xmat = self.cam_xpos[:, cam], self.cam_xmat[:, cam]
+        W = self.num_envs
+        target_loc = self.sensor_locations()[torch.arange(W, device=self.device), self.target_index]
+        uv, visible = project_batched(self.geometry, cam_pos, cam_xmat, target_loc[:, None])
+        _, hand_vis = project_batched(self.geometry, cam_pos, cam_xmat, self.xpos[:, self._key_bodies])
+        return {
+            "sensors": noisy,
+            "sensors_true": true,
+            "target_index": self.target_index.clone(),
+            "cambot_qpos": self.qpos[:, self._cambot_qpos].clone(),
+            "camera_pos": cam_pos.clone(),
+            "camera_xmat": cam_xmat.reshape(W, 9).clone(),
+            "target_uv": uv[:, :, 0],
+            "target_visible": visible[:, :, 0],
+            "hand_in_view": hand_vis[:, 0].any(dim=-1),
+            "time": self.time.clone(),
+        }
+
+    # -- parity with the CPU environment -------------------------------------------
+
+    def load_world(self, world: int, task: LookAtTask) -> None:
+        """Copy the physical state of a CPU :class:`LookAtTask` into world ``world``:
+        joint state, controls, props, lights, occluder, the hand driver's curve and the
+        target. The other worlds keep theirs; used to compare the two backends."""
+        m, d, ids, w = task.model, task.data, task.ids, world
+        f = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float32, device=self.device)  # noqa: E731
+        self.qpos[w], self.qvel[w], self.ctrl[w] = f(d.qpos), f(d.qvel), f(d.ctrl)
+        self.qacc_warmstart[w] = f(d.qacc_warmstart)
+        self.mocap_pos[w], self.mocap_quat[w] = f(d.mocap_pos), f(d.mocap_quat)
+        self.time[w] = float(d.time)
+        for g in (ids.box_geom, ids.occluder_geom):
+            if g >= 0:
+                self.geom_size[w, g], self.geom_rbound[w, g] = f(m.geom_size[g]), float(m.geom_rbound[g])
+                self.geom_aabb[w, g] = f(m.geom_aabb[g].reshape(2, 3))
+                self.geom_rgba[w, g] = f(m.geom_rgba[g])
+        self.light_dir[w], self.light_diffuse[w] = f(m.light_dir), f(m.light_diffuse)
+        self.driver.keypoints[w] = f(task.driver.keypoints)
+        self.driver.target[w] = f(task.driver.target)
+        self.driver.time = task.driver.time
+        self.target_index[w] = task.target_index
+        self.step_count = task.step_count
+        self._needs_reset = False
+        self._launch(self._mjw.forward)
+
+    def close(self, **kwargs: Any) -> None:
+        """Nothing to free explicitly: device arrays go with the object."""
+
+
+def _look_at_quat_batched(position: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Batched :func:`looking.env.task._look_at_quat`: (W, 3) positions -> (W, 4) wxyz."""
+    z = target - position
+    z = z / z.norm(dim=-1, keepdim=True)
+    up = torch.tensor([0.0, 0.0, 1.0], device=position.device).expand_as(z).clone()
+    up[z[:, 2].abs() >= 0.99] = torch.tensor([0.0, 1.0, 0.0], device=position.device)
+    x = torch.linalg.cross(up, z)
+    x = x / x.norm(dim=-1, keepdim=True)
+    y = torch.linalg.cross(z, x)
+    mat = torch.stack([x, y, z], dim=-1).to(torch.float64).cpu().numpy()  # columns x, y, z
+    quat = np.zeros((len(mat), 4))
+    for i, r in enumerate(mat):
+        mujoco.mju_mat2Quat(quat[i], r.reshape(-1))
+    return torch.as_tensor(quat, dtype=torch.float32, device=position.device)

@@ -1,0 +1,179 @@
+"""The batched backends behind ``looking.make_vec_env``: the vector API, and the MuJoCo Warp
+backend against the CPU environment (on warp's CPU device; the first run compiles warp's
+kernels, about a minute, cached in ~/.cache/warp afterwards)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from scipy import stats
+
+import looking
+from looking.config import CameraConfig, EnvConfig
+from looking.env.task import LookAtTask
+
+# One camera and scene for every warp test: the renderer's kernel is specialised on the
+# camera set, so sharing it keeps the compile to once.
+FRONTAL = dict(reset_azimuth=(-0.6, 0.6), reset_elevation=(0.3, 1.2), reset_distance=(0.3, 0.6), reset_yaw=(-0.2, 0.2))
+CFG = EnvConfig(camera=CameraConfig(kind="foveal", fovea_offset=0.5), episode_seconds=0.6, occluder=True, **FRONTAL)
+W = 4
+
+
+def test_mujoco_backend_is_a_vector_env_with_next_step_autoreset():
+    from gymnasium.vector import AutoresetMode
+
+    cfg = EnvConfig(camera=CameraConfig(kind="conventional"), episode_seconds=0.4)
+    env = looking.make_vec_env(cfg, 3, backend="mujoco")
+    assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert env.observation_space["image"].shape == (3, 1, 21, 21, 3)
+    assert env.action_space.shape == (3, 4)
+    obs, info = env.reset(seed=0)
+    assert obs["image"].shape == (3, 1, 21, 21, 3) and info["sensors"].shape == (3, 5)
+    assert not np.array_equal(info["cambot_qpos"][0], info["cambot_qpos"][1])  # world i seeded seed + i
+    truncs = [env.step(np.zeros((3, 4), np.float32))[3] for _ in range(3)]
+    assert not truncs[0].any() and truncs[1].all() and not truncs[2].any()  # 2 steps, then the reset step
+    env.close()
+
+
+def test_bad_backend_and_device_are_refused():
+    with pytest.raises(ValueError, match="backend"):
+        looking.make_vec_env(CFG, 2, backend="jax")
+    with pytest.raises(ValueError, match="num_worlds"):
+        looking.make_vec_env(CFG, 0)
+    with pytest.raises(ValueError, match="backend='warp'"):
+        looking.make_vec_env(CFG, 2, backend="mujoco", device="cuda")
+
+
+def test_nothing_imports_warp_unless_asked_and_missing_warp_says_how_to_install():
+    code = (
+        "import sys, looking, looking.cli, looking.training\n"
+        "looking.make_vec_env(looking.EnvConfig(), 1)\n"
+        "assert 'warp' not in sys.modules and 'mujoco_warp' not in sys.modules, 'warp imported'\n"
+        "sys.modules['warp'] = None\n"
+        "try:\n"
+        "    looking.make_vec_env(looking.EnvConfig(), 1, backend='warp')\n"
+        "except ImportError as e:\n"
+        "    assert '.[warp]' in str(e), e\n"
+        "else:\n"
+        "    raise SystemExit('no error')\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=240)
+
+
+@pytest.fixture(scope="module")
+def warp_env():
+    pytest.importorskip("mujoco_warp")  # dev installs it; a user's bare install may not
+    return looking.make_vec_env(CFG, W, backend="warp", device="cpu")
+
+
+def _cpu_state(seed: int, steps: int) -> LookAtTask:
+    task = LookAtTask(CFG)
+    rng = np.random.default_rng(seed)
+    task.reset(rng)
+    for _ in range(steps):
+        task.step(rng.uniform(-1, 1, 4))
+    return task
+
+
+def test_warp_matches_cpu_for_the_same_physical_state(warp_env):
+    """Same state in, same physics, sensors, images, fovea and projections out."""
+    task = _cpu_state(seed=3, steps=1)
+    assert task.info(task.sensor_values(), task.sensor_values())["hand_in_view"]
+    warp_env.reset(seed=0)
+    warp_env.load_world(2, task)
+
+    def compare(obs_image, info):
+        assert min(_correlations(task.render_agent(), obs_image[2].cpu().numpy())) >= 0.75
+        cpu = task.info(task.sensor_values(), task.sensor_values())
+        np.testing.assert_allclose(info["sensors_true"][2].cpu().numpy(), cpu["sensors_true"], atol=2e-3)
+        np.testing.assert_allclose(info["camera_pos"][2].cpu().numpy(), cpu["camera_pos"], atol=1e-3)  # 1 mm
+        np.testing.assert_allclose(info["target_uv"][2].cpu().numpy(), cpu["target_uv"], atol=5e-3, rtol=1e-3)  # the marker's projection
+        assert bool(info["hand_in_view"][2]) == cpu["hand_in_view"]
+
+    compare(warp_env.render_agent(), warp_env._info())
+    action = np.array([0.5, 0.3, -0.4, -0.6])
+    task.step(action)
+    obs, reward, term, trunc, info = warp_env.step(torch.tensor(np.tile(action, (W, 1)), dtype=torch.float32))
+    np.testing.assert_allclose(warp_env.qpos[2].cpu().numpy(), task.data.qpos, atol=1e-4)  # float32 against float64
+    # every sensor of the model: joint angles tight, touch pads (contact forces) looser
+    sd_cpu, sd_warp = task.data.sensordata, warp_env.sensordata[2].cpu().numpy()
+    err = np.abs(sd_warp - sd_cpu)
+    assert (err <= 0.05 + 0.02 * np.abs(sd_cpu)).all(), f"sensors {np.flatnonzero(err > 0.05 + 0.02 * np.abs(sd_cpu))}: {err.max():.3g}"
+    compare(obs["image"], info)
+    assert float(reward.abs().sum()) == 0.0 and not term.any()
+
+
+def _correlations(gl: np.ndarray, img: np.ndarray) -> list[float]:
+    return [float(np.corrcoef(gl[k].astype(float).ravel(), img[k].astype(float).ravel())[0, 1]) for k in range(len(gl))]
+
+
+def test_warp_images_match_opengl_per_scale(warp_env):
+    """Ten states with the hand in view; every scale, the off-centre fovea (offset 0.5)
+    included. Measured: median correlation 0.93 / 0.95 / 0.97 / 0.99 / 0.99 from the
+    widest scale in, lowest 0.83 (the floor's checker: OpenGL filters it through mipmaps,
+    the ray tracer samples it; docs/scaling.md)."""
+    warp_env.reset(seed=0)
+    corr = []
+    for seed in range(10):
+        task = _cpu_state(seed, steps=1)
+        warp_env.load_world(seed % W, task)
+        corr.append(_correlations(task.render_agent(), warp_env.render_agent()[seed % W].cpu().numpy()))
+    corr = np.array(corr)
+    assert np.median(corr, axis=0).min() >= 0.9, np.round(corr, 3)
+    assert corr.min() >= 0.75, np.round(corr, 3)
+
+
+def test_warp_is_deterministic_under_a_seed(warp_env):
+    def run():
+        obs, info = warp_env.reset(seed=11)
+        out = warp_env.step(torch.full((W, 4), 0.3))
+        return obs["image"].clone(), info["cambot_qpos"].clone(), out[0]["image"].clone(), warp_env.qpos.clone()
+
+    a, b = run(), run()
+    for x, y in zip(a, b):
+        assert torch.equal(x, y)
+    assert not torch.equal(a[1][0], a[1][1])  # worlds differ from each other
+
+
+def test_warp_autoreset_and_bad_actions(warp_env):
+    warp_env.reset(seed=1)
+    truncs = [warp_env.step(torch.zeros(W, 4))[3] for _ in range(CFG.steps_per_episode + 1)]
+    assert all(not t.any() for t in truncs[:-2]) and truncs[-2].all() and not truncs[-1].any()
+    assert warp_env.step_count == 0  # the step after the truncation was the reset
+    with pytest.raises(ValueError, match="shape"):
+        warp_env.step(torch.zeros(W, 3))
+    with pytest.raises(ValueError, match="finite"):
+        warp_env.step(torch.full((W, 4), float("nan")))
+
+
+def test_warp_reset_distributions_and_sensor_statistics_match_cpu(warp_env):
+    """Two-sample KS tests: camera pose and every target sensor after a reset and one step."""
+    cpu_pose, cpu_sens = [], []
+    task = LookAtTask(CFG)
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        task.reset(rng)
+        task.step(np.zeros(4))
+        cpu_pose.append(task.data.qpos[task.ids.cambot_qpos].copy())
+        cpu_sens.append(task.sensor_values())
+    warp_pose, warp_sens, targets = [], [], []
+    for seed in range(12):
+        warp_env.reset(seed=100 + seed)
+        _, _, _, _, info = warp_env.step(torch.zeros(W, 4))
+        warp_pose.append(info["cambot_qpos"].cpu().numpy())
+        warp_sens.append(info["sensors_true"].cpu().numpy())
+        targets.append(info["target_index"].cpu().numpy())
+    warp_pose, warp_sens = np.concatenate(warp_pose), np.concatenate(warp_sens)
+    cpu_pose, cpu_sens = np.array(cpu_pose), np.array(cpu_sens)
+    for j in range(4):
+        assert stats.ks_2samp(cpu_pose[:, j], warp_pose[:, j]).pvalue > 1e-3, f"camera joint {j}"
+    for s, name in enumerate(CFG.target_sensors):
+        if name == "little_finger_touch":  # mostly zeros: compare how often it touches
+            assert abs((cpu_sens[:, s] > 0).mean() - (warp_sens[:, s] > 0).mean()) < 0.25
+        else:
+            assert stats.ks_2samp(cpu_sens[:, s], warp_sens[:, s]).pvalue > 1e-3, name
+    assert set(np.concatenate(targets)) == set(range(len(CFG.target_sensors)))
