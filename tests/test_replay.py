@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
-from looking.replay import Episode, RateLimiter, Replay
+from looking.replay import DeviceReplay, Episode, RateLimiter, Replay
 
 
 def numbered_episode(episode_id: int, steps: int, target: int = 0) -> Episode:
@@ -20,6 +21,9 @@ def numbered_episode(episode_id: int, steps: int, target: int = 0) -> Episode:
 
 def check_windows(replay: Replay, n_step: int, batch: int = 512) -> set[tuple[int, int]]:
     b = replay.sample(batch)
+    if isinstance(replay, DeviceReplay):
+        assert all(isinstance(x, torch.Tensor) and x.device == replay.device for x in (b.frames, b.sensors, b.actions, b.target))
+        b = type(b)(*(x.cpu().numpy() for x in (b.frames, b.sensors, b.actions, b.target, b.version)))
     seen = set()
     for frames, sensors, action, version in zip(b.frames, b.sensors, b.actions, b.version):
         ep, t = int(action[0]), int(action[1])
@@ -110,3 +114,39 @@ def test_rate_limiter_holds_the_ratio():
     assert abs(np.mean(ratios[-100:]) - 4.0) < 0.4
     budget = 4.0 * (inserted - 100) - sampled
     assert -2 * 16 - 16 <= budget <= 2 * 16 + 4.0 * 10  # within the tolerance either way
+
+
+def _stacked(episodes: list[Episode]) -> tuple[torch.Tensor, ...]:
+    return tuple(torch.as_tensor(np.stack([getattr(e, f) for e in episodes])) for f in ("frames", "sensors", "actions"))
+
+
+def test_device_replay_holds_what_the_host_replay_holds_through_wrap_around(tmp_path):
+    """Batched device inserts (several worlds' episodes at once) give the host replay's
+    slots exactly, its windows stay inside episodes, and checkpoints load across both kinds."""
+    n_step = 2
+    host = Replay(50, (1, 2, 2, 3), 2, n_step, seed=1)
+    dev = DeviceReplay(50, (1, 2, 2, 3), 2, n_step, seed=1, device="cpu")
+    for first in range(0, 9, 3):  # 3 worlds' episodes per insert; 9 x 11 slots wrap a ring of 50
+        group = [numbered_episode(ep, steps=10, target=ep % 3) for ep in range(first, first + 3)]
+        for ep in group:
+            host.add_episode(ep)
+        frames, sensors, actions = _stacked(group)
+        dev.add_episodes(frames, sensors, actions, torch.tensor([e.target for e in group]), version=first)
+        dev.version[(dev.head - 33 + torch.arange(33)) % 50] = torch.tensor([e.version for e in group]).repeat_interleave(11).int()
+    for name in Replay._ARRAYS:
+        np.testing.assert_array_equal(getattr(dev, name).numpy(), getattr(host, name), err_msg=name)
+    assert (dev.head, dev.inserted, dev.num_episodes, dev.num_sampleable()) == (
+        host.head,
+        host.inserted,
+        host.num_episodes,
+        host.num_sampleable(),
+    )
+    seen = check_windows(dev, n_step, batch=2000)
+    assert seen == check_windows(host, n_step, batch=2000)
+    dev.save(tmp_path / "replay.npz")
+    again = DeviceReplay(50, (1, 2, 2, 3), 2, n_step, seed=99, device="cpu")
+    again.load(tmp_path / "replay.npz")
+    assert torch.equal(again.sample(64).frames, dev.sample(64).frames)  # the sampler's state came back too
+    with pytest.raises(ValueError, match="fit"):
+        frames, sensors, actions = _stacked([numbered_episode(0, steps=10)] * 5)
+        dev.add_episodes(frames, sensors, actions, torch.zeros(5), version=0)

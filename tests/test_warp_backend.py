@@ -4,6 +4,7 @@ kernels, about a minute, cached in ~/.cache/warp afterwards)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -21,6 +22,8 @@ from looking.env.task import LookAtTask
 FRONTAL = dict(reset_azimuth=(-0.6, 0.6), reset_elevation=(0.3, 1.2), reset_distance=(0.3, 0.6), reset_yaw=(-0.2, 0.2))
 CFG = EnvConfig(camera=CameraConfig(kind="foveal", fovea_offset=0.5), episode_seconds=0.6, occluder=True, **FRONTAL)
 W = 4
+#: Where the warp tests run: warp's CPU device here and in CI; scripts/gpu_check.sh sets cuda.
+DEVICE = os.environ.get("LOOKING_TEST_WARP_DEVICE", "cpu")
 
 
 def test_mujoco_backend_is_a_vector_env_with_next_step_autoreset():
@@ -37,6 +40,17 @@ def test_mujoco_backend_is_a_vector_env_with_next_step_autoreset():
     truncs = [env.step(np.zeros((3, 4), np.float32))[3] for _ in range(3)]
     assert not truncs[0].any() and truncs[1].all() and not truncs[2].any()  # 2 steps, then the reset step
     env.close()
+
+
+def test_the_scale_cameras_see_what_the_tiled_renderer_draws():
+    """The per-scale intrinsics cameras that the ray tracer renders, drawn by C MuJoCo's
+    OpenGL renderer, are the tiled renderer's scales (off-centre fovea included)."""
+    task = _cpu_state(seed=3, steps=1)
+    tiles = task.render_agent()
+    for k, cam in enumerate(task.ids.scale_cameras):
+        view = task.renderer.render_view(task.data, int(cam), CFG.camera.resolution, CFG.camera.resolution, task.agent_option)
+        assert np.abs(view.astype(int) - tiles[k]).mean() < 0.5, f"scale {k}"
+    task.close()
 
 
 def test_bad_backend_and_device_are_refused():
@@ -67,7 +81,7 @@ def test_nothing_imports_warp_unless_asked_and_missing_warp_says_how_to_install(
 @pytest.fixture(scope="module")
 def warp_env():
     pytest.importorskip("mujoco_warp")  # dev installs it; a user's bare install may not
-    return looking.make_vec_env(CFG, W, backend="warp", device="cpu")
+    return looking.make_vec_env(CFG, W, backend="warp", device=DEVICE)
 
 
 def _cpu_state(seed: int, steps: int) -> LookAtTask:
@@ -177,3 +191,112 @@ def test_warp_reset_distributions_and_sensor_statistics_match_cpu(warp_env):
         else:
             assert stats.ks_2samp(cpu_sens[:, s], warp_sens[:, s]).pvalue > 1e-3, name
     assert set(np.concatenate(targets)) == set(range(len(CFG.target_sensors)))
+
+
+# -- training on one device ------------------------------------------------------------
+
+
+def test_batched_actor_acts_for_every_world_as_the_single_actor_does():
+    from looking.actor import Actor, BatchedActor
+    from looking.nets.heads import Agent
+
+    torch.manual_seed(0)
+    agent = Agent(
+        in_channels=6, resolution=21, num_targets=5, num_atoms=11, torso_channels=(8, 8), policy_hidden=(16,), critic_hidden=(16,)
+    )
+    torch.nn.init.normal_(agent.policy.net[-1].weight, std=0.5)  # visible actions, not the near-zero initial ones
+    rng = np.random.default_rng(0)
+    prev = rng.integers(0, 255, (3, 1, 21, 21, 3), dtype=np.uint8)
+    now = rng.integers(0, 255, (3, 1, 21, 21, 3), dtype=np.uint8)
+    target = np.eye(5, dtype=np.float32)[[0, 3, 4]]
+    batched = BatchedActor(agent, sigma=0.0, generator=torch.Generator().manual_seed(0))
+    batched.begin_episode({"image": prev})
+    actions = batched.act({"image": now, "target": target}).numpy()
+    for w in range(3):
+        single = Actor(agent, 5, 0.0, np.random.default_rng(0))
+        single.begin_episode({"image": prev[w]})
+        np.testing.assert_allclose(actions[w], single.act({"image": now[w], "target": target[w]}), atol=1e-6)
+    noisy = BatchedActor(agent, sigma=0.3, generator=torch.Generator().manual_seed(0))
+    noisy.begin_episode({"image": now})
+    a = noisy.act({"image": now, "target": np.tile(target[:1], (3, 1))})
+    assert not torch.allclose(a[0], a[1])  # noise drawn per world
+
+
+def test_warp_config_is_validated():
+    from looking.config import PRESETS, ReplayConfig, preset_config
+
+    with pytest.raises(ValueError, match="actors"):
+        preset_config("smoke", backend="warp", actors=2)
+    with pytest.raises(ValueError, match="capacity"):
+        preset_config("smoke", backend="warp", num_worlds=200, replay=ReplayConfig(capacity=1000, min_size=100))
+    with pytest.raises(ValueError, match="backend"):
+        preset_config("smoke", backend="jax")
+    assert PRESETS["smoke"].backend == "mujoco"
+
+
+def _warp_train(run, *args):
+    cmd = [sys.executable, "-m", "looking.cli", "train", "--preset", "smoke", "--no-progress", "--backend", "warp", "--num-worlds", "2"]
+    cmd += [
+        "--env.episode-seconds",
+        "0.6",
+        "--replay.min-size",
+        "12",
+        "--checkpoint-every-s",
+        "0",
+        "--log-every-updates",
+        "1",
+        "--run-dir",
+        str(run),
+        *args,
+    ]
+    return cmd
+
+
+def test_warp_training_run_survives_kill_9_and_resumes(tmp_path):
+    """looking train --backend warp on warp's CPU device: killed with SIGKILL after a
+    checkpoint, resumed, finished; the artifacts are the in-process run's."""
+    import json
+    import signal
+    import time
+
+    from looking.checkpoint import latest_checkpoint
+    from looking.logger import read_metrics
+
+    pytest.importorskip("mujoco_warp")
+    run = tmp_path / "run"
+    proc = subprocess.Popen(_warp_train(run, "--total-env-steps", "600"), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            ckpt = latest_checkpoint(run) if run.exists() else None
+            if ckpt is not None and int(ckpt.name.split("_")[1]) >= 24:
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None, proc.stderr.read()[-3000:]
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+    finally:
+        proc.kill()
+    killed_at = int(latest_checkpoint(run).name.split("_")[1])
+    cmd = [sys.executable, "-m", "looking.cli", "train", "--no-progress", "--resume", str(run), "--total-env-steps", str(killed_at + 12)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["backend"] == "warp" and summary["num_worlds"] == 2 and summary["replay_device"] == "cpu"
+    assert summary["env_steps"] >= killed_at + 12 and summary["updates"] > 0
+    assert (run / "curves.png").is_file() and list((run / "tb").glob("events.out.tfevents.*"))
+    records = read_metrics(run)
+    assert {"update", "episode"} <= {r["kind"] for r in records}
+    assert (latest_checkpoint(run) / "replay.npz").is_file()
+
+
+def test_bench_env_warp_prints_its_json():
+    import json
+
+    pytest.importorskip("mujoco_warp")
+    cmd = [sys.executable, "-m", "looking.cli", "bench", "env", "--backend", "warp", "--num-worlds", "2", "--steps", "2", "--device", "cpu"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads(out.stdout[out.stdout.index("{") :])
+    assert result["backend"] == "warp" and result["num_worlds"] == 2 and result["renderer"] == "mujoco_warp ray tracer"
+    assert result["agent_steps_per_s"] > 0 and result["physics_steps_per_s"] > 0 and 0 < result["render_share"] < 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -55,6 +56,90 @@ class Actor:
                 action = action + self.rng.normal(0.0, self.sigma, 4)
         self._prev = image
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+class BatchedActor:
+    """:class:`Actor` for W worlds at once, in torch on the agent's device: one policy
+    forward per step for every world, Gaussian noise per world from ``generator``.
+
+    Observations are a vector environment's (``image`` [W, N, H, W, 3] uint8 and
+    ``target`` [W, S], torch tensors or numpy arrays); actions come back as a [W, 4] tensor.
+    """
+
+    def __init__(self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent") -> None:
+        if policy not in ("agent", "zero", "random"):
+            raise ValueError(f"policy={policy!r} is invalid; allowed 'agent', 'zero' or 'random'")
+        self.agent, self.sigma, self.generator, self.policy = agent, sigma, generator, policy
+        self.device = next(agent.parameters()).device
+        self._prev: torch.Tensor | None = None
+
+    def begin_episode(self, obs: dict) -> None:
+        """Start pairing frames from the first observations."""
+        self._prev = torch.as_tensor(obs["image"], device=self.device)
+
+    def act(self, obs: dict, explore: bool = True) -> torch.Tensor:
+        """[W, 4] actions in [-1, 1] (noise added when exploring)."""
+        if self._prev is None:
+            raise RuntimeError("call begin_episode(first_obs) before act()")
+        image = torch.as_tensor(obs["image"], device=self.device)
+        shape = (image.shape[0], 4)
+        if self.policy == "zero":
+            action = torch.zeros(shape, device=self.device)
+        elif self.policy == "random":
+            action = torch.rand(shape, generator=self.generator, device=self.device) * 2.0 - 1.0
+        else:
+            with torch.no_grad():
+                x = frames_to_input(torch.stack([self._prev, image], dim=1), channels_last=False)
+                action = self.agent.act(x, torch.as_tensor(obs["target"], device=self.device)).float()
+            if explore and self.sigma > 0:
+                action = action + torch.randn(shape, generator=self.generator, device=self.device) * self.sigma
+        self._prev = image
+        return action.clamp(-1.0, 1.0)
+
+
+@dataclass
+class VectorEpisodes:
+    """W episodes played side by side (device tensors), as :meth:`Replay.add_episodes` takes them."""
+
+    frames: torch.Tensor
+    """[W, T + 1, N, H, W, 3] uint8."""
+    sensors: torch.Tensor
+    """[W, T + 1, S] float32 (after noise)."""
+    actions: torch.Tensor
+    """[W, T, 4] float32."""
+    targets: torch.Tensor
+    """[W] target indices."""
+
+    def episode(self, world: int, version: int = 0) -> Episode:
+        """World ``world``'s episode on the host (for per-episode logging)."""
+        return Episode(
+            frames=self.frames[world].cpu().numpy(),
+            sensors=self.sensors[world].float().cpu().numpy(),
+            actions=self.actions[world].float().cpu().numpy(),
+            target=int(self.targets[world]),
+            version=version,
+        )
+
+
+def run_vector_episodes(env: Any, actor: BatchedActor, explore: bool = True, options: dict | None = None) -> VectorEpisodes:
+    """Reset a vector environment whose worlds run in lockstep (the warp backend) and play
+    every world to the time limit; returns the episodes without leaving the device."""
+    obs, info = env.reset(options=options)
+    actor.begin_episode(obs)
+    frames, sensors, actions = [obs["image"]], [info["sensors"]], []
+    truncated = torch.zeros(1, dtype=torch.bool)
+    while not bool(truncated.all()):
+        action = actor.act(obs, explore=explore)
+        obs, _, _, truncated, info = env.step(action)
+        frames.append(obs["image"])
+        sensors.append(info["sensors"])
+        actions.append(action)
+    return VectorEpisodes(
+        frames=torch.stack(frames, dim=1),
+        sensors=torch.stack(sensors, dim=1).float(),
+        actions=torch.stack(actions, dim=1).float(),
+        targets=info["target_index"],
+    )
 
 
 @dataclass

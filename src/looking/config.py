@@ -384,6 +384,13 @@ class RunConfig:
     runs; 0: no evaluator)."""
     max_actor_restarts: int = 100
     """Actor processes restarted after a crash before the run gives up."""
+    backend: Literal["mujoco", "warp"] = "mujoco"
+    """Environment backend: ``mujoco`` (C MuJoCo and OpenGL cameras; in process or on Ray
+    actors) or ``warp`` (``num_worlds`` worlds batched on ``device`` by MuJoCo Warp, one
+    policy forward for all of them per step, replay in device memory; needs
+    ``pip install -e ".[warp]"``)."""
+    num_worlds: int = 64
+    """Worlds stepped together by the warp backend (ignored by the mujoco backend)."""
     preset: Annotated[str, tyro.conf.Suppress] = "custom"
     """Name of the preset this config came from (recorded, not used; set by ``--preset``)."""
 
@@ -402,6 +409,17 @@ class RunConfig:
             if not isinstance(value, int) or isinstance(value, bool) or value < lo:
                 raise ValueError(f"RunConfig.{name}={value!r} is out of range; allowed integers >= {lo}")
         _check_range(self, "eval_every_s", 0.0, 1e9)
+        if self.backend not in ("mujoco", "warp"):
+            raise ValueError(f"RunConfig.backend={self.backend!r} is invalid; allowed 'mujoco' or 'warp'")
+        if not isinstance(self.num_worlds, int) or isinstance(self.num_worlds, bool) or not 1 <= self.num_worlds <= 1_000_000:
+            raise ValueError(f"RunConfig.num_worlds={self.num_worlds!r} is out of range; allowed [1, 1000000]")
+        if self.backend == "warp" and self.actors > 0:
+            raise ValueError("RunConfig.backend='warp' batches every world on one device; it does not combine with --actors (use 0)")
+        if self.backend == "warp" and self.num_worlds * (self.env.steps_per_episode + 1) > self.replay.capacity:
+            raise ValueError(
+                f"RunConfig.num_worlds={self.num_worlds} episodes of {self.env.steps_per_episode + 1} slots do not fit "
+                f"ReplayConfig.capacity={self.replay.capacity}; raise the capacity or lower num_worlds"
+            )
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
             raise ValueError(f"RunConfig.device={self.device!r} is invalid; allowed auto, cpu, cuda or cuda:N")
 

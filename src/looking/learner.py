@@ -287,13 +287,13 @@ class Learner:
         dev = self.device
         with warnings.catch_warnings():  # batches from Ray are read-only views; nothing here writes to them
             warnings.simplefilter("ignore", UserWarning)
-            frames = torch.from_numpy(batch.frames).to(dev, non_blocking=True)  # [B, n+3, N, H, W, 3]
+            frames = torch.as_tensor(batch.frames).to(dev, non_blocking=True)  # [B, n+3, N, H, W, 3]; numpy or a DeviceReplay's tensors
         bsz, positions = frames.shape[0], frames.shape[1] - 1
         # x_j = (f_{j-1}, f_j): a sliding pair over the window's frames.
         pairs = frames.unfold(1, 2, 1).permute(0, 1, 6, 2, 3, 4, 5)  # [B, P, 2, N, H, W, 3]
         x = self._inputs(pairs.reshape(bsz * positions, *pairs.shape[2:])).view(bsz, positions, *self._in_shape(pairs))
-        sensors = torch.from_numpy(batch.sensors).to(dev)
-        return x, sensors, torch.from_numpy(batch.actions).to(dev), torch.from_numpy(batch.target).to(dev)
+        sensors = torch.as_tensor(batch.sensors).to(dev)
+        return x, sensors, torch.as_tensor(batch.actions).to(dev), torch.as_tensor(batch.target).to(dev)
 
     def _predictor_terms(
         self, logits: torch.Tensor, sensors: torch.Tensor, target_idx: torch.Tensor
@@ -383,7 +383,7 @@ class Learner:
             grad_norm_predictor=pred_norm,
             grad_norm_critic=critic_norm,
             grad_norm_policy=policy_norm,
-            policy_lag=float(self.updates - batch.version.mean()),
+            policy_lag=self.updates - batch.mean_version(),
         )
         return metrics
 

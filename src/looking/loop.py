@@ -214,7 +214,7 @@ class RunBase:
         self.learning_s += time.perf_counter() - t0
         if self.learner.updates % self.cfg.log_every_updates == 0:
             # Policy lag: learner updates between the policy that acted and the one learning now.
-            metrics["policy_lag"] = float(self.learner.updates - 1 - batch.version.mean())
+            metrics["policy_lag"] = self.learner.updates - 1 - batch.mean_version()
             metrics.update(
                 env_steps_per_s=self.env_steps / max(self.acting_s, 1e-9),
                 updates_per_s=self.learner.updates / max(self.learning_s, 1e-9),
@@ -314,7 +314,7 @@ class Trainer(RunBase):
     def run(self) -> dict[str, Any]:
         """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN."""
         cfg = self.cfg
-        actor = Actor(self.learner.agent, len(cfg.env.target_sensors), cfg.agent.sigma, self.actor_rng)
+        actor = self._make_actor()
         last_ckpt = time.monotonic()
         last_update_metrics: dict[str, float] = {}
         with self._running() as bar:
@@ -323,15 +323,7 @@ class Trainer(RunBase):
                 # without replay can this be true in one process).
                 while not self.limiter.can_insert(self.replay.inserted, self.replay.sampled) and self.replay.size:
                     last_update_metrics = self._learn_one()
-                env = self.envs[self.episodes % len(self.envs)]
-                t0 = time.perf_counter()
-                episode, _ = run_episode(env, actor, explore=True, version=self.learner.updates)
-                self.acting_s += time.perf_counter() - t0
-                self.replay.add_episode(episode)
-                self.env_steps += episode.num_transitions
-                self.episodes += 1
-                bar.update(episode.num_transitions)
-                self._log_episode(episode)
+                bar.update(self._act(actor))
                 while self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
                     last_update_metrics = self._learn_one()
                 if last_update_metrics:
@@ -345,7 +337,25 @@ class Trainer(RunBase):
                     self.checkpoint()
                     last_ckpt = time.monotonic()
             self.checkpoint()
-        return self._finish(self._summary(samples_per_insert=self.replay.sampled / max(1, self.replay.inserted)))
+        return self._finish(self._summary(samples_per_insert=self.replay.sampled / max(1, self.replay.inserted), **self._summary_extra()))
+
+    def _summary_extra(self) -> dict[str, Any]:
+        return {}
+
+    def _make_actor(self) -> Actor:
+        return Actor(self.learner.agent, len(self.cfg.env.target_sensors), self.cfg.agent.sigma, self.actor_rng)
+
+    def _act(self, actor: Actor) -> int:
+        """Play one episode into replay (round robin over the environments); returns its steps."""
+        env = self.envs[self.episodes % len(self.envs)]
+        t0 = time.perf_counter()
+        episode, _ = run_episode(env, actor, explore=True, version=self.learner.updates)
+        self.acting_s += time.perf_counter() - t0
+        self.replay.add_episode(episode)
+        self.env_steps += episode.num_transitions
+        self.episodes += 1
+        self._log_episode(episode)
+        return episode.num_transitions
 
     def _learn_one(self) -> dict[str, float]:
         batch = self.replay.sample(self.cfg.replay.batch_size)

@@ -13,6 +13,11 @@ s_t .. s_{t+n+1} and the action a_t: everything the learner needs for the predic
 TD losses at x_t .. x_{t+n} and the learned rewards r_t .. r_{t+n-1} (see learner.py).
 Transitions whose window would leave the episode are never sampled, which also drops
 windows whose first frames the ring has overwritten.
+
+:class:`Replay` keeps its arrays in numpy on the host; :class:`DeviceReplay` is the same
+ring in torch tensors on a device (a GPU's memory for the batched warp backend), sampled
+there. Both share every line of the slot logic through a handful of array primitives, and
+write the same ``replay.npz``.
 """
 
 from __future__ import annotations
@@ -20,8 +25,10 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import torch
 
 
 @dataclass
@@ -60,6 +67,10 @@ class Batch:
     version: np.ndarray
     """[B] int64 policy version that produced a_t."""
 
+    def mean_version(self) -> float:
+        """Mean policy version of the batch (numpy or torch alike)."""
+        return float(self.version.sum()) / len(self.version)
+
 
 class Replay:
     """The replay buffer (see the module docstring).
@@ -75,19 +86,45 @@ class Replay:
     def __init__(self, capacity: int, frame_shape: tuple[int, ...], num_sensors: int, n_step: int, seed: int = 0) -> None:
         self.capacity = int(capacity)
         self.n_step = int(n_step)
-        self.frames = np.zeros((capacity, *frame_shape), dtype=np.uint8)
-        self.sensors = np.zeros((capacity, num_sensors), dtype=np.float32)
-        self.actions = np.zeros((capacity, 4), dtype=np.float32)
-        self.target = np.zeros(capacity, dtype=np.int16)
-        self.episode = np.full(capacity, -1, dtype=np.int64)
-        self.step = np.zeros(capacity, dtype=np.int32)
-        self.version = np.zeros(capacity, dtype=np.int32)
+        self.frames = self._full((capacity, *frame_shape), np.uint8)
+        self.sensors = self._full((capacity, num_sensors), np.float32)
+        self.actions = self._full((capacity, 4), np.float32)
+        self.target = self._full((capacity,), np.int16)
+        self.episode = self._full((capacity,), np.int64, -1)
+        self.step = self._full((capacity,), np.int32)
+        self.version = self._full((capacity,), np.int32)
         self.head = 0  # next slot to write
         self.num_slots = 0  # slots ever written, capped at capacity
         self.num_episodes = 0
         self.inserted = 0  # transitions (actions) ever inserted
         self.sampled = 0  # transitions ever sampled
+        self._seed(seed)
+
+    # -- array primitives (numpy here; DeviceReplay overrides them with torch) -----
+
+    def _seed(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
+
+    def _full(self, shape: tuple[int, ...], dtype: type, fill: int = 0) -> Any:
+        return np.full(shape, fill, dtype=dtype)
+
+    def _arange(self, n: int) -> Any:
+        return np.arange(n)
+
+    def _randint(self, high: int, size: int) -> Any:
+        return self.rng.integers(0, high, size=size)
+
+    def _cat(self, parts: list[Any], axis: int = 0) -> Any:
+        return np.concatenate(parts, axis=axis)
+
+    def _where(self, cond: Any, a: Any, b: Any) -> Any:
+        return np.where(cond, a, b)
+
+    def _as(self, x: Any, dtype: type) -> Any:
+        return np.asarray(x).astype(dtype)
+
+    def _host(self, x: Any) -> np.ndarray:
+        return x
 
     # -- sizes --------------------------------------------------------------------
 
@@ -114,21 +151,39 @@ class Replay:
             raise ValueError(
                 f"episode has {t} actions, {ep.frames.shape[0]} frames, {ep.sensors.shape[0]} sensor rows; need T >= 1, T + 1, T + 1"
             )
-        if t + 1 > self.capacity:
-            raise ValueError(f"an episode of {t + 1} slots does not fit a replay of capacity {self.capacity}")
-        slots = (self.head + np.arange(t + 1)) % self.capacity
-        self.frames[slots] = ep.frames
-        self.sensors[slots] = ep.sensors
-        self.actions[slots[:-1]] = ep.actions
-        self.actions[slots[-1]] = 0.0
-        self.target[slots] = ep.target
-        self.episode[slots] = self.num_episodes
-        self.step[slots] = np.arange(t + 1)
-        self.version[slots] = ep.version
-        self.head = int((self.head + t + 1) % self.capacity)
-        self.num_slots = min(self.capacity, self.num_slots + t + 1)
-        self.num_episodes += 1
-        self.inserted += t
+        self.add_episodes(ep.frames[None], ep.sensors[None], ep.actions[None], [ep.target], ep.version)
+
+    def add_episodes(self, frames: Any, sensors: Any, actions: Any, targets: Any, version: int) -> None:
+        """Append E whole episodes of T actions each, one after another in the ring.
+
+        frames [E, T + 1, N, H, W, 3] uint8, sensors [E, T + 1, S], actions [E, T, 4] and
+        targets [E], as arrays of this replay's kind (numpy; device tensors for
+        :class:`DeviceReplay`); ``version`` is the policy version that acted.
+        """
+        e, t = actions.shape[0], actions.shape[1]
+        if t < 1 or tuple(frames.shape[:2]) != (e, t + 1) or tuple(sensors.shape[:2]) != (e, t + 1) or len(targets) != e:
+            raise ValueError(
+                f"episodes need frames and sensors [E, T + 1, ...] and actions [E, T, 4] with T >= 1; "
+                f"got {tuple(frames.shape[:2])}, {tuple(sensors.shape[:2])}, {tuple(actions.shape[:2])}"
+            )
+        n = e * (t + 1)
+        if n > self.capacity:
+            raise ValueError(f"{e} episode(s) of {t + 1} slots do not fit a replay of capacity {self.capacity}")
+        slots = (self.head + self._arange(n)) % self.capacity
+        per_slot = self._arange(n)  # slot j of the insert is step j % (T+1) of episode j // (T+1)
+        self.frames[slots] = frames.reshape(n, *frames.shape[2:])
+        self.sensors[slots] = sensors.reshape(n, sensors.shape[2])
+        last = per_slot % (t + 1) == t
+        self.actions[slots[~last]] = actions.reshape(e * t, 4)
+        self.actions[slots[last]] = 0.0  # the final frame's action is never used
+        self.target[slots] = self._as(targets, np.int16)[per_slot // (t + 1)]
+        self.episode[slots] = self.num_episodes + per_slot // (t + 1)
+        self.step[slots] = self._as(per_slot % (t + 1), np.int32)
+        self.version[slots] = version
+        self.head = int((self.head + n) % self.capacity)
+        self.num_slots = min(self.capacity, self.num_slots + n)
+        self.num_episodes += e
+        self.inserted += e * t
 
     # -- sampling -----------------------------------------------------------------
 
@@ -147,31 +202,33 @@ class Replay:
 
     def num_sampleable(self) -> int:
         """Slots that currently start a valid window."""
-        return int(self._valid(np.arange(self.size)).sum()) if self.size else 0
+        return int(self._valid(self._arange(self.size)).sum()) if self.size else 0
 
     def sample(self, batch_size: int) -> Batch:
         """Uniformly sample ``batch_size`` valid windows (with replacement)."""
         if self.size == 0 or self.num_episodes == 0:
             raise RuntimeError("cannot sample from an empty replay")
-        idx = np.empty(0, dtype=np.int64)
+        found = []
+        count = 0
         for _ in range(1000):  # rejection sampling; most slots are valid starts
-            cand = self.rng.integers(0, self.size, size=2 * batch_size)
-            idx = np.concatenate([idx, cand[self._valid(cand)]])
-            if len(idx) >= batch_size:
+            cand = self._randint(self.size, 2 * batch_size)
+            found.append(cand[self._valid(cand)])
+            count += len(found[-1])
+            if count >= batch_size:
                 break
         else:
             raise RuntimeError(f"no valid window of length {self.n_step + 2} in replay; are episodes shorter than n_step + 2 steps?")
-        idx = idx[:batch_size]
-        offsets = np.arange(-1, self.n_step + 2)
+        idx = self._cat(found)[:batch_size]
+        offsets = self._arange(self.n_step + 3) - 1
         slots = (idx[:, None] + offsets[None, :]) % self.capacity
-        slots[:, 0] = np.where(self.step[idx] == 0, idx, slots[:, 0])  # f_{-1} := f_0
+        slots[:, 0] = self._where(self.step[idx] == 0, idx, slots[:, 0])  # f_{-1} := f_0
         self.sampled += batch_size
         return Batch(
             frames=self.frames[slots],
             sensors=self.sensors[slots[:, 1:]],
             actions=self.actions[idx],
-            target=self.target[idx].astype(np.int64),
-            version=self.version[idx].astype(np.int64),
+            target=self._as(self.target[idx], np.int64),
+            version=self._as(self.version[idx], np.int64),
         )
 
     # -- persistence --------------------------------------------------------------
@@ -181,9 +238,9 @@ class Replay:
     def save(self, path: Path) -> None:
         """Write the filled part and the counters to ``path`` (.npz, uncompressed)."""
         n = self.size
-        arrays = {name: getattr(self, name)[:n] for name in self._ARRAYS}
+        arrays = {name: self._host(getattr(self, name)[:n]) for name in self._ARRAYS}
         counters = np.array([self.head, self.num_slots, self.num_episodes, self.inserted, self.sampled, self.capacity], dtype=np.int64)
-        rng_state = np.frombuffer(json.dumps(self.rng.bit_generator.state).encode(), dtype=np.uint8)
+        rng_state = np.frombuffer(json.dumps(self._rng_state()).encode(), dtype=np.uint8)
         with open(path, "wb") as f:
             np.savez(f, counters=counters, rng_state=rng_state, **arrays)
 
@@ -194,10 +251,80 @@ class Replay:
             if capacity != self.capacity:
                 raise ValueError(f"replay checkpoint has capacity {capacity}, this run {self.capacity}")
             for name in self._ARRAYS:
-                getattr(self, name)[:num_slots] = data[name]
+                getattr(self, name)[:num_slots] = self._as(data[name], data[name].dtype)
             state = json.loads(bytes(data["rng_state"]).decode())
         self.head, self.num_slots, self.num_episodes, self.inserted, self.sampled = head, num_slots, num_episodes, inserted, sampled
+        self._set_rng_state(state)
+
+    def _rng_state(self) -> Any:
+        return self.rng.bit_generator.state
+
+    def _set_rng_state(self, state: Any) -> None:
         self.rng.bit_generator.state = state
+
+
+_TORCH_DTYPES = {
+    np.uint8: torch.uint8,
+    np.int16: torch.int16,
+    np.int32: torch.int32,
+    np.int64: torch.int64,
+    np.float32: torch.float32,
+}
+
+
+class DeviceReplay(Replay):
+    """:class:`Replay` in torch tensors on ``device``, sampled there by a torch generator.
+
+    Inserts take device tensors (:meth:`add_episodes`: a batch of worlds' episodes at
+    once, never leaving the device); batches come back as device tensors; checkpoints are
+    the same ``replay.npz`` as the host replay's (copied through the host), so either kind
+    of run reads the other's. Memory: the same 6.8 KB per foveal transition, in device memory.
+    """
+
+    def __init__(
+        self, capacity: int, frame_shape: tuple[int, ...], num_sensors: int, n_step: int, seed: int = 0, device: str | torch.device = "cpu"
+    ) -> None:
+        self.device = torch.device(device)
+        super().__init__(capacity, frame_shape, num_sensors, n_step, seed)
+
+    def _seed(self, seed: int) -> None:
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(int(seed))
+
+    def _full(self, shape: tuple[int, ...], dtype: type, fill: int = 0) -> Any:
+        return torch.full(shape, fill, dtype=_TORCH_DTYPES[dtype], device=self.device)
+
+    def _arange(self, n: int) -> Any:
+        return torch.arange(n, device=self.device)
+
+    def _randint(self, high: int, size: int) -> Any:
+        return torch.randint(0, high, (size,), generator=self.generator, device=self.device)
+
+    def _cat(self, parts: list[Any], axis: int = 0) -> Any:
+        return torch.cat(parts, dim=axis)
+
+    def _where(self, cond: Any, a: Any, b: Any) -> Any:
+        return torch.where(cond, a, b)
+
+    def _as(self, x: Any, dtype: type) -> Any:
+        return torch.as_tensor(x, device=self.device).to(_TORCH_DTYPES[np.dtype(dtype).type])
+
+    def _host(self, x: Any) -> np.ndarray:
+        return x.cpu().numpy()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of all stored tensors."""
+        arrays = (self.frames, self.sensors, self.actions, self.target, self.episode, self.step, self.version)
+        return sum(a.numel() * a.element_size() for a in arrays)
+
+    def _rng_state(self) -> Any:
+        return {"torch_generator": self.generator.get_state().tolist()}
+
+    def _set_rng_state(self, state: Any) -> None:
+        if "torch_generator" not in state:
+            raise ValueError("replay checkpoint holds a numpy sampler state; a device replay needs its own (resume with the same backend)")
+        self.generator.set_state(torch.tensor(state["torch_generator"], dtype=torch.uint8))
 
 
 class RateLimiter:

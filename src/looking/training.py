@@ -25,8 +25,9 @@ def train(
 ) -> dict[str, Any]:
     """Run (or resume) a training run to completion; returns its summary.
 
-    ``cfg.actors > 0`` runs it on Ray (:class:`looking.distributed.DistributedTrainer`),
-    otherwise in this process. ``overrides`` (resume only) may change the fields in
+    ``cfg.backend == "warp"`` runs every world batched on one device
+    (:class:`looking.vector_loop.VectorTrainer`), ``cfg.actors > 0`` on Ray
+    (:class:`looking.distributed.DistributedTrainer`), otherwise in this process. ``overrides`` (resume only) may change the fields in
     :data:`RESUME_OVERRIDES`; ``total_env_steps`` is a shorthand for one of them.
     """
     overrides = dict(overrides or {})
@@ -34,7 +35,11 @@ def train(
         overrides["total_env_steps"] = total_env_steps
     resolved, checkpoint = resolve_run(cfg, run_dir, resume, overrides)
     trainer: RunBase
-    if resolved.actors > 0:
+    if resolved.backend == "warp":
+        from looking.vector_loop import VectorTrainer  # imports warp
+
+        trainer = VectorTrainer(resolved, run_dir, checkpoint, progress=progress)
+    elif resolved.actors > 0:
         from looking.distributed import DistributedTrainer  # imports ray
 
         trainer = DistributedTrainer(resolved, run_dir, checkpoint, progress=progress)

@@ -58,8 +58,11 @@ INSTALL_HINT = 'pip install -e ".[warp]"  (or: pip install "mujoco-warp==4.0.0" 
 def require_warp() -> tuple[ModuleType, ModuleType]:
     """Import ``warp`` and ``mujoco_warp``, or raise ImportError saying how to install them."""
     try:
-        import mujoco_warp
         import warp
+
+        # Warnings only (logging.WARNING): no init banner, no line per kernel module loaded.
+        warp.config.log_level = max(getattr(warp.config, "log_level", 30), 30)
+        import mujoco_warp
     except ImportError as exc:
         raise ImportError(
             f"the warp backend needs the optional packages warp-lang and mujoco-warp ({exc}); install them with: {INSTALL_HINT}"
@@ -73,7 +76,6 @@ def require_warp() -> tuple[ModuleType, ModuleType]:
         raise ImportError(
             f"the warp backend is written for mujoco-warp {MUJOCO_WARP_VERSION}, found {version}; install it with: {INSTALL_HINT}"
         )
-    warp.config.quiet = True
     warp.init()
     return warp, mujoco_warp
 
