@@ -162,6 +162,10 @@ def test_warp_autoreset_and_bad_actions(warp_env):
         warp_env.step(torch.zeros(W, 3))
     with pytest.raises(ValueError, match="finite"):
         warp_env.step(torch.full((W, 4), float("nan")))
+    warp_env.overflow[1] = 4  # as mujoco_warp marks a world that ran out of contact slots
+    with pytest.raises(RuntimeError, match="overflowed .* worlds \\[1\\]"):
+        warp_env._check_overflow()
+    warp_env.overflow.zero_()
 
 
 def test_warp_reset_distributions_and_sensor_statistics_match_cpu(warp_env):
@@ -236,20 +240,8 @@ def test_warp_config_is_validated():
 
 def _warp_train(run, *args):
     cmd = [sys.executable, "-m", "looking.cli", "train", "--preset", "smoke", "--no-progress", "--backend", "warp", "--num-worlds", "2"]
-    cmd += [
-        "--env.episode-seconds",
-        "0.6",
-        "--replay.min-size",
-        "12",
-        "--checkpoint-every-s",
-        "0",
-        "--log-every-updates",
-        "1",
-        "--run-dir",
-        str(run),
-        *args,
-    ]
-    return cmd
+    cmd += ["--env.episode-seconds", "0.6", "--env.target-sensors", "wrist_flexion", "wrist_deviation", "--replay.min-size", "12"]
+    return [*cmd, "--checkpoint-every-s", "0", "--log-every-updates", "1", "--run-dir", str(run), *args]
 
 
 def test_warp_training_run_survives_kill_9_and_resumes(tmp_path):
@@ -288,6 +280,17 @@ def test_warp_training_run_survives_kill_9_and_resumes(tmp_path):
     records = read_metrics(run)
     assert {"update", "episode"} <= {r["kind"] for r in records}
     assert (latest_checkpoint(run) / "replay.npz").is_file()
+    # Evaluated on its own backend, 2 worlds per target; the agent and a still camera see the
+    # same episodes (equal hand motion), so the demo's paired tests apply to warp runs.
+    evals = {}
+    for policy in ("agent", "zero"):
+        cmd = [sys.executable, "-m", "looking.cli", "evaluate", str(run), "--episodes-per-target", "2", "--policy", policy]
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-3000:]
+        evals[policy] = json.loads((run / "eval" / f"{policy}.json").read_text())
+    for name, rec in evals["agent"]["per_target"].items():
+        assert len(rec["end_L"]) == 2 and np.isfinite(rec["end_L"]).all() and len(rec["trajectories"][0]) == 4
+        assert rec["hand_digest"] == evals["zero"]["per_target"][name]["hand_digest"], name
 
 
 def test_bench_env_warp_prints_its_json():

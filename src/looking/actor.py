@@ -109,6 +109,8 @@ class VectorEpisodes:
     """[W, T, 4] float32."""
     targets: torch.Tensor
     """[W] target indices."""
+    infos: dict[str, torch.Tensor] = field(default_factory=dict)
+    """With ``record_info``: per-step ``info`` fields stacked as [W, T + 1, ...]."""
 
     def episode(self, world: int, version: int = 0) -> Episode:
         """World ``world``'s episode on the host (for per-episode logging)."""
@@ -121,24 +123,35 @@ class VectorEpisodes:
         )
 
 
-def run_vector_episodes(env: Any, actor: BatchedActor, explore: bool = True, options: dict | None = None) -> VectorEpisodes:
+#: The per-step ``info`` fields an evaluation keeps (see :class:`Trajectory`).
+RECORDED_INFO = ("camera_pos", "target_uv", "target_visible")
+
+
+def run_vector_episodes(
+    env: Any, actor: BatchedActor, explore: bool = True, options: dict | None = None, seed: int | None = None, record_info: bool = False
+) -> VectorEpisodes:
     """Reset a vector environment whose worlds run in lockstep (the warp backend) and play
     every world to the time limit; returns the episodes without leaving the device."""
-    obs, info = env.reset(options=options)
+    obs, info = env.reset(seed=seed, options=options)
     actor.begin_episode(obs)
     frames, sensors, actions = [obs["image"]], [info["sensors"]], []
-    truncated = torch.zeros(1, dtype=torch.bool)
-    while not bool(truncated.all()):
+    infos: dict[str, list] = {k: [info[k]] for k in RECORDED_INFO} if record_info else {}
+    for _ in range(env.max_episode_steps):  # a known length: no device-to-host sync per step
         action = actor.act(obs, explore=explore)
         obs, _, _, truncated, info = env.step(action)
         frames.append(obs["image"])
         sensors.append(info["sensors"])
         actions.append(action)
+        for k, values in infos.items():
+            values.append(info[k])
+    if not bool(truncated.all()):
+        raise RuntimeError(f"worlds did not end together after {env.max_episode_steps} steps")
     return VectorEpisodes(
         frames=torch.stack(frames, dim=1),
         sensors=torch.stack(sensors, dim=1).float(),
         actions=torch.stack(actions, dim=1).float(),
         targets=info["target_index"],
+        infos={k: torch.stack(v, dim=1) for k, v in infos.items()},
     )
 
 

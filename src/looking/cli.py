@@ -284,6 +284,8 @@ def experiment(
     parallel_jobs: int = 1,
     cpus_per_job: float = 1.0,
     ray_address: str | None = None,
+    backend: Literal["mujoco", "warp"] = "mujoco",
+    num_worlds: int = 64,
     no_report: bool = False,
     no_progress: bool = False,
 ) -> None:
@@ -312,6 +314,9 @@ def experiment(
         cpus_per_job: CPUs Ray reserves for each job (with parallel_jobs > 1).
         ray_address: Ray cluster to run the jobs on (default: a local Ray); OUT must then
             be on a filesystem every node shares.
+        backend: ``warp``: train (and evaluate) every training run with NUM_WORLDS worlds
+            batched on one device (MuJoCo Warp; the predictor-only baselines stay on the CPU).
+        num_worlds: worlds per warp run.
         no_report: skip the report at the end.
         no_progress: no progress bars.
     """
@@ -323,7 +328,9 @@ def experiment(
     if preset not in PRESETS:
         raise SystemExit(f"looking experiment: unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     path = out or Path("runs") / "experiments" / f"{name}-{preset}"
-    overrides = {"total_env_steps": total_env_steps} if total_env_steps is not None else None
+    overrides: dict[str, object] = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
+    if backend == "warp":
+        overrides.update(backend="warp", num_worlds=num_worlds)
     kwargs = {"table1": {"cameras": cameras}, "noise": {"alphas": alphas}, "fovea": {"offsets": offsets}}.get(name, {})
     result = run_experiment(
         name,
@@ -334,7 +341,7 @@ def experiment(
         episodes_per_target,
         progress=not no_progress,
         report=not no_report,
-        overrides=overrides,
+        overrides=overrides or None,
         parallel_jobs=parallel_jobs,
         cpus_per_job=cpus_per_job,
         ray_address=ray_address,
@@ -379,7 +386,9 @@ TRAIN_HELP = """usage: looking train [--preset {presets}] [--run-dir DIR] [--res
 Train the predictor and the camera agent together, writing a run directory (config.json,
 checkpoints/, tb/ for TensorBoard, metrics.jsonl, curves.png, summary.json). By default
 everything runs in this process; --actors N runs N acting processes on Ray (started on this
-machine, or joined with --ray-address) feeding a replay service and this process's learner.
+machine, or joined with --ray-address) feeding a replay service and this process's learner;
+--backend warp --num-worlds N steps N worlds batched on one device with MuJoCo Warp
+(pip install -e ".[warp]"), replay in that device's memory.
 
   --preset NAME      starting configuration: {presets} (default: smoke, under a minute on a CPU)
   --run-dir DIR      where to write (default: runs/PRESET-YYYYmmdd-HHMMSS)

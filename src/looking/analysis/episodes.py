@@ -20,8 +20,8 @@ from looking.env.gym import LookAtEnv
 from looking.learner import Learner
 
 
-def load_run(run_dir: str | Path) -> tuple[RunConfig, Learner, dict[str, Any], Path, LookAtEnv]:
-    """A run's config, a CPU learner holding its latest checkpoint, that state and
+def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> tuple[RunConfig, Learner, dict[str, Any], Path, LookAtEnv]:
+    """A run's config, a learner on ``device`` holding its latest checkpoint, that state and
     checkpoint, and an environment of the run's config (the caller closes it)."""
     run = Path(run_dir)
     checkpoint = latest_checkpoint(run)
@@ -30,7 +30,7 @@ def load_run(run_dir: str | Path) -> tuple[RunConfig, Learner, dict[str, Any], P
     cfg = run_config_from_dict(json.loads((run / "config.json").read_text()))
     state = load_state(checkpoint)
     env = LookAtEnv(cfg.env)
-    learner = Learner(cfg, env.task.sensors.bounds, device="cpu")
+    learner = Learner(cfg, env.task.sensors.bounds, device=device)
     learner.load_state_dict(state["learner"])
     return cfg, learner, state, checkpoint, env
 

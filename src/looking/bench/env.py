@@ -191,5 +191,6 @@ def run_warp(num_worlds: int = 4, steps: int = 10, device: str = "cpu", camera: 
         "env_over_physics": physics_s / env_s,
         "mj_steps_per_agent_step": env.controls_per_step * env.substeps_per_control,
         "first_reset_s": first_reset_s,
+        "cuda_graphs": bool(env._graphs),
         "targets": {"agent_steps_per_s (foveal, H100, N >= 2048)": 20_000},
     }

@@ -27,7 +27,10 @@ Semantics, and where they differ from :class:`looking.env.gym.LookAtEnv`:
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
+from collections.abc import Iterator
 from types import ModuleType
 from typing import Any
 
@@ -51,6 +54,8 @@ MUJOCO_WARP_VERSION = "4.0.0"
 #: steps of the CPU environment are 14 contacts and 75 rows; these leave 3-4x headroom.
 NCONMAX_PER_WORLD = 48
 NJMAX_PER_WORLD = 320
+
+log = logging.getLogger(__name__)
 
 INSTALL_HINT = 'pip install -e ".[warp]"  (or: pip install "mujoco-warp==4.0.0" warp-lang)'
 
@@ -145,17 +150,28 @@ class WarpVecEnv(VectorEnv):
             matching torch device.
         seed: seeds the torch generator when ``reset`` gets no seed.
         samples_per_pixel: rays per pixel and axis (1: one ray; 2: 4 rays averaged).
+        use_graphs: on a GPU, replay the physics steps as CUDA graphs (see :meth:`_physics`).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(
-        self, config: EnvConfig, num_worlds: int, device: str = "cpu", seed: int | None = None, samples_per_pixel: int = 1
+        self,
+        config: EnvConfig,
+        num_worlds: int,
+        device: str = "cpu",
+        seed: int | None = None,
+        samples_per_pixel: int = 1,
+        use_graphs: bool = True,
     ) -> None:
         if not isinstance(num_worlds, int) or num_worlds < 1:
             raise ValueError(f"num_worlds={num_worlds!r} must be a positive integer")
         wp, mjw = require_warp()
         self._wp, self._mjw = wp, mjw
+        self.use_graphs = use_graphs
+        self._graphs: dict[int, Any] = {}
+        self._warmed: set[int] = set()
+        self._graph_stream: Any = None
         self.config = cfg = config
         self.num_envs = num_worlds
         self.wp_device = wp.get_device(device)
@@ -202,6 +218,7 @@ class WarpVecEnv(VectorEnv):
         self.sensordata, self.xpos, self.xmat = t(d.sensordata), t(d.xpos), t(d.xmat)
         self.xanchor, self.site_xpos = t(d.xanchor), t(d.site_xpos)
         self.cam_xpos, self.cam_xmat = t(d.cam_xpos), t(d.cam_xmat)
+        self.overflow = t(d.overflow)
         self.geom_size, self.geom_rbound, self.geom_aabb = t(mw.geom_size), t(mw.geom_rbound), t(mw.geom_aabb)
         self.geom_rgba, self.light_dir, self.light_diffuse = t(mw.geom_rgba), t(mw.light_dir), t(mw.light_diffuse)
         self._rgb_packed = t(self.rc.rgb_data).view(torch.int32)
@@ -254,14 +271,65 @@ class WarpVecEnv(VectorEnv):
             torch.as_tensor(hi, dtype=torch.float32, device=self.device) - torch.as_tensor(lo, dtype=torch.float32, device=self.device)
         )
 
+    @contextlib.contextmanager
+    def _on_device(self) -> Iterator[None]:
+        """Warp launches on our device and, on a GPU, on torch's current stream: the
+        tensors torch writes (controls, qpos, model fields) are then ordered before the
+        kernels that read them, and the images after the kernels that write them."""
+        with contextlib.ExitStack() as stack:
+            stack.enter_context(self._wp.ScopedDevice(self.wp_device))
+            if self.device.type == "cuda":
+                stack.enter_context(self._wp.ScopedStream(self._wp.stream_from_torch(torch.cuda.current_stream(self.device))))
+            yield
+
     def _launch(self, fn: Any, *args: Any) -> None:
-        with self._wp.ScopedDevice(self.wp_device):
+        with self._on_device():
             fn(self.mw, self.dw, *args)
 
     def _physics(self, nstep: int) -> None:
-        with self._wp.ScopedDevice(self.wp_device):
+        """``nstep`` MuJoCo steps of every world.
+
+        On a GPU the loop is recorded once as a CUDA graph (after one eager run has loaded its
+        kernels) and replayed: a control period is ~10 steps of ~100 kernels each, whose
+        launch overhead would otherwise dominate. Graphs cannot be captured on torch's
+        default stream, so they run on a stream of their own that waits for torch's before
+        and is waited for after: the order of torch's writes and warp's reads is kept.
+        """
+        if self.device.type == "cuda" and self.use_graphs and (nstep in self._graphs or nstep in self._warmed):
+            wp = self._wp
+            torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+            if self._graph_stream is None:
+                self._graph_stream = wp.Stream(self.wp_device)
+            self._graph_stream.wait_stream(torch_stream)
+            try:
+                with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._graph_stream):
+                    if nstep not in self._graphs:
+                        with wp.ScopedCapture() as capture:
+                            for _ in range(nstep):
+                                self._mjw.step(self.mw, self.dw)
+                        self._graphs[nstep] = capture.graph
+                    wp.capture_launch(self._graphs[nstep])
+                return
+            except Exception as exc:  # fall back to eager launches, loudly
+                log.warning("CUDA graph capture of mujoco_warp.step failed (%s); stepping without graphs", exc)
+                self.use_graphs = False
+                self._graphs.clear()
+            finally:
+                torch_stream.wait_stream(self._graph_stream)
+        with self._on_device():
             for _ in range(nstep):
                 self._mjw.step(self.mw, self.dw)
+        self._warmed.add(nstep)
+
+    def _check_overflow(self) -> None:
+        """Fail loudly when a world ran out of contact or constraint slots (mujoco_warp
+        would drop contacts silently); checked once per episode, at its end."""
+        bad = torch.nonzero(self.overflow).flatten()
+        if len(bad):
+            raise RuntimeError(
+                f"mujoco_warp overflowed (bitmask {int(self.overflow[bad[0]])}) in worlds {bad[:10].tolist()}: "
+                f"raise NCONMAX_PER_WORLD={NCONMAX_PER_WORLD} / NJMAX_PER_WORLD={NJMAX_PER_WORLD} in looking.env.warp_backend"
+            )
 
     def _set_box(self, half: torch.Tensor) -> None:
         g = self.ids.box_geom
@@ -369,13 +437,15 @@ class WarpVecEnv(VectorEnv):
         self.step_count += 1
         truncated = self.step_count >= self.max_episode_steps
         self._needs_reset = truncated
+        if truncated:
+            self._check_overflow()
         return self._observation(), zeros, false, torch.full((W,), truncated, dtype=torch.bool, device=self.device), self._info()
 
     # -- observation and readings --------------------------------------------------
 
     def render_agent(self) -> torch.Tensor:
         """Every world's scales, (W, N, R, R, 3) uint8 on the device."""
-        with self._wp.ScopedDevice(self.wp_device):
+        with self._on_device():
             self._mjw.refit_bvh(self.mw, self.dw, self.rc)
             self._mjw.render(self.mw, self.dw, self.rc)
         n, r = self.config.camera.scales, self.config.camera.resolution

@@ -17,7 +17,7 @@ from looking.actor import Actor, run_episode
 from looking.env.gym import LookAtEnv
 from looking.evaluation.methods import method_of
 from looking.learner import Learner
-from looking.loop import EPISODE_METRICS, episode_metrics
+from looking.loop import EPISODE_METRICS, episode_metrics, resolve_device
 
 
 def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per_target: int, seed: int) -> dict[str, Any]:
@@ -34,7 +34,7 @@ def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per
     env.reset(seed=seed)
     per_target: dict[str, dict[str, list]] = {}
     for index, name in enumerate(env.config.target_sensors):
-        rec: dict[str, list] = {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "trajectories", "hand_digest")}
+        rec = _empty_record()
         for _ in range(episodes_per_target):
             episode, traj = run_episode(env, actor, explore=False, version=learner.updates, options={"target_index": index})
             m = episode_metrics(learner, episode)
@@ -52,18 +52,62 @@ def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per
     return {"per_target": per_target, "summary": summary}
 
 
+def _empty_record() -> dict[str, list]:
+    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "trajectories", "hand_digest")}
+
+
+def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) -> dict[str, Any]:
+    """:func:`evaluate_policy` on a lockstep vector environment (the warp backend): its W
+    worlds play W episodes of one target at once, each target from ``reset(seed=seed +
+    index)``, so any two policies evaluated with the same seed see the same episodes.
+    Returns the same structure as :func:`evaluate_policy` (W episodes per target)."""
+    from looking.actor import run_vector_episodes
+
+    per_target: dict[str, dict[str, list]] = {}
+    for index, name in enumerate(env.config.target_sensors):
+        rec = _empty_record()
+        batch = run_vector_episodes(env, actor, explore=False, options={"target_index": index}, seed=seed + index, record_info=True)
+        host = {k: v.cpu().numpy() for k, v in batch.infos.items()}
+        for world in range(batch.actions.shape[0]):
+            episode = batch.episode(world, learner.updates)
+            m = episode_metrics(learner, episode)
+            for key in EPISODE_METRICS:
+                rec[key].append(m[key])
+            rec["end_uv"].append(host["target_uv"][world, -1].tolist())
+            rec["end_visible"].append(host["target_visible"][world, -1].tolist())
+            rec["end_camera_pos"].append(host["camera_pos"][world, -1].tolist())
+            rec["trajectories"].append(host["camera_pos"][world].round(4).tolist())
+            rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))
+        per_target[name] = rec
+    summary = {name: {key: float(np.mean(rec[key])) for key in EPISODE_METRICS} for name, rec in per_target.items()}
+    return {"per_target": per_target, "summary": summary}
+
+
 def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agent", seed: int = 10_000) -> dict[str, Any]:
     """Evaluate a run's latest checkpoint: its predictor, with its policy (no exploration
-    noise) or with a ``random`` / ``zero`` camera policy for comparison."""
+    noise) or with a ``random`` / ``zero`` camera policy for comparison. A run trained on
+    the warp backend is evaluated on it too (``episodes_per_target`` worlds at once on the
+    run's device), so its predictor sees the images it learned from."""
     import torch
 
     from looking.analysis.episodes import load_run
-    from looking.config import config_to_dict
+    from looking.config import config_to_dict, run_config_from_dict
 
-    cfg, learner, state, checkpoint, env = load_run(run_dir)
-    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
+    saved = run_config_from_dict(json.loads((Path(run_dir) / "config.json").read_text()))
+    device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
+    cfg, learner, state, checkpoint, env = load_run(run_dir, device=device)
     with torch.no_grad():
-        result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
+        if cfg.backend == "warp":
+            from looking.actor import BatchedActor
+            from looking.env.vector import make_vec_env
+
+            env.close()
+            env = make_vec_env(cfg.env, episodes_per_target, backend="warp", device=str(device))
+            actor = BatchedActor(learner.agent, 0.0, torch.Generator(device=device).manual_seed(seed), policy=policy)
+            result = evaluate_policy_vector(learner, env, actor, seed)
+        else:
+            actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
+            result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
     env.close()
     result.update(
         method=method_of(cfg),
