@@ -153,6 +153,18 @@ def test_warp_is_deterministic_under_a_seed(warp_env):
     assert not torch.equal(a[1][0], a[1][1])  # worlds differ from each other
 
 
+def test_a_fixed_camera_sees_the_same_hand_motion_under_the_same_seed(warp_env):
+    """Blind's fixed pose draws the camera pose anyway, so its worlds' hands, props and
+    targets are a random-pose run's: the demo's paired tests hold across them."""
+    fixed = looking.make_vec_env(CFG.replace(camera_pose=(0.0, 0.8, 1.0, 3.14)), W, backend="warp", device=DEVICE)
+    _, info_a = warp_env.reset(seed=21)
+    _, info_b = fixed.reset(seed=21)
+    assert torch.equal(warp_env.driver.keypoints, fixed.driver.keypoints)
+    assert torch.equal(warp_env.qpos[:, warp_env._hand_qpos], fixed.qpos[:, fixed._hand_qpos])
+    assert torch.equal(info_a["target_index"], info_b["target_index"])
+    assert not torch.allclose(info_a["cambot_qpos"], info_b["cambot_qpos"])
+
+
 def test_warp_autoreset_and_bad_actions(warp_env):
     warp_env.reset(seed=1)
     truncs = [warp_env.step(torch.zeros(W, 4))[3] for _ in range(CFG.steps_per_episode + 1)]

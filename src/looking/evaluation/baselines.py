@@ -26,12 +26,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
-from looking.actor import Actor
 from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import RunConfig, config_to_dict
-from looking.env.gym import LookAtEnv
 from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config
 
 log = logging.getLogger(__name__)
@@ -68,15 +65,11 @@ def _fixed_pose(base: RunConfig, camera: str, seed: int, pose: tuple[float, ...]
 def evaluate_fixed_pose(cfg: RunConfig, episodes_per_target: int, seed: int) -> dict[str, Any]:
     """Train a predictor alone on ``cfg``'s fixed camera pose, then evaluate it there."""
     from looking.evaluation.predictor_only import train_predictor_only
-    from looking.evaluation.rollouts import evaluate_policy
+    from looking.evaluation.rollouts import evaluate_learner
 
     episodes = max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
     learner = train_predictor_only(cfg, episodes, predictor_updates(cfg), seed=seed, camera_policy="zero")
-    env = LookAtEnv(cfg.env)
-    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy="zero")
-    with torch.no_grad():
-        result = evaluate_policy(learner, env, actor, episodes_per_target, seed + EVAL_SEED_OFFSET)
-    env.close()
+    result = evaluate_learner(cfg, learner, "zero", episodes_per_target, seed + EVAL_SEED_OFFSET)
     result.update(env_steps=episodes * cfg.env.steps_per_episode, updates=learner.updates, pose=list(cfg.env.camera_pose))
     return result
 

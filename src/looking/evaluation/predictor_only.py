@@ -18,7 +18,7 @@ from looking.config import RunConfig
 from looking.env.gym import LookAtEnv
 from looking.learner import Learner
 from looking.loop import episode_metrics, resolve_device
-from looking.replay import Replay
+from looking.replay import DeviceReplay, Replay
 
 
 def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int = 0, camera_policy: str = "zero") -> Learner:
@@ -30,20 +30,33 @@ def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int 
     """
     torch.manual_seed(seed)
     device = resolve_device(cfg.device)  # before building anything: a bad device fails at once
-    env = LookAtEnv(cfg.env)
-    learner = Learner(cfg, env.task.sensors.bounds, device=device)
-    replay = Replay(
-        max(episodes * (cfg.env.steps_per_episode + 1), 100),
-        env.observation_space["image"].shape,
-        len(cfg.env.target_sensors),
-        cfg.agent.n_step,
-        seed=seed,
-    )
-    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=camera_policy)
-    env.reset(seed=seed)
-    for _ in range(episodes):
-        replay.add_episode(run_episode(env, actor, explore=False)[0])
-    env.close()
+    capacity = max(episodes * (cfg.env.steps_per_episode + 1), 100)
+    S = len(cfg.env.target_sensors)
+    if cfg.backend == "warp":  # the worlds of a warp run, its images, its device replay
+        from looking.actor import BatchedActor, run_vector_episodes
+        from looking.env.vector import make_vec_env
+
+        worlds = min(cfg.num_worlds, episodes)
+        venv = make_vec_env(cfg.env, worlds, backend="warp", device=str(device))
+        learner = Learner(cfg, venv.sensors.bounds, device=device)
+        shape = venv.single_observation_space["image"].shape
+        replay: Replay = DeviceReplay(
+            max(capacity, worlds * (cfg.env.steps_per_episode + 1)), shape, S, cfg.agent.n_step, seed=seed, device=device
+        )
+        actor = BatchedActor(learner.agent, 0.0, torch.Generator(device=device).manual_seed(seed), policy=camera_policy)
+        for i in range(-(-episodes // worlds)):
+            batch = run_vector_episodes(venv, actor, explore=False, seed=seed if i == 0 else None)
+            replay.add_episodes(batch.frames, batch.sensors, batch.actions, batch.targets, 0)
+        venv.close()
+    else:
+        env = LookAtEnv(cfg.env)
+        learner = Learner(cfg, env.task.sensors.bounds, device=device)
+        replay = Replay(capacity, env.observation_space["image"].shape, S, cfg.agent.n_step, seed=seed)
+        cpu_actor = Actor(learner.agent, S, 0.0, np.random.default_rng(seed), policy=camera_policy)
+        env.reset(seed=seed)
+        for _ in range(episodes):
+            replay.add_episode(run_episode(env, cpu_actor, explore=False)[0])
+        env.close()
     for _ in range(updates):
         learner.predictor_step(replay.sample(cfg.replay.batch_size))
     return learner

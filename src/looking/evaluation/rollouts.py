@@ -83,11 +83,32 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
     return {"per_target": per_target, "summary": summary}
 
 
+def evaluate_learner(cfg: Any, learner: Learner, policy: str, episodes_per_target: int, seed: int) -> dict[str, Any]:
+    """:func:`evaluate_policy` of ``learner`` (its predictor, and its policy or ``random`` /
+    ``zero``) on the backend ``cfg`` trained on: a warp run is evaluated on the warp
+    backend (``episodes_per_target`` worlds at once on the learner's device, through
+    :func:`evaluate_policy_vector`), so its predictor sees the images it learned from."""
+    import torch
+
+    with torch.no_grad():
+        if cfg.backend == "warp":
+            from looking.actor import BatchedActor
+            from looking.env.vector import make_vec_env
+
+            env: Any = make_vec_env(cfg.env, episodes_per_target, backend="warp", device=str(learner.device))
+            generator = torch.Generator(device=learner.device).manual_seed(seed)
+            result = evaluate_policy_vector(learner, env, BatchedActor(learner.agent, 0.0, generator, policy=policy), seed)
+        else:
+            env = LookAtEnv(cfg.env)
+            actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
+            result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
+    env.close()
+    return result
+
+
 def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agent", seed: int = 10_000) -> dict[str, Any]:
-    """Evaluate a run's latest checkpoint: its predictor, with its policy (no exploration
-    noise) or with a ``random`` / ``zero`` camera policy for comparison. A run trained on
-    the warp backend is evaluated on it too (``episodes_per_target`` worlds at once on the
-    run's device), so its predictor sees the images it learned from."""
+    """Evaluate a run's latest checkpoint with :func:`evaluate_learner`: its predictor, with
+    its policy (no exploration noise) or with a ``random`` / ``zero`` camera policy."""
     import torch
 
     from looking.analysis.episodes import load_run
@@ -96,19 +117,8 @@ def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agen
     saved = run_config_from_dict(json.loads((Path(run_dir) / "config.json").read_text()))
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
     cfg, learner, state, checkpoint, env = load_run(run_dir, device=device)
-    with torch.no_grad():
-        if cfg.backend == "warp":
-            from looking.actor import BatchedActor
-            from looking.env.vector import make_vec_env
-
-            env.close()
-            env = make_vec_env(cfg.env, episodes_per_target, backend="warp", device=str(device))
-            actor = BatchedActor(learner.agent, 0.0, torch.Generator(device=device).manual_seed(seed), policy=policy)
-            result = evaluate_policy_vector(learner, env, actor, seed)
-        else:
-            actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
-            result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
     env.close()
+    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed)
     result.update(
         method=method_of(cfg),
         camera=cfg.env.camera.kind,
