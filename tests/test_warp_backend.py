@@ -74,6 +74,12 @@ def test_nothing_imports_warp_unless_asked_and_missing_warp_says_how_to_install(
         "    assert '.[warp]' in str(e), e\n"
         "else:\n"
         "    raise SystemExit('no error')\n"
+        "try:\n"
+        "    looking.cli.main(['bench', 'env', '--backend', 'warp', '--num-worlds', '1'])\n"
+        "except SystemExit as e:\n"
+        "    assert str(e).startswith('looking: the warp backend needs') and '.[warp]' in str(e), e\n"
+        "else:\n"
+        "    raise SystemExit('no exit')\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=240)
 

@@ -449,6 +449,17 @@ def train_cli(argv: list[str]) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``looking`` console script."""
+    try:
+        _main(argv)
+    except ImportError as exc:
+        from looking.env.warp_backend import MissingBackend
+
+        if isinstance(exc, MissingBackend):  # an optional extra: one line saying how to install it
+            raise SystemExit(f"looking: {exc}") from None
+        raise
+
+
+def _main(argv: list[str] | None) -> None:
     args = sys.argv[1:] if argv is None else list(argv)
     if args and args[0] == "train":
         train_cli(args[1:])

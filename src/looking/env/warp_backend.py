@@ -60,8 +60,12 @@ log = logging.getLogger(__name__)
 INSTALL_HINT = 'pip install -e ".[warp]"  (or: pip install "mujoco-warp==4.0.0" warp-lang)'
 
 
+class MissingBackend(ImportError):
+    """The warp backend was asked for without its packages (the message says how to install them)."""
+
+
 def require_warp() -> tuple[ModuleType, ModuleType]:
-    """Import ``warp`` and ``mujoco_warp``, or raise ImportError saying how to install them."""
+    """Import ``warp`` and ``mujoco_warp``, or raise :class:`MissingBackend` saying how to install them."""
     try:
         import warp
 
@@ -69,7 +73,7 @@ def require_warp() -> tuple[ModuleType, ModuleType]:
         warp.config.log_level = max(getattr(warp.config, "log_level", 30), 30)
         import mujoco_warp
     except ImportError as exc:
-        raise ImportError(
+        raise MissingBackend(
             f"the warp backend needs the optional packages warp-lang and mujoco-warp ({exc}); install them with: {INSTALL_HINT}"
         ) from exc
     version = getattr(mujoco_warp, "__version__", None)
@@ -78,7 +82,7 @@ def require_warp() -> tuple[ModuleType, ModuleType]:
 
         version = dist_version("mujoco-warp")
     if version != MUJOCO_WARP_VERSION:
-        raise ImportError(
+        raise MissingBackend(
             f"the warp backend is written for mujoco-warp {MUJOCO_WARP_VERSION}, found {version}; install it with: {INSTALL_HINT}"
         )
     warp.init()
