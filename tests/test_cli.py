@@ -56,3 +56,19 @@ def test_bench_learner_and_replay_json(capsys):
     main(["bench", "replay", "--capacity", "2000", "--batch-size", "16"])
     result = json.loads(capsys.readouterr().out)
     assert result["bytes_per_transition_over_frame"] <= 1.1 and result["sample_ms"] > 0
+
+
+def test_experiment_passes_the_warp_backend_to_every_run(monkeypatch, tmp_path, capsys):
+    import looking.experiment
+
+    seen = {}
+
+    def fake_run_experiment(name, path, preset, seeds, actors, episodes, **kwargs):
+        seen.update(name=name, preset=preset, **kwargs)
+        return {"jobs": 0}
+
+    monkeypatch.setattr(looking.experiment, "run_experiment", fake_run_experiment)
+    main(["experiment", "demo", "--backend", "warp", "--num-worlds", "8", "--no-report", "--out", str(tmp_path)])
+    assert seen["overrides"] == {"backend": "warp", "num_worlds": 8} and seen["preset"] == "cpu-demo"
+    main(["experiment", "demo", "--no-report", "--total-env-steps", "100", "--out", str(tmp_path)])
+    assert seen["overrides"] == {"total_env_steps": 100}
