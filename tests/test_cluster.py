@@ -12,7 +12,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -22,7 +21,7 @@ from looking.logger import read_metrics
 ray = pytest.importorskip("ray")
 from ray.cluster_utils import Cluster  # noqa: E402
 
-from test_distributed import _assert_no_ray_left, _ray_pids  # noqa: E402
+from test_distributed import _acting_actor_pid, _assert_no_ray_left, _ray_pids  # noqa: E402
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "looking"
 
@@ -52,14 +51,7 @@ def test_a_run_survives_the_loss_of_a_worker_node(tmp_path):
         cmd += ["--ray-address", cluster.address, "--total-env-steps", "2400", "--run-dir", str(run)]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         try:
-            victim = None
-            deadline = time.monotonic() + 180
-            while victim is None and time.monotonic() < deadline and proc.poll() is None:
-                time.sleep(0.5)
-                actors = [r for r in read_metrics(run) if r["kind"] == "actor" and r["index"] == 0] if run.exists() else []
-                victim = actors[0]["pid"] if actors else None
-            assert victim is not None, "no actor started"
-            time.sleep(3.0)  # mid-run: it is acting now
+            victim = _acting_actor_pid(run, proc, timeout=180)
             lost = _node_of(cluster, victim)
             cluster.remove_node(lost)  # its raylet and every worker on it die, as with a lost machine
             out, err = proc.communicate(timeout=300)

@@ -54,6 +54,19 @@ def _assert_no_ray_left(before: set[int]) -> None:
     raise AssertionError(f"Ray processes left behind: {sorted(left)}")
 
 
+def _acting_actor_pid(run, proc: subprocess.Popen, timeout: float) -> int:
+    """Pid of the run's actor 0 once it has been acting a few seconds (mid-run)."""
+    victim = None
+    deadline = time.monotonic() + timeout
+    while victim is None and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+        actors = [r for r in read_metrics(run) if r["kind"] == "actor" and r["index"] == 0] if run.exists() else []
+        victim = actors[0]["pid"] if actors else None
+    assert victim is not None, "no actor started"
+    time.sleep(3.0)  # mid-run: it is acting now
+    return victim
+
+
 def _limiter_gap(rec: dict) -> float:
     """spi * (inserted - min_size) - sampled: the learner's remaining sample budget."""
     return R.samples_per_insert * (rec["replay_inserted"] - R.min_size) - rec["replay_sampled"]
@@ -105,14 +118,7 @@ def test_killed_actor_is_restarted_and_the_run_finishes(tmp_path):
     run = tmp_path / "run"
     proc = _start(run, 600)
     try:
-        victim = None
-        deadline = time.monotonic() + 120
-        while victim is None and time.monotonic() < deadline:
-            time.sleep(0.5)
-            actors = [r for r in read_metrics(run) if r["kind"] == "actor" and r["index"] == 0]
-            victim = actors[0]["pid"] if actors else None
-        assert victim is not None, "no actor started"
-        time.sleep(3.0)  # mid-run: it is acting now
+        victim = _acting_actor_pid(run, proc, timeout=120)
         os.kill(victim, signal.SIGKILL)
         out, err = proc.communicate(timeout=300)
     finally:

@@ -137,12 +137,10 @@ def bench(
     """
     _setup_logging()
     if which == "env" and backend == "warp":
-        import torch
-
         from looking.bench.env import run_warp
+        from looking.loop import resolve_device
 
-        warp_device = ("cuda" if torch.cuda.is_available() else "cpu") if device == "auto" else device
-        result = run_warp(num_worlds=num_worlds, steps=steps, device=warp_device, camera=camera, seed=seed)
+        result = run_warp(num_worlds=num_worlds, steps=steps, device=str(resolve_device(device)), camera=camera, seed=seed)
     elif which == "env":
         from looking.bench.env import run
 

@@ -121,7 +121,7 @@ class Replay:
         return np.where(cond, a, b)
 
     def _as(self, x: Any, dtype: type) -> Any:
-        return np.asarray(x).astype(dtype)
+        return np.asarray(x, dtype=dtype)
 
     def _host(self, x: Any) -> np.ndarray:
         return x
@@ -311,12 +311,6 @@ class DeviceReplay(Replay):
 
     def _host(self, x: Any) -> np.ndarray:
         return x.cpu().numpy()
-
-    @property
-    def nbytes(self) -> int:
-        """Bytes of all stored tensors."""
-        arrays = (self.frames, self.sensors, self.actions, self.target, self.episode, self.step, self.version)
-        return sum(a.numel() * a.element_size() for a in arrays)
 
     def _rng_state(self) -> Any:
         return {"torch_generator": self.generator.get_state().tolist()}

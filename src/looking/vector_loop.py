@@ -48,7 +48,6 @@ class VectorTrainer(Trainer):
     def _setup_acting(self) -> tuple[np.ndarray, tuple[int, ...]]:
         cfg = self.cfg
         self.env = make_vec_env(cfg.env, cfg.num_worlds, backend="warp", device=str(self.device))
-        self.envs = []  # Trainer.close closes these; the vector env is closed below
         self.env.generator.manual_seed(cfg.seed * 1000)
         frame_shape = self.env.single_observation_space["image"].shape
         S = len(cfg.env.target_sensors)
@@ -101,4 +100,4 @@ class VectorTrainer(Trainer):
     def close(self) -> None:
         """Release the environment and log files."""
         self.env.close()
-        super().close()
+        RunBase.close(self)  # Trainer.close would close CPU environments this run has none of

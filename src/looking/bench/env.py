@@ -167,10 +167,7 @@ def run_warp(num_worlds: int = 4, steps: int = 10, device: str = "cpu", camera: 
         env.step(torch.rand((num_worlds, 4), generator=gen, device=env.device) * 2 - 1)
 
     def physics_step() -> None:
-        dt = env.substeps_per_control * env.model.opt.timestep
-        for _ in range(env.controls_per_step):
-            env.ctrl[:, env._hand_act] = env.driver.step(dt)
-            env._physics(env.substeps_per_control)
+        env.simulate_control_period()
         env.step_count += 1
 
     env_step()  # warm

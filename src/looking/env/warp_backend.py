@@ -270,10 +270,9 @@ class WarpVecEnv(VectorEnv):
         return self.config.steps_per_episode
 
     def _uniform(self, lo: Any, hi: Any, shape: tuple[int, ...]) -> torch.Tensor:
-        u = torch.rand(shape, generator=self.generator, device=self.device)
-        return torch.as_tensor(lo, dtype=torch.float32, device=self.device) + u * (
-            torch.as_tensor(hi, dtype=torch.float32, device=self.device) - torch.as_tensor(lo, dtype=torch.float32, device=self.device)
-        )
+        lo = torch.as_tensor(lo, dtype=torch.float32, device=self.device)
+        hi = torch.as_tensor(hi, dtype=torch.float32, device=self.device)
+        return lo + torch.rand(shape, generator=self.generator, device=self.device) * (hi - lo)
 
     @contextlib.contextmanager
     def _on_device(self) -> Iterator[None]:
@@ -335,8 +334,8 @@ class WarpVecEnv(VectorEnv):
                 f"raise NCONMAX_PER_WORLD={NCONMAX_PER_WORLD} / NJMAX_PER_WORLD={NJMAX_PER_WORLD} in looking.env.warp_backend"
             )
 
-    def _set_box(self, half: torch.Tensor) -> None:
-        g = self.ids.box_geom
+    def _set_box_size(self, g: int, half: torch.Tensor) -> None:
+        """Per-world :func:`looking.env.scene.set_box_size`: half extents (W, 3) of box geom ``g``."""
         self.geom_size[:, g] = half
         self.geom_rbound[:, g] = half.norm(dim=-1)
         self.geom_aabb[:, g, 0] = 0.0
@@ -367,7 +366,7 @@ class WarpVecEnv(VectorEnv):
         self.qpos[:, self._cambot_qpos] = pose
         offset = self._uniform([-0.04, -0.07, 0.05], [0.04, 0.02, 0.09], (W, 3))
         self.mocap_pos[:, ids.box_mocap] = self._center + offset
-        self._set_box(self._uniform(*cfg.box_size_range, (W, 3)))
+        self._set_box_size(ids.box_geom, self._uniform(*cfg.box_size_range, (W, 3)))
         yaw = self._uniform(-math.pi, math.pi, (W,))
         zero = torch.zeros_like(yaw)
         self.mocap_quat[:, ids.box_mocap] = torch.stack([torch.cos(yaw / 2), zero, zero, torch.sin(yaw / 2)], dim=-1)
@@ -404,11 +403,7 @@ class WarpVecEnv(VectorEnv):
         cfg, ids, W = self.config, self.ids, self.num_envs
         g = ids.occluder_geom
         wh = self._uniform(*cfg.occluder_size_range, (W, 2))
-        size = torch.cat([wh / 2, torch.full((W, 1), 0.005, device=self.device)], dim=-1)
-        self.geom_size[:, g] = size
-        self.geom_rbound[:, g] = size.norm(dim=-1)
-        self.geom_aabb[:, g, 0] = 0.0
-        self.geom_aabb[:, g, 1] = size
+        self._set_box_size(g, torch.cat([wh / 2, torch.full((W, 1), 0.005, device=self.device)], dim=-1))
         self.geom_rgba[:, g] = torch.cat([self._uniform(0.0, 1.0, (W, 3)), torch.ones(W, 1, device=self.device)], dim=-1)
         az = self._uniform(-math.pi, math.pi, (W,))
         el = self._uniform(0.0, math.pi, (W,))
@@ -432,10 +427,7 @@ class WarpVecEnv(VectorEnv):
         if not bool(torch.isfinite(a).all()):
             raise ValueError("actions must be finite")
         self.ctrl[:, self._cambot_act] = a.clamp(-1.0, 1.0) * self._action_scale
-        dt = self.substeps_per_control * self.model.opt.timestep
-        for _ in range(self.controls_per_step):
-            self.ctrl[:, self._hand_act] = self.driver.step(dt)
-            self._physics(self.substeps_per_control)
+        self.simulate_control_period()
         if self.config.yaw_control == "look_at_hand":
             self._point_at_hand()
         self.step_count += 1
@@ -444,6 +436,14 @@ class WarpVecEnv(VectorEnv):
         if truncated:
             self._check_overflow()
         return self._observation(), zeros, false, torch.full((W,), truncated, dtype=torch.bool, device=self.device), self._info()
+
+    def simulate_control_period(self) -> None:
+        """The physics of one agent step: the hand driver's targets and MuJoCo steps, with the
+        camera bot's controls as they are (no rendering, no readings)."""
+        dt = self.substeps_per_control * self.model.opt.timestep
+        for _ in range(self.controls_per_step):
+            self.ctrl[:, self._hand_act] = self.driver.step(dt)
+            self._physics(self.substeps_per_control)
 
     # -- observation and readings --------------------------------------------------
 

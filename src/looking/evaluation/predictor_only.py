@@ -40,9 +40,7 @@ def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int 
         venv = make_vec_env(cfg.env, worlds, backend="warp", device=str(device))
         learner = Learner(cfg, venv.sensors.bounds, device=device)
         shape = venv.single_observation_space["image"].shape
-        replay: Replay = DeviceReplay(
-            max(capacity, worlds * (cfg.env.steps_per_episode + 1)), shape, S, cfg.agent.n_step, seed=seed, device=device
-        )
+        replay: Replay = DeviceReplay(capacity, shape, S, cfg.agent.n_step, seed=seed, device=device)  # worlds <= episodes
         actor = BatchedActor(learner.agent, 0.0, torch.Generator(device=device).manual_seed(seed), policy=camera_policy)
         for i in range(-(-episodes // worlds)):
             batch = run_vector_episodes(venv, actor, explore=False, seed=seed if i == 0 else None)

@@ -83,11 +83,14 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
     return {"per_target": per_target, "summary": summary}
 
 
-def evaluate_learner(cfg: Any, learner: Learner, policy: str, episodes_per_target: int, seed: int) -> dict[str, Any]:
+def evaluate_learner(
+    cfg: Any, learner: Learner, policy: str, episodes_per_target: int, seed: int, env: LookAtEnv | None = None
+) -> dict[str, Any]:
     """:func:`evaluate_policy` of ``learner`` (its predictor, and its policy or ``random`` /
     ``zero``) on the backend ``cfg`` trained on: a warp run is evaluated on the warp
     backend (``episodes_per_target`` worlds at once on the learner's device, through
-    :func:`evaluate_policy_vector`), so its predictor sees the images it learned from."""
+    :func:`evaluate_policy_vector`), so its predictor sees the images it learned from.
+    ``env``: a CPU environment of ``cfg.env`` to use (and close) instead of building one."""
     import torch
 
     with torch.no_grad():
@@ -95,11 +98,13 @@ def evaluate_learner(cfg: Any, learner: Learner, policy: str, episodes_per_targe
             from looking.actor import BatchedActor
             from looking.env.vector import make_vec_env
 
-            env: Any = make_vec_env(cfg.env, episodes_per_target, backend="warp", device=str(learner.device))
+            if env is not None:
+                env.close()
+            env = make_vec_env(cfg.env, episodes_per_target, backend="warp", device=str(learner.device))
             generator = torch.Generator(device=learner.device).manual_seed(seed)
             result = evaluate_policy_vector(learner, env, BatchedActor(learner.agent, 0.0, generator, policy=policy), seed)
         else:
-            env = LookAtEnv(cfg.env)
+            env = env or LookAtEnv(cfg.env)
             actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
             result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
     env.close()
@@ -117,8 +122,7 @@ def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agen
     saved = run_config_from_dict(json.loads((Path(run_dir) / "config.json").read_text()))
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
     cfg, learner, state, checkpoint, env = load_run(run_dir, device=device)
-    env.close()
-    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed)
+    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed, env=env)
     result.update(
         method=method_of(cfg),
         camera=cfg.env.camera.kind,
