@@ -106,7 +106,8 @@ class Replay:
         self.rng = np.random.default_rng(seed)
 
     def _full(self, shape: tuple[int, ...], dtype: type, fill: int = 0) -> Any:
-        return np.full(shape, fill, dtype=dtype)
+        # np.zeros maps pages lazily: a big replay takes memory as it fills, as before
+        return np.zeros(shape, dtype=dtype) if fill == 0 else np.full(shape, fill, dtype=dtype)
 
     def _arange(self, n: int) -> Any:
         return np.arange(n)
