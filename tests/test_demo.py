@@ -136,5 +136,6 @@ def test_demo_defaults_and_help(capsys):
     with pytest.raises(SystemExit):
         main(["experiment", "--help"])
     assert "demo" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="unknown --preset"):
+    with pytest.raises(SystemExit) as exc:
         main(["experiment", "demo", "--preset", "nope"])
+    assert exc.value.code == 2 and "unknown --preset" in capsys.readouterr().err

@@ -36,7 +36,7 @@ def test_plan_lists_every_run_the_table_and_figures_need():
 
 
 @pytest.mark.timeout(900)
-def test_commands_end_to_end(tmp_path, monkeypatch):
+def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     exp = tmp_path / "table1"
     # An interrupted sweep: the third job fails; the rerun continues without redoing the first two.
     real = experiment_module.run_baseline
@@ -133,5 +133,7 @@ def test_commands_end_to_end(tmp_path, monkeypatch):
     gif = tmp_path / "ep.gif"
     main(["video", str(exp / "ours-foveal-s0"), "--target", "wrist_flexion", "--out", str(gif)])
     assert len(imageio.mimread(gif)) == 21
-    with pytest.raises(SystemExit, match="not one of the run's targets"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
         main(["video", str(exp / "ours-foveal-s0"), "--target", "nose"])
+    assert exc.value.code == 2 and "not one of the run's targets" in capsys.readouterr().err

@@ -168,3 +168,47 @@ def test_reward_bound_follows_the_reward_unit():
     assert float(ce.critic_atoms[0]) == pytest.approx(-1.5 * math.log(k) / (1 - 0.95))
     with pytest.raises(ValueError, match="AgentConfig.reward"):
         AgentConfig(reward="mse")
+
+
+def test_random_shift_is_a_crop_of_the_replicate_padded_window_shared_by_its_frames():
+    from looking.augment import random_shift
+
+    gen = torch.Generator().manual_seed(0)
+    frames = torch.randint(0, 256, (6, 4, 2, 9, 9, 3), dtype=torch.uint8, generator=gen)
+    assert random_shift(frames, 0) is frames
+    torch.manual_seed(1)
+    shifted = random_shift(frames, 2)
+    torch.manual_seed(1)
+    offsets = torch.randint(0, 5, (6, 2))
+    for b in range(6):
+        dy, dx = offsets[b].tolist()
+        flat = frames[b].reshape(8, 9, 9, 3).permute(0, 3, 1, 2).float()
+        padded = torch.nn.functional.pad(flat, (2, 2, 2, 2), mode="replicate")
+        expect = padded[:, :, dy : dy + 9, dx : dx + 9].permute(0, 2, 3, 1).reshape(4, 2, 9, 9, 3).to(torch.uint8)
+        assert torch.equal(shifted[b], expect)  # one offset for every frame and scale of the window
+    with pytest.raises(ValueError):
+        random_shift(frames, -1)
+
+
+def test_augmented_learner_updates_and_its_reward_of_a_batch_is_unshifted():
+    with pytest.raises(ValueError, match="augment_shift"):
+        PredictorConfig(augment_shift=9)
+    with pytest.raises(ValueError, match="augment_shift"):
+        AgentConfig(augment_shift=-1)
+    cfg = tiny_config()
+    augmented_cfg = dataclasses.replace(
+        cfg, predictor=dataclasses.replace(cfg.predictor, augment_shift=2), agent=dataclasses.replace(cfg.agent, augment_shift=1)
+    )
+    torch.manual_seed(0)
+    plain = Learner(cfg, BOUNDS)
+    torch.manual_seed(0)
+    augmented = Learner(augmented_cfg, BOUNDS)
+    batch = filled_replay(cfg).sample(8)
+    # Learner.rewards (what the metrics and evaluation compute) never shifts
+    assert torch.allclose(plain.rewards(batch), augmented.rewards(batch))
+    torch.manual_seed(5)
+    m_plain = plain.step(batch)
+    torch.manual_seed(5)
+    m_aug = augmented.step(batch)
+    assert all(np.isfinite(m_aug[k]) for k in ("predictor_loss", "critic_loss", "policy_loss"))
+    assert m_aug["predictor_loss"] != m_plain["predictor_loss"]  # the predictor saw shifted windows

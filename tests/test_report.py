@@ -166,3 +166,36 @@ def test_paper_table_shows_only_the_columns_asked_for():
     blind = next(line for line in md.splitlines() if line.startswith("| Blind (c)"))
     assert blind == "| Blind (c) | 3.84 ± 0.059 | 4.08 ± 0.051 |"
     assert "none of these" in paper_markdown(("joint:LFJ0",))
+
+
+def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_path):
+    import dataclasses
+
+    from looking.analysis.effect import effect_at, time_to_effect
+    from looking.checkpoint import milestones
+    from looking.config import PRESETS
+    from looking.training import train
+
+    run = tmp_path / "run"
+    cfg = dataclasses.replace(
+        PRESETS["smoke"],
+        total_env_steps=80,
+        milestone_every_steps=40,
+        env=dataclasses.replace(PRESETS["smoke"].env, target_sensors=("wrist_flexion",)),
+    )
+    train(cfg, run, progress=False)
+    assert [p.name for p in milestones(run)] == ["step_0000000040", "step_0000000080"]
+    summary = time_to_effect(run, episodes_per_target=2, seed=5, progress=False)
+    assert [p["env_steps"] for p in summary["points"]] == [40, 80]
+    assert (run / "eval" / "time_to_effect.json").exists() and len(list((run / "eval" / "effect").glob("*.json"))) == 6
+    again = time_to_effect(run, episodes_per_target=2, seed=5, progress=False)  # from the cache
+    assert again["points"] == summary["points"]
+
+    # the test itself on known numbers: both comparisons must be larger and significant
+    def result(imps):
+        return {"per_target": {"t": {"improvement": imps}}, "checkpoint": "c", "env_steps": 1, "wall_s": 2.0, "updates": 3}
+
+    good = {"agent": result([1.0, 1.1, 0.9, 1.2]), "random": result([0.0, 0.1, -0.1, 0.05]), "zero": result([0.0, 0.02, 0.01, 0.0])}
+    assert effect_at(good)["passes"]
+    worse = dict(good, zero=result([1.5, 1.6, 1.4, 1.7]))
+    assert not effect_at(worse)["passes"]

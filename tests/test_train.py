@@ -17,6 +17,7 @@ import torch
 from looking.checkpoint import latest_checkpoint, load_state
 from looking.cli import main
 from looking.config import PRESETS
+from looking.errors import RunLocked
 from looking.learner import Learner, TrainingDiverged
 from looking.logger import read_metrics
 from looking.loop import Trainer
@@ -79,6 +80,43 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
     assert steps == sorted(steps) and len(steps) == len(set(steps))
 
 
+class _InlineExecutor:
+    """A ThreadPoolExecutor stand-in that runs each submitted call at once, in this thread."""
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+
+        future = Future()
+        future.set_result(fn(*args))
+        return future
+
+
+def test_acting_thread_changes_when_not_what_is_learned(tmp_path, monkeypatch):
+    """act_ahead plays the next episode in a thread beside the updates; running the same
+    schedule in one thread gives bit-identical weights, and the summary records the overlap."""
+    torch.set_num_threads(1)
+    cfg = small(total=240, act_ahead=True)
+    threaded = train(cfg, tmp_path / "threaded", progress=False)
+    monkeypatch.setattr("looking.loop.ThreadPoolExecutor", _InlineExecutor)
+    inline = train(cfg, tmp_path / "inline", progress=False)
+    a, b = _params(tmp_path / "threaded"), _params(tmp_path / "inline")
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    assert threaded["updates"] == inline["updates"] > 0
+    assert threaded["overlap_s"] > 0.0 and inline["overlap_s"] < threaded["overlap_s"]
+    for key in ("acting_share", "learning_share", "overlap_share"):
+        assert 0.0 <= threaded[key] <= 1.0
+
+
 def test_kill_dash_nine_then_resume(tmp_path):
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "looking.cli", "train", "--preset", "smoke", "--run-dir", str(run), "--no-progress"]
@@ -89,8 +127,12 @@ def test_kill_dash_nine_then_resume(tmp_path):
         if ckpt is not None and load_state(ckpt)["learner"]["updates"] > 0:
             break
         time.sleep(0.5)
+    # one writer per run directory: a second trainer is refused, naming the holder
+    with pytest.raises(RunLocked, match=f"pid {proc.pid} "):
+        train(None, run, resume=True, progress=False)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
+    assert f"pid {proc.pid} " in (run / "lock").read_text()  # the killed writer's lock file stays, its lock does not
     ckpt = latest_checkpoint(run)
     assert ckpt is not None
     before = load_state(ckpt)
@@ -143,8 +185,9 @@ def test_bad_config_fails_before_writing_anything(tmp_path):
     assert exc.value.code != 0 and not run.exists()
     with pytest.raises(SystemExit):
         main(["train", "--preset", "nonsense", "--run-dir", str(run)])
-    with pytest.raises(FileNotFoundError, match="no complete checkpoint"):
+    with pytest.raises(SystemExit) as exc:
         main(["train", "--resume", str(tmp_path / "missing")])
+    assert exc.value.code == 2 and not (tmp_path / "missing").exists()
     train(small(total=40), run, progress=False)
     with pytest.raises(FileExistsError, match="--resume"):
         train(small(total=40), run, progress=False)

@@ -6,8 +6,11 @@ flags through ``tyro``; ``looking SUBCOMMAND --help`` lists them.
 
 from __future__ import annotations
 
+import errno
+import io
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Annotated, Literal
@@ -17,9 +20,32 @@ import tyro
 
 import looking  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from looking.config import EnvConfig
+from looking.errors import UserError
+
+
+class _ParseErrors(io.StringIO):
+    """Stands in for stderr while tyro parses a command line, so that a parsing error (tyro
+    draws it as a box) can be printed as one line; the real stderr is back once the command
+    starts (:func:`_setup_logging`)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.real = sys.stderr
+
+
+def _parse_error_line(text: str) -> str:
+    """The message inside tyro's error box, as one line."""
+    keep = []
+    for line in text.splitlines():
+        line = line.strip().strip("│╭╮╰╯─").strip()
+        if line and not line.startswith("For full helptext") and not set(line) <= set("─ "):
+            keep.append(line)
+    return " ".join(keep) or "invalid command line"
 
 
 def _setup_logging() -> None:
+    if isinstance(sys.stderr, _ParseErrors):  # parsing is over: the command's own output goes to stderr again
+        sys.stderr = sys.stderr.real
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
 
 
@@ -53,6 +79,7 @@ def sensors(env: EnvConfig = EnvConfig()) -> None:
     Args:
         env: environment configuration.
     """
+    _setup_logging()
     from looking.env.scene import build_scene
     from looking.env.sensors import build_registry
 
@@ -90,7 +117,7 @@ def calibrate(
 
 
 def bench(
-    which: Annotated[Literal["env", "learner", "replay", "nstep", "actors"], tyro.conf.Positional],
+    which: Annotated[Literal["env", "learner", "replay", "nstep", "actors", "train"], tyro.conf.Positional],
     steps: int = 240,
     naive_steps: int = 30,
     batch_size: int = 256,
@@ -115,8 +142,11 @@ def bench(
             plain, both cameras. ``replay``: bytes per transition and batch sampling time.
             ``nstep``: D4PG on the toy problem for n = 1, 3, 5 (the n-step measurement).
             ``actors``: env steps/s with 1 and 2 Ray actors feeding one replay service,
-            learner paused, and their ratio.
-        steps: agent steps timed per variant (env).
+            learner paused, and their ratio. ``train``: real training of ``--preset``
+            (default there: cpu-demo) for ``--steps`` env steps (default there: 6000), acting
+            ahead in a thread against sequential: acting, learning and overlapped shares,
+            agent steps/s and updates/s.
+        steps: agent steps timed per variant (env, train).
         naive_steps: agent steps timed for the slow naive variant (env).
         batch_size: batch size (learner, replay).
         updates: updates timed per variant (learner); hundreds of updates per toy run (nstep).
@@ -159,6 +189,10 @@ def bench(
             episodes_per_push=episodes_per_push,
             seed=seed,
         )
+    elif which == "train":
+        from looking.bench.train import run as run_train
+
+        result = run_train(preset="cpu-demo" if preset == "paper" else preset, steps=6000 if steps == 240 else steps, seed=seed)
     elif which == "replay":
         from looking.bench.replay import run as run_replay
 
@@ -202,6 +236,34 @@ def evaluate(
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 
+def time_to_effect(
+    run_dir: Annotated[Path, tyro.conf.Positional],
+    episodes_per_target: int = 24,
+    seed: int = 31_337,
+    alpha: float = 0.05,
+    no_progress: bool = False,
+) -> None:
+    """The earliest point of a run at which its policy passes the demo's improvement test:
+    on every target, the improvement over a noise-free episode beats the random-action
+    policy's and the still camera's (two-sided paired t-tests at ALPHA, same episodes).
+    Evaluates every milestone (train with --milestone-every-steps N) and the latest
+    checkpoint; writes RUN_DIR/eval/time_to_effect.json and prints a table.
+
+    Args:
+        run_dir: the run directory.
+        episodes_per_target: evaluation episodes per target at every point.
+        seed: seed of the evaluation episodes (use one you did not tune on).
+        alpha: significance level of each test.
+        no_progress: no progress bar.
+    """
+    from looking.analysis.effect import effect_markdown
+    from looking.analysis.effect import time_to_effect as scan
+
+    _setup_logging()
+    summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress)
+    print(effect_markdown(summary))
+
+
 def baseline(
     name: Annotated[Literal["blind", "random", "geometric", "oracle", "ours"], tyro.conf.Positional],
     camera: Literal["conventional", "foveal"] = "foveal",
@@ -236,7 +298,7 @@ def baseline(
 
     _setup_logging()
     if preset not in PRESETS:
-        raise SystemExit(f"looking baseline: unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        raise UserError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     budget = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
     base = preset_config(preset, actors=actors, **budget)
     path = out or Path("runs") / "baselines" / f"{name}-{camera}-s{seed}"
@@ -324,7 +386,7 @@ def experiment(
     _setup_logging()
     preset = preset or experiment_default(name, "preset")  # it names the default directory
     if preset not in PRESETS:
-        raise SystemExit(f"looking experiment: unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        raise UserError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     path = out or Path("runs") / "experiments" / f"{name}-{preset}"
     overrides: dict[str, object] = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
     if backend == "warp":
@@ -366,14 +428,14 @@ def video(
         seed: reset seed of the episode.
     """
     from looking.analysis.episodes import record_run_episodes, write_video
-    from looking.config import run_config_from_dict
+    from looking.checkpoint import load_run_config
 
     _setup_logging()
-    cfg = run_config_from_dict(json.loads((run_dir / "config.json").read_text()))
+    cfg = load_run_config(run_dir)
     names = cfg.env.target_sensors
     name = target or names[0]
     if name not in names:
-        raise SystemExit(f"looking video: --target {name!r} is not one of the run's targets {', '.join(names)}")
+        raise UserError(f"--target {name!r} is not one of the run's targets {', '.join(names)}")
     (rec,) = record_run_episodes(run_dir, [{"seed": seed, "target": names.index(name)}], overview=True)
     path = write_video(rec, out or run_dir / "videos" / f"episode_{name}_s{seed}.mp4")
     print(path)
@@ -425,7 +487,7 @@ def train_cli(argv: list[str]) -> dict:
         print(TRAIN_HELP.format(presets=names, overrides=flags))
         tyro.cli(RunConfig, default=PRESETS["smoke"], args=["--help"], prog="looking train")
     if known.preset not in PRESETS:
-        raise SystemExit(f"looking train: unknown --preset {known.preset!r}; choose one of {names}")
+        raise UserError(f"unknown --preset {known.preset!r}; choose one of {names}")
     base = PRESETS[known.preset]
     cfg = tyro.cli(RunConfig, default=base, args=rest, prog="looking train")
     _setup_logging()
@@ -433,9 +495,7 @@ def train_cli(argv: list[str]) -> dict:
         given = _flag_fields(rest)
         ignored = sorted(set(given) - set(RESUME_OVERRIDES))
         if ignored:
-            raise SystemExit(
-                f"looking train --resume keeps the saved config; only {', '.join(RESUME_OVERRIDES)} may change, not {', '.join(ignored)}"
-            )
+            raise UserError(f"--resume keeps the saved config; only {', '.join(RESUME_OVERRIDES)} may change, not {', '.join(ignored)}")
         overrides = {name: getattr(cfg, name) for name in given}
         summary = train(None, known.resume, resume=True, progress=not known.no_progress, overrides=overrides)
     else:
@@ -445,20 +505,58 @@ def train_cli(argv: list[str]) -> dict:
     return summary
 
 
+#: Exceptions that report a user's mistake or a damaged input, printed as one line (exit 2).
+USER_ERRORS: tuple[type[BaseException], ...] = (UserError, FileNotFoundError, FileExistsError, NotADirectoryError, ValueError)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename and exc.strerror and not isinstance(exc, UserError):
+        text = f"{exc.filename}: {exc.strerror}"
+    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
+def _is_user_error(exc: BaseException) -> bool:
+    from looking.env.warp_backend import MissingBackend
+
+    disk_full = isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
+    return isinstance(exc, (*USER_ERRORS, MissingBackend)) or disk_full
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the ``looking`` console script."""
-    try:
-        _main(argv)
-    except ImportError as exc:
-        from looking.env.warp_backend import MissingBackend
+    """Entry point of the ``looking`` console script.
 
-        if isinstance(exc, MissingBackend):  # an optional extra: one line saying how to install it
-            raise SystemExit(f"looking: {exc}") from None
-        raise
-
-
-def _main(argv: list[str] | None) -> None:
+    A user's mistake or a damaged input (a missing or damaged run directory or checkpoint,
+    an unknown sensor, an invalid value, a locked run, a full disk, a missing extra) ends
+    with one line on stderr and exit status 2, and writes nothing; ``--debug`` (anywhere on
+    the command line) or ``LOOKING_DEBUG=1`` shows the traceback instead.
+    """
     args = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in args or os.environ.get("LOOKING_DEBUG", "") not in ("", "0")
+    args = [a for a in args if a != "--debug"]
+    command = args[0] if args and not args[0].startswith("-") else ""
+    prefix = f"looking{' ' + command if command else ''}"
+    parsing = sys.stderr = _ParseErrors()
+    try:
+        _main(args)
+    except SystemExit as exc:
+        if sys.stderr is parsing and exc.code not in (0, None):  # tyro refused the command line
+            sys.stderr = parsing.real
+            print(f"{prefix}: {_parse_error_line(parsing.getvalue())} ({prefix} --help)", file=sys.stderr)
+            raise SystemExit(2) from None
+        raise
+    except Exception as exc:
+        if debug or not _is_user_error(exc):
+            raise
+        print(f"{prefix}: {_one_line(exc)} (--debug shows the traceback)", file=sys.stderr)
+        raise SystemExit(2) from None
+    finally:
+        if sys.stderr is parsing:
+            sys.stderr = parsing.real
+            sys.stderr.write(parsing.getvalue())  # e.g. --help's output, when tyro writes it here
+
+
+def _main(args: list[str]) -> None:
     if args and args[0] == "train":
         train_cli(args[1:])
         return
@@ -469,6 +567,7 @@ def _main(argv: list[str] | None) -> None:
             "calibrate": calibrate,
             "bench": bench,
             "evaluate": evaluate,
+            "time-to-effect": time_to_effect,
             "train": _train_placeholder,
             "baseline": baseline,
             "report": report,

@@ -57,6 +57,13 @@ def _check_interval(obj: object, name: str, lo: float, hi: float) -> None:
         raise ValueError(f"{type(obj).__name__}.{name}={tuple(value)!r} is invalid; expected (min, max) with {lo} <= min <= max <= {hi}")
 
 
+def _check_shift(obj: object) -> None:
+    """Raise ValueError unless ``obj.augment_shift`` is an integer in [0, 8] pixels."""
+    value = obj.augment_shift
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 8:
+        raise ValueError(f"{type(obj).__name__}.augment_shift={value!r} is out of range; allowed integers in [0, 8] (pixels)")
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """The camera carried by the camera bot (paper section 3.2)."""
@@ -226,6 +233,11 @@ class PredictorConfig:
     """Hidden sizes of the MLP after the torso."""
     learning_rate: float = 1e-4
     """Adam learning rate."""
+    augment_shift: int = 0
+    """Random-shift augmentation of the predictor's training windows (DrQ): each window is
+    padded by this many pixels (edges repeated) and cropped back at a random offset, the
+    same for all its frames and scales. Learner only; never at acting or evaluation. 0: off
+    (the paper's)."""
 
     def gamma_pred(self, control_dt: float) -> float:
         """The predictor's discount for a frame period ``control_dt`` (0.25 by default)."""
@@ -236,6 +248,7 @@ class PredictorConfig:
             raise ValueError(f"PredictorConfig.num_atoms={self.num_atoms!r} is out of range; allowed [2, 1001]")
         _check_range(self, "half_life_s", 0.0, 1e6, lo_open=True)
         _check_range(self, "learning_rate", 0.0, 1.0)
+        _check_shift(self)
         if not self.torso_channels or any(c < 1 for c in self.torso_channels) or any(h < 1 for h in self.mlp):
             raise ValueError("PredictorConfig.torso_channels and mlp must be non-empty positive sizes")
 
@@ -281,6 +294,9 @@ class AgentConfig:
     """Polyak factor of the policy and critic target networks (1 copies every update)."""
     grad_clip: float | None = 40.0
     """Clip each network's gradient norm to this (None: no clipping)."""
+    augment_shift: int = 0
+    """Random-shift augmentation of the agent's (critic's and policy's) training windows, as
+    ``PredictorConfig.augment_shift`` but drawn separately. 0: off (the paper's)."""
     preact_penalty: float = 1e-3
     """Weight of a penalty on the policy's squared pre-tanh outputs. Not in the paper: without
     it DPG drives the tanh into saturation, where its gradient vanishes and the policy
@@ -299,6 +315,7 @@ class AgentConfig:
         _check_range(self, "critic_lr", 0.0, 1.0)
         _check_range(self, "target_tau", 0.0, 1.0, lo_open=True)
         _check_range(self, "preact_penalty", 0.0, 1e3)
+        _check_shift(self)
         if self.reward not in ("ce", "kl"):
             raise ValueError(f"AgentConfig.reward={self.reward!r} is invalid; allowed 'ce' or 'kl'")
         if self.reward_bound is not None:
@@ -360,10 +377,20 @@ class RunConfig:
     checkpoint_replay: bool = True
     """Save the replay buffer with each checkpoint, so that a resumed run continues
     exactly; off for huge buffers (a resumed run then refills replay first)."""
+    milestone_every_steps: int = 0
+    """Also keep the learner's state every this many env steps under RUN_DIR/milestones/
+    (no replay; never pruned), so the run's progress can be evaluated afterwards
+    (``looking time-to-effect``). 0: none."""
     log_every_updates: int = 50
     """Learner updates between two scalar logs."""
     threads: int = 0
     """torch intra-op threads (0: leave torch's default)."""
+    act_ahead: bool = True
+    """In-process runs: play the next episode in a thread beside the learner's updates, with
+    a copy of the policy taken before them (one episode older than the learner's). The run
+    is as reproducible under a seed as without it; on 2 cores acting and learning then
+    overlap (docs/learning.md, "Acting beside learning"). False: act with the current policy,
+    then learn, one after the other."""
     compile: bool = False
     """torch.compile the networks (pays on GPU; on CPU its minutes of compiling rarely do)."""
     precision: Literal["fp32", "bf16"] = "fp32"
@@ -400,6 +427,8 @@ class RunConfig:
         if not isinstance(self.num_envs, int) or not 1 <= self.num_envs <= 1024:
             raise ValueError(f"RunConfig.num_envs={self.num_envs!r} is out of range; allowed [1, 1024]")
         _check_range(self, "checkpoint_every_s", 0.0, 1e9)
+        if not isinstance(self.milestone_every_steps, int) or self.milestone_every_steps < 0:
+            raise ValueError(f"RunConfig.milestone_every_steps={self.milestone_every_steps!r} is out of range; allowed integers >= 0")
         if not isinstance(self.log_every_updates, int) or self.log_every_updates < 1:
             raise ValueError(f"RunConfig.log_every_updates={self.log_every_updates!r} is out of range; allowed >= 1")
         if self.precision not in ("fp32", "bf16"):

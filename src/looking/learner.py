@@ -35,6 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from looking.augment import random_shift
 from looking.config import RunConfig
 from looking.losses import (
     categorical_mean,
@@ -282,18 +283,23 @@ class Learner:
     # -- one update -----------------------------------------------------------------
 
     def _window(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Device tensors of a batch: inputs x [B, P, C, H, W] for x_t .. x_{t+n+1},
+        """Device tensors of a batch: frames [B, n+3, N, H, W, 3] uint8 (f_{t-1} .. f_{t+n+1}),
         sensors [B, P, S] (s_t .. s_{t+n+1}), actions [B, 4], target indices [B]."""
         dev = self.device
         with warnings.catch_warnings():  # batches from Ray are read-only views; nothing here writes to them
             warnings.simplefilter("ignore", UserWarning)
-            frames = torch.as_tensor(batch.frames).to(dev, non_blocking=True)  # [B, n+3, N, H, W, 3]; numpy or a DeviceReplay's tensors
+            frames = torch.as_tensor(batch.frames).to(dev, non_blocking=True)  # numpy or a DeviceReplay's tensors
+        sensors = torch.as_tensor(batch.sensors).to(dev)
+        return frames, sensors, torch.as_tensor(batch.actions).to(dev), torch.as_tensor(batch.target).to(dev)
+
+    def _pairs(self, frames: torch.Tensor, shift: int = 0) -> torch.Tensor:
+        """Inputs x [B, P, C, H, W] for x_t .. x_{t+n+1} from a window's frames, after a random
+        shift of up to ``shift`` pixels per window (0: none)."""
+        frames = random_shift(frames, shift)
         bsz, positions = frames.shape[0], frames.shape[1] - 1
         # x_j = (f_{j-1}, f_j): a sliding pair over the window's frames.
         pairs = frames.unfold(1, 2, 1).permute(0, 1, 6, 2, 3, 4, 5)  # [B, P, 2, N, H, W, 3]
-        x = self._inputs(pairs.reshape(bsz * positions, *pairs.shape[2:])).view(bsz, positions, *self._in_shape(pairs))
-        sensors = torch.as_tensor(batch.sensors).to(dev)
-        return x, sensors, torch.as_tensor(batch.actions).to(dev), torch.as_tensor(batch.target).to(dev)
+        return self._inputs(pairs.reshape(bsz * positions, *pairs.shape[2:])).view(bsz, positions, *self._in_shape(pairs))
 
     def _predictor_terms(
         self, logits: torch.Tensor, sensors: torch.Tensor, target_idx: torch.Tensor
@@ -327,12 +333,13 @@ class Learner:
     def rewards(self, batch: Batch) -> torch.Tensor:
         """The learned rewards r_t .. r_{t+n-1} of a batch, [B, n], as :meth:`step` computes them."""
         with torch.no_grad():
-            x, sensors, _, target_idx = self._window(batch)
-            return self._predictor_terms(self._predict(x), sensors, target_idx)[1]
+            frames, sensors, _, target_idx = self._window(batch)
+            return self._predictor_terms(self._predict(self._pairs(frames)), sensors, target_idx)[1]
 
     def predictor_step(self, batch: Batch) -> dict[str, float]:
         """An update of the predictor alone (the Blind and Oracle baselines, fixed-camera studies)."""
-        x, sensors, _, target_idx = self._window(batch)
+        frames, sensors, _, target_idx = self._window(batch)
+        x = self._pairs(frames, self.cfg.predictor.augment_shift)
         predictor_loss, _, errors = self._predictor_terms(self._predict(x), sensors, target_idx)
         if not torch.isfinite(predictor_loss):
             raise TrainingDiverged(f"predictor_loss became {predictor_loss.item()} at update {self.updates}")
@@ -346,12 +353,17 @@ class Learner:
     def step(self, batch: Batch) -> dict[str, float]:
         """One update of all three networks; returns scalar metrics."""
         dev, sup, n = self.device, self.sup, self.sup.n_step
-        x, sensors, action, target_idx = self._window(batch)
-        bsz = x.shape[0]
+        frames, sensors, action, target_idx = self._window(batch)
+        bsz = frames.shape[0]
         onehot = nn.functional.one_hot(target_idx, len(self.sensor_names)).float()
+        # Inputs; with augmentation the predictor and the agent see independently shifted
+        # copies of the window (the rewards come from the predictor's shifted forward).
+        shift_pred, shift_agent = self.cfg.predictor.augment_shift, self.cfg.agent.augment_shift
+        x_pred = self._pairs(frames, shift_pred)
+        x = x_pred if shift_pred == shift_agent == 0 else self._pairs(frames, shift_agent)
 
         # 1-2. Predictor loss and the learned rewards, from one forward over every position.
-        predictor_loss, rewards, errors = self._predictor_terms(self._predict(x), sensors, target_idx)
+        predictor_loss, rewards, errors = self._predictor_terms(self._predict(x_pred), sensors, target_idx)
         with torch.no_grad():
             powers = sup.gamma ** torch.arange(n, device=dev, dtype=torch.float32)
             n_step_return = (rewards * powers).sum(dim=1)

@@ -10,12 +10,14 @@ uninterrupted one would have.
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import json
 import logging
 import signal
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +26,20 @@ import torch
 from tqdm import tqdm
 
 from looking.actor import Actor, run_episode
-from looking.checkpoint import latest_checkpoint, load_state, save_checkpoint, write_atomic_text
-from looking.config import RunConfig, config_to_dict, run_config_from_dict
+from looking.checkpoint import (
+    checkpoints,
+    first_readable,
+    latest_checkpoint,
+    load_replay,
+    load_run_config,
+    load_state,
+    save_checkpoint,
+    save_milestone,
+    write_atomic_text,
+)
+from looking.config import RunConfig, config_to_dict
 from looking.env.gym import LookAtEnv
+from looking.errors import CheckpointError
 from looking.learner import Learner, TrainingDiverged, prediction_errors
 from looking.logger import RunLogger
 from looking.nets.impala import frames_to_input
@@ -97,10 +110,11 @@ def resolve_run(
         if (run_dir / "config.json").exists():
             raise FileExistsError(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
         return dataclasses.replace(cfg, **overrides) if overrides else cfg, None
-    checkpoint = latest_checkpoint(run_dir)
-    if checkpoint is None:
-        raise FileNotFoundError(f"--resume: no complete checkpoint under {run_dir / 'checkpoints'}")
-    saved = run_config_from_dict(json.loads((run_dir / "config.json").read_text()))
+    saved = load_run_config(run_dir)
+    found = checkpoints(run_dir)
+    if not found:
+        raise CheckpointError(f"--resume: {run_dir} has no complete checkpoint under {run_dir / 'checkpoints'}; start a new run")
+    checkpoint = found[0]  # RunBase falls back to older ones if this one cannot be read
     return dataclasses.replace(saved, **overrides) if overrides else saved, checkpoint
 
 
@@ -127,23 +141,36 @@ class RunBase:
         self.episodes = 0
         self.acting_s = 0.0
         self.learning_s = 0.0
+        self.overlap_s = 0.0
         self.resumes = 0
         wall_offset = 0.0
         if checkpoint is not None:
-            state = load_state(checkpoint)
-            self.learner.load_state_dict(state["learner"])
+            checkpoint, state = first_readable(self.run_dir, self._restore)
             self.env_steps, self.episodes = int(state["env_steps"]), int(state["episodes"])
             self.acting_s, self.learning_s = float(state["acting_s"]), float(state["learning_s"])
+            self.overlap_s = float(state.get("overlap_s", 0.0))
             self.resumes = int(state.get("resumes", 0)) + 1
             torch.set_rng_state(state["torch_rng"])
             wall_offset = float(state["wall_s"])
-            self._restore_acting(state, checkpoint)
             log.info("resumed %s at %d env steps, %d updates", checkpoint, self.env_steps, self.learner.updates)
         else:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             write_atomic_text(self.run_dir / "config.json", json.dumps(config_to_dict(cfg), indent=2))
+        self._milestones_done = self.env_steps // cfg.milestone_every_steps if cfg.milestone_every_steps else 0
         self.logger = RunLogger(self.run_dir, resume_env_steps=self.env_steps if checkpoint else None, wall_offset=wall_offset)
         self._stop = False
+
+    def _restore(self, checkpoint: Path) -> dict[str, Any]:
+        """Load a checkpoint into the learner and the acting side; its state. Raises
+        CheckpointError (and changes nothing that a fallback would not overwrite) when any
+        of its files cannot be read."""
+        state = load_state(checkpoint)
+        try:
+            self.learner.load_state_dict(state["learner"])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise CheckpointError(f"{checkpoint / 'state.pt'} does not fit this run's networks ({str(exc).splitlines()[0]})") from exc
+        self._restore_acting(state, checkpoint)
+        return state
 
     # -- hooks ------------------------------------------------------------------------
 
@@ -168,6 +195,7 @@ class RunBase:
             "wall_s": self.logger.wall_s,
             "acting_s": self.acting_s,
             "learning_s": self.learning_s,
+            "overlap_s": self.overlap_s,
             "resumes": self.resumes,
             "torch_rng": torch.get_rng_state(),
             **self._acting_state(),
@@ -178,6 +206,13 @@ class RunBase:
         path = save_checkpoint(self.run_dir, self.env_steps, self._state(), replay if self.cfg.checkpoint_replay else None)
         self.logger.flush()
         return path
+
+    def _maybe_milestone(self) -> None:
+        """Keep the state at every ``milestone_every_steps`` boundary crossed (between iterations)."""
+        every = self.cfg.milestone_every_steps
+        if every and self.env_steps // every > self._milestones_done:
+            save_milestone(self.run_dir, self.env_steps, self._state())
+            self._milestones_done = self.env_steps // every
 
     def _on_sigint(self, signum: int, frame: object) -> None:
         if self._stop:
@@ -240,6 +275,10 @@ class RunBase:
             "wall_s": self.logger.wall_s,
             "acting_s": self.acting_s,
             "learning_s": self.learning_s,
+            "overlap_s": self.overlap_s,
+            "acting_share": self.acting_s / max(self.logger.wall_s, 1e-9),
+            "learning_share": self.learning_s / max(self.logger.wall_s, 1e-9),
+            "overlap_share": self.overlap_s / max(self.logger.wall_s, 1e-9),
             "env_steps_per_s": self.env_steps / max(self.acting_s, 1e-9),
             "updates_per_s": self.learner.updates / max(self.learning_s, 1e-9) if self.learner.updates else 0.0,
             "device": str(self.device),
@@ -300,7 +339,7 @@ class Trainer(RunBase):
             env.np_random.bit_generator.state = rng_state
         replay_file = checkpoint / "replay.npz"
         if replay_file.exists():
-            self.replay.load(replay_file)
+            load_replay(self.replay, replay_file)
         else:  # replay was not checkpointed: refill it before learning again
             self.replay.inserted, self.replay.sampled = 0, 0
             log.warning("checkpoint has no replay; the resumed run refills replay before learning")
@@ -312,20 +351,40 @@ class Trainer(RunBase):
     # -- the loop ---------------------------------------------------------------------
 
     def run(self) -> dict[str, Any]:
-        """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN."""
+        """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN.
+
+        One iteration: start playing an episode, learn while the limiter allows, store the
+        episode. With ``RunConfig.act_ahead`` the episode is played in a thread beside the
+        updates, by a copy of the policy taken before them (one episode older than the
+        learner's: the same weights whether the thread runs or not, so a run is as
+        reproducible under a seed as before); without it the episode is played and stored
+        first, by the current policy, and the updates follow (the loop before act_ahead).
+        """
         cfg = self.cfg
         actor = self._make_actor()
+        ahead = self._acts_ahead()
         last_ckpt = time.monotonic()
         last_update_metrics: dict[str, float] = {}
-        with self._running() as bar:
+        with self._running() as bar, ThreadPoolExecutor(1, thread_name_prefix="acting") if ahead else contextlib.nullcontext() as pool:
             while self.env_steps < cfg.total_env_steps and not self._stop:
                 # Actors wait while the learner is behind its ratio (only after a resume
                 # without replay can this be true in one process).
                 while not self.limiter.can_insert(self.replay.inserted, self.replay.sampled) and self.replay.size:
                     last_update_metrics = self._learn_one()
-                bar.update(self._act(actor))
-                while self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
-                    last_update_metrics = self._learn_one()
+                self._sync_actor(actor)
+                if ahead:
+                    played = pool.submit(self._timed_play, actor, self.learner.updates)
+                    learned = self._learn_allowed()
+                    result, acted = played.result()
+                else:
+                    result, acted = self._timed_play(actor, self.learner.updates)
+                    learned = None
+                bar.update(self._store(result))
+                if not ahead:
+                    learned = self._learn_allowed()
+                last_update_metrics = learned[0] or last_update_metrics
+                self._account(acted, learned[1], ahead)
+                self._maybe_milestone()
                 if last_update_metrics:
                     bar.set_postfix(
                         upd=self.learner.updates,
@@ -339,18 +398,52 @@ class Trainer(RunBase):
             self.checkpoint()
         return self._finish(self._summary(samples_per_insert=self.replay.sampled / max(1, self.replay.inserted), **self._summary_extra()))
 
+    def _acts_ahead(self) -> bool:
+        """Whether this run plays the next episode beside the updates (RunConfig.act_ahead)."""
+        return self.cfg.act_ahead
+
+    def _learn_allowed(self) -> tuple[dict[str, float], tuple[float, float]]:
+        """Updates while the limiter allows; the last update's metrics ({} if none) and the
+        (start, end) of the time spent."""
+        t0 = time.perf_counter()
+        metrics: dict[str, float] = {}
+        while self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
+            metrics = self._learn_one()
+        return metrics, (t0, time.perf_counter())
+
+    def _timed_play(self, actor: Any, version: int) -> tuple[Any, tuple[float, float]]:
+        """:meth:`_play` and the (start, end) of the time it took."""
+        t0 = time.perf_counter()
+        result = self._play(actor, version)
+        return result, (t0, time.perf_counter())
+
+    def _account(self, acted: tuple[float, float], learned: tuple[float, float], ahead: bool) -> None:
+        """Add an iteration's acting time, and the time acting and learning ran at once."""
+        self.acting_s += acted[1] - acted[0]
+        if ahead:
+            self.overlap_s += max(0.0, min(acted[1], learned[1]) - max(acted[0], learned[0]))
+
     def _summary_extra(self) -> dict[str, Any]:
         return {}
 
     def _make_actor(self) -> Actor:
-        return Actor(self.learner.agent, len(self.cfg.env.target_sensors), self.cfg.agent.sigma, self.actor_rng)
+        # The actor's own copy of the agent: the learner's weights change in place while an
+        # episode is played ahead; _sync_actor copies them in before each episode.
+        return Actor(copy.deepcopy(self.learner.agent), len(self.cfg.env.target_sensors), self.cfg.agent.sigma, self.actor_rng)
 
-    def _act(self, actor: Actor) -> int:
-        """Play one episode into replay (round robin over the environments); returns its steps."""
+    def _sync_actor(self, actor: Actor) -> None:
+        """Give the actor the learner's current weights (between iterations)."""
+        actor.agent.load_state_dict(self.learner.agent.state_dict())
+
+    def _play(self, actor: Actor, version: int) -> Episode:
+        """Play one episode (round robin over the environments) by the policy of learner update
+        ``version``. Touches only the actor and the environments, so it may run in the acting thread."""
         env = self.envs[self.episodes % len(self.envs)]
-        t0 = time.perf_counter()
-        episode, _ = run_episode(env, actor, explore=True, version=self.learner.updates)
-        self.acting_s += time.perf_counter() - t0
+        episode, _ = run_episode(env, actor, explore=True, version=version)
+        return episode
+
+    def _store(self, episode: Episode) -> int:
+        """Insert a played episode into replay and log it; returns its steps."""
         self.replay.add_episode(episode)
         self.env_steps += episode.num_transitions
         self.episodes += 1

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from looking.checkpoint import RunLock, load_run_config
 from looking.config import RunConfig
 from looking.loop import RunBase, Trainer, resolve_run
 
@@ -33,6 +34,13 @@ def train(
     overrides = dict(overrides or {})
     if total_env_steps is not None:
         overrides["total_env_steps"] = total_env_steps
+    if resume:
+        load_run_config(Path(run_dir))  # a missing or damaged run fails here, before the lock makes a directory
+    with RunLock(Path(run_dir)):  # one writer per run directory
+        return _train_locked(cfg, Path(run_dir), resume, progress, overrides)
+
+
+def _train_locked(cfg: RunConfig | None, run_dir: Path, resume: bool, progress: bool, overrides: dict[str, Any]) -> dict[str, Any]:
     resolved, checkpoint = resolve_run(cfg, run_dir, resume, overrides)
     trainer: RunBase
     if resolved.backend == "warp":

@@ -12,14 +12,14 @@ resume, NaN checks, logs and the summary are the in-process run's.
 from __future__ import annotations
 
 import logging
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from looking.actor import BatchedActor, run_vector_episodes
+from looking.actor import BatchedActor, VectorEpisodes, run_vector_episodes
+from looking.checkpoint import load_replay
 from looking.config import RunConfig
 from looking.env.vector import make_vec_env
 from looking.loop import RunBase, Trainer
@@ -72,7 +72,7 @@ class VectorTrainer(Trainer):
         self.env.generator.set_state(state["env_generator"])
         replay_file = checkpoint / "replay.npz"
         if replay_file.exists():
-            self.replay.load(replay_file)
+            load_replay(self.replay, replay_file)
         else:
             self.replay.inserted, self.replay.sampled = 0, 0
             log.warning("checkpoint has no replay; the resumed run refills replay before learning")
@@ -80,13 +80,20 @@ class VectorTrainer(Trainer):
     def _make_actor(self) -> BatchedActor:
         return BatchedActor(self.learner.agent, self.cfg.agent.sigma, self.actor_generator)
 
-    def _act(self, actor: BatchedActor) -> int:
-        """Play every world's episode into the device replay; returns the transitions."""
-        version = self.learner.updates
-        t0 = time.perf_counter()
-        batch = run_vector_episodes(self.env, actor, explore=True)
+    def _acts_ahead(self) -> bool:
+        return False  # one policy forward for all worlds on the learner's device: no thread to overlap with
+
+    def _sync_actor(self, actor: BatchedActor) -> None:
+        pass  # acts with the learner's own agent, between updates
+
+    def _play(self, actor: BatchedActor, version: int) -> tuple[VectorEpisodes, int]:
+        """Play every world's episode."""
+        return run_vector_episodes(self.env, actor, explore=True), version
+
+    def _store(self, played: tuple[VectorEpisodes, int]) -> int:
+        """Insert every world's episode into the device replay; returns the transitions."""
+        batch, version = played
         self.replay.add_episodes(batch.frames, batch.sensors, batch.actions, batch.targets, version)
-        self.acting_s += time.perf_counter() - t0
         worlds, steps = batch.actions.shape[:2]
         self.env_steps += worlds * steps
         self.episodes += worlds

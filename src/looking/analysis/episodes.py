@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,22 +12,25 @@ import numpy as np
 import torch
 
 from looking.actor import Actor
-from looking.checkpoint import latest_checkpoint, load_state
-from looking.config import RunConfig, run_config_from_dict
+from looking.checkpoint import first_readable, load_run_config, load_state
+from looking.config import RunConfig
 from looking.env.frames import composite_frame
 from looking.env.gym import LookAtEnv
 from looking.learner import Learner
 
 
-def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> tuple[RunConfig, Learner, dict[str, Any], Path, LookAtEnv]:
-    """A run's config, a learner on ``device`` holding its latest checkpoint, that state and
-    checkpoint, and an environment of the run's config (the caller closes it)."""
+def load_run(
+    run_dir: str | Path, device: str | torch.device = "cpu", checkpoint: Path | None = None
+) -> tuple[RunConfig, Learner, dict[str, Any], Path, LookAtEnv]:
+    """A run's config, a learner on ``device`` holding its latest checkpoint (or
+    ``checkpoint``, e.g. a milestone), that state and checkpoint, and an environment of the
+    run's config (the caller closes it)."""
     run = Path(run_dir)
-    checkpoint = latest_checkpoint(run)
+    cfg = load_run_config(run)
     if checkpoint is None:
-        raise FileNotFoundError(f"no complete checkpoint under {run / 'checkpoints'}")
-    cfg = run_config_from_dict(json.loads((run / "config.json").read_text()))
-    state = load_state(checkpoint)
+        checkpoint, state = first_readable(run)  # the newest readable one, with a warning for each skipped
+    else:
+        state = load_state(checkpoint)
     env = LookAtEnv(cfg.env)
     learner = Learner(cfg, env.task.sensors.bounds, device=device)
     learner.load_state_dict(state["learner"])

@@ -82,10 +82,13 @@ def _end_uv(rs: list[dict[str, Any]], scale: int = 0) -> dict[str, np.ndarray]:
 def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0) -> dict[str, Any]:
     """Write the report into ``out``; returns {"files": [...], "skipped": {figure: why}}."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    missing = [str(p) for p in paths if not Path(p).exists()]
+    if missing:
+        raise FileNotFoundError(f"{', '.join(missing)} does not exist; give run, baseline or experiment directories (or result JSON files)")
     results = find_results(paths)
     if not results:
         raise FileNotFoundError(f"no eval/agent.json under {', '.join(map(str, paths))}: run looking evaluate or looking baseline first")
+    out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     skipped: dict[str, str] = {}
     # Table 1 compares methods under the paper's main conditions only: runs with sensor

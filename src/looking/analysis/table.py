@@ -218,7 +218,12 @@ def find_results(paths: list[Path]) -> list[dict[str, Any]]:
             raise FileNotFoundError(f"{p} does not exist")
     out = []
     for f in files:
-        data = json.loads(f.read_text())
+        try:
+            data = json.loads(f.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{f} is not an evaluation result (not valid JSON: {exc}); give run directories or eval/*.json files") from exc
+        if not isinstance(data, dict) or "per_target" not in data:
+            raise ValueError(f"{f} is not an evaluation result (no per_target); give run directories or eval/*.json files")
         data["path"] = str(f)
         out.append(data)
     return out

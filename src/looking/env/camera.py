@@ -121,7 +121,9 @@ class SceneRenderer:
     """Offscreen renderer for one model: tiled multi-scale views and free views.
 
     Owns a GL context, a MuJoCo render context and a scene. Not thread-safe; create
-    one per environment.
+    one per environment. The context is current only during a call (``as_current``), so
+    successive calls may come from different threads (the in-process run acts in a thread
+    beside the learner: ``RunConfig.act_ahead``).
     """
 
     _logged_renderer = False
@@ -130,15 +132,15 @@ class SceneRenderer:
         self.model = model
         width, height = model.vis.global_.offwidth, model.vis.global_.offheight
         self._gl = _gl_context_class()(width, height)
-        self._gl.make_current()
-        self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        with self._gl.as_current():
+            self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+            self.gl_renderer = gl_renderer_string()
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._pert = mujoco.MjvPerturb()
         self.max_width, self.max_height = width, height
-        self.gl_renderer = gl_renderer_string()
         if not SceneRenderer._logged_renderer:  # once per process: a software fallback must be visible
             SceneRenderer._logged_renderer = True
             software = any(name in self.gl_renderer.lower() for name in ("llvmpipe", "softpipe"))
@@ -168,7 +170,13 @@ class SceneRenderer:
         n, res = geometry.num_scales, geometry.resolution
         if n * res > self.max_width or res > self.max_height:
             raise ValueError(f"{n} scales of {res} px do not fit the {self.max_width}x{self.max_height} offscreen buffer")
-        self._gl.make_current()
+        with self._gl.as_current():
+            return self._render_tiles(data, camera_id, geometry, option, out)
+
+    def _render_tiles(
+        self, data: mujoco.MjData, camera_id: int, geometry: CameraGeometry, option: mujoco.MjvOption, out: np.ndarray | None
+    ) -> np.ndarray:
+        n, res = geometry.num_scales, geometry.resolution
         self._update(data, camera_id, option)
         cams = self._scene.camera
         near = cams[0].frustum_near
@@ -191,19 +199,19 @@ class SceneRenderer:
         """Render one ordinary view (e.g. the third-person camera); (H, W, 3) uint8."""
         if width > self.max_width or height > self.max_height:
             raise ValueError(f"{width}x{height} does not fit the {self.max_width}x{self.max_height} offscreen buffer")
-        self._gl.make_current()
-        self._update(data, camera_id, option)
-        rect = mujoco.MjrRect(0, 0, width, height)
-        mujoco.mjr_render(rect, self._scene, self._con)
-        img = np.empty((height, width, 3), dtype=np.uint8)
-        mujoco.mjr_readPixels(img, None, rect, self._con)
+        with self._gl.as_current():
+            self._update(data, camera_id, option)
+            rect = mujoco.MjrRect(0, 0, width, height)
+            mujoco.mjr_render(rect, self._scene, self._con)
+            img = np.empty((height, width, 3), dtype=np.uint8)
+            mujoco.mjr_readPixels(img, None, rect, self._con)
         return np.ascontiguousarray(img[::-1])
 
     def close(self) -> None:
         """Free the GL resources (idempotent)."""
         if self._gl is not None:
-            self._gl.make_current()
-            self._con.free()
+            with self._gl.as_current():
+                self._con.free()
             self._gl.free()
             self._gl = None
 

@@ -36,13 +36,7 @@ class LookAtEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
 
     def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
-        if config is None:
-            camera = overrides.pop("camera", None)
-            if isinstance(camera, str):
-                camera = CameraConfig(kind=camera)  # type: ignore[arg-type]
-            config = EnvConfig(camera=camera or CameraConfig(), **overrides)
-        elif overrides:
-            config = config.replace(**overrides)
+        config = config_from_kwargs(config, **overrides)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r} is not supported; allowed None or 'rgb_array'")
         self.config = config
@@ -105,6 +99,17 @@ class LookAtEnv(gymnasium.Env):
         self.task.close()
 
 
+def config_from_kwargs(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
+    """The EnvConfig that ``gymnasium.make(ENV_ID, **kwargs)`` asks for: ``config`` (default
+    ``EnvConfig()``) with EnvConfig fields replaced; ``camera`` may be a kind's name."""
+    if config is None:
+        camera = overrides.pop("camera", None)
+        if isinstance(camera, str):
+            camera = CameraConfig(kind=camera)  # type: ignore[arg-type]
+        return EnvConfig(camera=camera or CameraConfig(), **overrides)
+    return config.replace(**overrides) if overrides else config
+
+
 def make_env(config: EnvConfig | None = None, **kwargs: Any) -> LookAtEnv:
     """Build the environment from a config (no gymnasium wrappers added)."""
     return LookAtEnv(config=config, **kwargs)
@@ -113,7 +118,12 @@ def make_env(config: EnvConfig | None = None, **kwargs: Any) -> LookAtEnv:
 def register() -> None:
     """Register ``looking/LookAt-v0`` with gymnasium (idempotent)."""
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="looking.env.gym:LookAtEnv", disable_env_checker=False)
+        gymnasium.register(
+            id=ENV_ID,
+            entry_point="looking.env.gym:LookAtEnv",
+            vector_entry_point="looking.env.vector:make_vec_entry_point",
+            disable_env_checker=False,
+        )
 
 
 register()

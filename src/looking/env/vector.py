@@ -13,14 +13,28 @@ after a world's truncation resets it and returns its first observation with rewa
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 
 from looking.config import EnvConfig
-from looking.env.gym import LookAtEnv
+from looking.env.gym import LookAtEnv, config_from_kwargs
 
 BACKENDS: tuple[str, ...] = ("mujoco", "warp")
+
+
+def make_vec_entry_point(
+    num_envs: int = 1,
+    config: EnvConfig | None = None,
+    backend: Literal["mujoco", "warp"] = "mujoco",
+    device: str = "cpu",
+    **overrides: Any,
+) -> VectorEnv:
+    """gymnasium's vector entry point of ``looking/LookAt-v0``:
+    ``gymnasium.make_vec("looking/LookAt-v0", num_envs=N, vectorization_mode="vector_entry_point",
+    backend="warp", device="cuda", camera="conventional")`` is :func:`make_vec_env` with the
+    environment keywords of ``gymnasium.make``."""
+    return make_vec_env(config_from_kwargs(config, **overrides), num_envs, backend=backend, device=device)
 
 
 def make_vec_env(

@@ -111,17 +111,21 @@ def evaluate_learner(
     return result
 
 
-def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agent", seed: int = 10_000) -> dict[str, Any]:
-    """Evaluate a run's latest checkpoint with :func:`evaluate_learner`: its predictor, with
-    its policy (no exploration noise) or with a ``random`` / ``zero`` camera policy."""
+def evaluate_run(
+    run_dir: str, episodes_per_target: int = 5, policy: str = "agent", seed: int = 10_000, checkpoint: Path | None = None
+) -> dict[str, Any]:
+    """Evaluate a run's latest checkpoint (or ``checkpoint``: a milestone) with
+    :func:`evaluate_learner`: its predictor, with its policy (no exploration noise) or with a
+    ``random`` / ``zero`` camera policy."""
     import torch
 
     from looking.analysis.episodes import load_run
-    from looking.config import config_to_dict, run_config_from_dict
+    from looking.checkpoint import load_run_config
+    from looking.config import config_to_dict
 
-    saved = run_config_from_dict(json.loads((Path(run_dir) / "config.json").read_text()))
+    saved = load_run_config(Path(run_dir))
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
-    cfg, learner, state, checkpoint, env = load_run(run_dir, device=device)
+    cfg, learner, state, checkpoint, env = load_run(run_dir, device=device, checkpoint=checkpoint)
     result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed, env=env)
     result.update(
         method=method_of(cfg),
@@ -132,6 +136,7 @@ def evaluate_run(run_dir: str, episodes_per_target: int = 5, policy: str = "agen
         run_dir=str(run_dir),
         checkpoint=checkpoint.name,
         env_steps=int(state["env_steps"]),
+        wall_s=float(state["wall_s"]),
         updates=int(state["learner"]["updates"]),
         policy=policy,
     )

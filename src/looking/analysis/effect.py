@@ -1,0 +1,108 @@
+"""Time to effect: the earliest point of a run at which its camera policy measurably looks.
+
+The test is the demo's improvement test (paper figure 4a): on every target, the improvement
+of the target's L over a noise-free episode under the run's policy beats the random-action
+policy's and the still camera's, each by a two-sided paired t-test at ``alpha``, on the same
+episodes (same evaluation seed) and with the same predictor, the one saved at that point.
+The points are the run's milestones (``RunConfig.milestone_every_steps``) and its latest
+checkpoint; each point's three evaluations are kept in ``RUN_DIR/eval/effect/`` so that an
+interrupted scan continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from looking.analysis.demo import paired_t
+from looking.checkpoint import latest_checkpoint, milestones, write_atomic_text
+from looking.evaluation.rollouts import evaluate_run
+
+#: The policies each point is evaluated with: the run's, a uniform random one, a still camera.
+EFFECT_POLICIES: tuple[str, ...] = ("agent", "random", "zero")
+
+
+def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dict[str, Any]:
+    """The improvement tests of one point from its three evaluations (by policy).
+
+    Returns ``{"per_target": {name: {"vs_random_policy": test, "vs_still_camera": test,
+    "passes": bool}}, "passes": bool, "env_steps", "wall_s", "updates", "checkpoint"}``.
+    """
+    agent = results["agent"]
+    per_target = {}
+    for name, rec in agent["per_target"].items():
+        imp = rec["improvement"]
+        tests = {
+            "vs_random_policy": paired_t(imp, results["random"]["per_target"][name]["improvement"]),
+            "vs_still_camera": paired_t(imp, results["zero"]["per_target"][name]["improvement"]),
+        }
+        passes = all(t["mean_diff"] > 0 and t["p"] < alpha for t in tests.values())
+        per_target[name] = {**tests, "passes": passes}
+    return {
+        "checkpoint": agent["checkpoint"],
+        "env_steps": agent["env_steps"],
+        "wall_s": agent.get("wall_s"),
+        "updates": agent["updates"],
+        "per_target": per_target,
+        "passes": all(t["passes"] for t in per_target.values()),
+    }
+
+
+def time_to_effect(
+    run_dir: str | Path, episodes_per_target: int = 24, seed: int = 31_337, alpha: float = 0.05, progress: bool = True
+) -> dict[str, Any]:
+    """Evaluate every milestone and the latest checkpoint of a run, oldest first; return
+    each point's tests and the earliest point that passes (None when none does), with its
+    env steps and training wall time. Written to ``RUN_DIR/eval/time_to_effect.json``."""
+    run = Path(run_dir)
+    points = milestones(run)
+    latest = latest_checkpoint(run)
+    if latest is not None and latest.name not in {p.name for p in points}:
+        points.append(latest)
+    if not points:
+        raise FileNotFoundError(f"{run} has no milestones or checkpoints to evaluate")
+    cache = run / "eval" / "effect"
+    scanned = []
+    for point in tqdm(points, desc="time to effect", unit="point", disable=not progress):
+        results = {}
+        for policy in EFFECT_POLICIES:
+            path = cache / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}.json"
+            if path.exists():
+                results[policy] = json.loads(path.read_text())
+            else:
+                results[policy] = evaluate_run(str(run), episodes_per_target, policy, seed, checkpoint=point)
+                write_atomic_text(path, json.dumps(results[policy]))
+        scanned.append(effect_at(results, alpha))
+    first = next((p for p in scanned if p["passes"]), None)
+    summary = {
+        "run_dir": str(run),
+        "episodes_per_target": episodes_per_target,
+        "seed": seed,
+        "alpha": alpha,
+        "points": scanned,
+        "first_passing": None if first is None else {k: first[k] for k in ("checkpoint", "env_steps", "wall_s", "updates")},
+        "passes_at_end": scanned[-1]["passes"],
+    }
+    write_atomic_text(run / "eval" / "time_to_effect.json", json.dumps(summary, indent=2))
+    return summary
+
+
+def effect_markdown(summary: dict[str, Any]) -> str:
+    """A table of a time-to-effect scan: per point, each target's two improvement tests."""
+    lines = ["| env steps | wall s | target | agent - random policy | agent - still | passes |", "|---|---|---|---|---|---|"]
+    for point in summary["points"]:
+        for name, rec in point["per_target"].items():
+            r, z = rec["vs_random_policy"], rec["vs_still_camera"]
+            lines.append(
+                f"| {point['env_steps']} | {point['wall_s']:.0f} | {name} | {r['mean_diff']:+.3f} (p = {r['p']:.2g}) "
+                f"| {z['mean_diff']:+.3f} (p = {z['p']:.2g}) | {'yes' if rec['passes'] else 'no'} |"
+            )
+    first = summary["first_passing"]
+    lines.append("")
+    lines.append(
+        "first passing: none" if first is None else f"first passing: {first['env_steps']} env steps, {first['wall_s']:.0f} s of training"
+    )
+    return "\n".join(lines)

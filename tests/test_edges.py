@@ -1,0 +1,254 @@
+"""Every edge a user meets: one-line errors with exit 2 and nothing written, checkpoints that
+hold data only, damaged checkpoints survived, one writer per run directory, a full disk, and
+gymnasium's vector entry point."""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import json
+import shutil
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+import torch
+
+import looking
+from looking.checkpoint import RunLock, checkpoints, latest_checkpoint, load_state
+from looking.cli import main
+from looking.config import PRESETS
+from looking.errors import CheckpointError, DiskFull, RunDirError, RunLocked
+from looking.training import train
+
+SMOKE = PRESETS["smoke"]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    """A finished smoke run with two checkpoints (replay included)."""
+    run = tmp_path_factory.mktemp("edges") / "run"
+    train(dataclasses.replace(SMOKE, total_env_steps=80, checkpoint_every_s=0.0, act_ahead=False), run, progress=False)
+    assert len(checkpoints(run)) == 2
+    return run
+
+
+def _tree(root: Path) -> dict[str, tuple[int, int]]:
+    """Every file under root with its size and mtime, but the run lock (it names the last
+    process that took it, which is not output)."""
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != "lock"
+    }
+
+
+def _truncate(path: Path, keep: float = 0.5) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])
+
+
+def _damaged(kind: str, trained: Path, tmp: Path) -> Path:
+    """A run directory (or path) damaged in the way ``kind`` names."""
+    if kind == "missing":
+        return tmp / "no-such-dir"
+    if kind == "not-a-run":
+        (tmp / "empty").mkdir()
+        return tmp / "empty"
+    if kind == "a-file":
+        (tmp / "file.txt").write_text("hello")
+        return tmp / "file.txt"
+    run = tmp / "run"
+    shutil.copytree(trained, run)
+    if kind == "no-checkpoint":
+        shutil.rmtree(run / "checkpoints")
+    elif kind == "corrupt-config":
+        (run / "config.json").write_text('{"env": {"camera": ')
+    elif kind == "invalid-config":
+        data = json.loads((run / "config.json").read_text())
+        data["replay"]["batch_size"] = -3
+        (run / "config.json").write_text(json.dumps(data))
+    elif kind == "truncated-checkpoints":
+        for ckpt in checkpoints(run):
+            _truncate(ckpt / "state.pt")
+    else:
+        raise AssertionError(kind)
+    return run
+
+
+RUN_COMMANDS = {
+    "evaluate": lambda run, tmp: ["evaluate", str(run), "--episodes-per-target", "1"],
+    "video": lambda run, tmp: ["video", str(run), "--out", str(tmp / "out" / "ep.gif")],
+    "report": lambda run, tmp: ["report", str(run), "--out", str(tmp / "out"), "--no-video"],
+    "train-resume": lambda run, tmp: ["train", "--resume", str(run), "--no-progress"],
+    "time-to-effect": lambda run, tmp: ["time-to-effect", str(run), "--episodes-per-target", "2", "--no-progress"],
+}
+BAD_RUNS = ("missing", "not-a-run", "a-file", "no-checkpoint", "corrupt-config", "invalid-config", "truncated-checkpoints")
+
+
+def _one_line_exit_2(capsys, argv: list[str]) -> str:
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip() and not line.startswith(("WARNING", "INFO"))]
+    assert exc.value.code == 2, (argv, err)
+    assert len(lines) == 1 and lines[0].startswith("looking"), (argv, err)
+    assert "Traceback" not in err
+    return lines[0]
+
+
+@pytest.mark.parametrize("kind", BAD_RUNS)
+@pytest.mark.parametrize("command", sorted(RUN_COMMANDS))
+def test_every_run_command_fails_on_a_bad_run_with_one_line_and_writes_nothing(command, kind, trained, tmp_path, capsys):
+    if command == "report" and kind in ("no-checkpoint", "truncated-checkpoints"):
+        pytest.skip("report reads evaluation results, not checkpoints")
+    target = _damaged(kind, trained, tmp_path)
+    before = _tree(tmp_path)
+    line = _one_line_exit_2(capsys, RUN_COMMANDS[command](target, tmp_path))
+    assert str(target.name) in line or "eval/agent.json" in line, line
+    assert _tree(tmp_path) == before, "a failed command wrote or changed files"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "--env.target-sensors", "no_such_joint"],
+        ["train", "--preset", "nope"],
+        ["train", "--replay.batch-size", "-3"],
+        ["baseline", "blind", "--preset", "nope"],
+        ["experiment", "demo", "--preset", "nope"],
+        ["evaluate", "RUN", "--episodes-per-target", "many"],
+        ["view", "--env.camera.resolution", "0"],
+        ["sensors", "--env.camera.kind", "nose"],
+        ["time-to-effect", "RUN", "--alpha", "x"],
+    ],
+)
+def test_bad_values_fail_with_one_line_and_write_nothing(argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = [str(tmp_path / "run") if a == "RUN" else a for a in argv]
+    if argv[0] in ("train", "baseline", "experiment"):
+        argv += ["--run-dir", str(tmp_path / "new")] if argv[0] == "train" else ["--out", str(tmp_path / "new")]
+    line = _one_line_exit_2(capsys, argv)
+    assert "nope" in line or "no_such_joint" in line or "-3" in line or "many" in line or "0" in line or "nose" in line or "x" in line
+    assert list(tmp_path.iterdir()) == [], "a failed command wrote files"
+
+
+def test_debug_shows_the_traceback(tmp_path, monkeypatch):
+    with pytest.raises(RunDirError):
+        main(["evaluate", str(tmp_path / "missing"), "--debug"])
+    monkeypatch.setenv("LOOKING_DEBUG", "1")
+    with pytest.raises(RunDirError):
+        main(["evaluate", str(tmp_path / "missing")])
+
+
+def test_a_checkpoint_that_pickles_code_is_refused_and_nothing_runs(trained, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    for ckpt in checkpoints(run):
+        state = load_state(ckpt)
+        state["config"] = Payload()
+        torch.save(state, ckpt / "state.pt")
+    with pytest.raises(CheckpointError, match="holds more than data"):
+        load_state(latest_checkpoint(run))
+    line = _one_line_exit_2(capsys, ["evaluate", str(run), "--episodes-per-target", "1"])
+    assert "holds more than data" in line or "can be read" in line
+    assert not marker.exists(), "loading a checkpoint ran code"
+
+
+@pytest.mark.parametrize("damage", ["state.pt", "replay.npz"])
+def test_resume_skips_a_truncated_newest_checkpoint(damage, trained, tmp_path, caplog):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    newest, previous = checkpoints(run)
+    _truncate(newest / damage)
+    summary = train(None, run, resume=True, progress=False, total_env_steps=120)
+    assert summary["env_steps"] == 120
+    assert any("skipping checkpoint" in r.message and newest.name in r.message for r in caplog.records)
+    assert load_state(latest_checkpoint(run))["env_steps"] == 120
+
+
+def test_evaluation_uses_the_previous_checkpoint_when_the_newest_is_damaged(trained, tmp_path, caplog):
+    from looking.evaluation.rollouts import evaluate_run
+
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    newest, previous = checkpoints(run)
+    _truncate(newest / "state.pt")
+    result = evaluate_run(str(run), episodes_per_target=1)
+    assert result["checkpoint"] == previous.name
+    assert any("skipping checkpoint" in r.message for r in caplog.records)
+
+
+def test_one_writer_per_run_directory_and_a_lost_holder_does_not_block(tmp_path):
+    run = tmp_path / "run"
+    with RunLock(run):
+        (run / "config.json").write_text("{}")
+        with pytest.raises(RunLocked, match="pid "):
+            with RunLock(run):
+                pass
+    # A lock file left by a machine that was lost (no process holds its lock): not a block.
+    (run / "lock").write_text("pid 999999 on a-lost-host\n")
+    with RunLock(run):
+        assert "a-lost-host" not in (run / "lock").read_text()
+    # A lock that made the directory and saw nothing written leaves nothing behind.
+    with RunLock(tmp_path / "fresh"):
+        pass
+    assert not (tmp_path / "fresh").exists()
+
+
+def test_a_full_disk_while_checkpointing_keeps_the_previous_checkpoint(tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    train(dataclasses.replace(SMOKE, total_env_steps=40, act_ahead=False), run, progress=False)
+    before = latest_checkpoint(run)
+    latest_text = (run / "checkpoints" / "latest").read_text()
+
+    def full(self, path):
+        with open(path, "wb") as f:
+            f.write(b"\0" * 1000)  # a partial file, then the device is full
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr("looking.replay.Replay.save", full)
+    line = _one_line_exit_2(capsys, ["train", "--resume", str(run), "--no-progress", "--total-env-steps", "80"])
+    assert "no space left" in line and before.name in line
+    assert latest_checkpoint(run) == before and (run / "checkpoints" / "latest").read_text() == latest_text
+    assert not list((run / "checkpoints").glob("*.tmp"))
+    assert load_state(before)["env_steps"] == 40
+    with pytest.raises(DiskFull):
+        train(None, run, resume=True, progress=False, total_env_steps=80)
+
+
+def test_gymnasium_vector_entry_point():
+    env = gymnasium.make_vec(
+        "looking/LookAt-v0", num_envs=2, vectorization_mode="vector_entry_point", camera="conventional", backend="mujoco"
+    )
+    try:
+        obs, _ = env.reset(seed=0)
+        assert env.num_envs == 2 and obs["image"].shape == (2, 1, 21, 21, 3)
+        obs, *_ = env.step(np.zeros((2, 4), dtype=np.float32))
+        assert obs["target"].shape == (2, 5)
+    finally:
+        env.close()
+    assert gymnasium.spec("looking/LookAt-v0").vector_entry_point == "looking.env.vector:make_vec_entry_point"
+    assert looking.make_vec_env  # the function the entry point builds on
+
+
+def test_gymnasium_vector_entry_point_warp():
+    pytest.importorskip("mujoco_warp")
+    import torch as _torch
+
+    env = gymnasium.make_vec(
+        "looking/LookAt-v0", num_envs=2, vectorization_mode="vector_entry_point", camera="conventional", backend="warp", device="cpu"
+    )
+    try:
+        obs, _ = env.reset(seed=0)
+        assert isinstance(obs["image"], _torch.Tensor) and tuple(obs["image"].shape) == (2, 1, 21, 21, 3)
+    finally:
+        env.close()
