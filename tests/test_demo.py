@@ -101,7 +101,8 @@ def test_demo_experiment_end_to_end(tmp_path):
     assert [j.name for j in jobs] == ["ours-s0", "random-s0", "blind-s0", "ours-s1", "random-s1", "blind-s1"]
     assert {j.camera for j in jobs} == {"conventional"}
     out = tmp_path / "demo"
-    overrides = {"total_env_steps": 240, "env": preset_config("cpu-demo").env.replace(episode_seconds=2.0)}
+    env = preset_config("cpu-demo").env.replace(episode_seconds=2.0)
+    overrides = {"total_env_steps": 240, "milestone_every_steps": 120, "env": env}
     result = run_experiment("demo", out, preset="smoke", seeds=1, episodes_per_target=3, progress=False, overrides=overrides)
     analysis = json.loads((out / "report" / "demo.json").read_text())
     assert result["observed"] == analysis["observed"]
@@ -116,6 +117,9 @@ def test_demo_experiment_end_to_end(tmp_path):
             "end_L_vs_blind",
         }
         assert all(0.0 <= x["p"] <= 1.0 and x["n"] == 3 for x in t["tests"].values())
+    effect = analysis["time_to_effect"]["0"]  # each Ours run's milestones were scanned
+    assert effect["points"] == 2 and (out / "ours-s0" / "eval" / "time_to_effect.json").exists()
+    assert "## Time to effect" in (out / "report" / "demo.md").read_text()
     for name in ("fig4a_improvement.png", "fig6a_first_last.png", "fig8_camera_positions.png", "demo.md"):
         assert (out / "report" / name).stat().st_size > 0
     zero = json.loads((out / "ours-s0" / "eval" / "zero.json").read_text())

@@ -385,7 +385,7 @@ class RunConfig:
     """Learner updates between two scalar logs."""
     threads: int = 0
     """torch intra-op threads (0: leave torch's default)."""
-    act_ahead: bool = True
+    act_ahead: bool = False
     """In-process runs: play the next episode in a thread beside the learner's updates, with
     a copy of the policy taken before them (one episode older than the learner's). The run
     is as reproducible under a seed as without it; on 2 cores acting and learning then
@@ -494,7 +494,13 @@ def _cpu_demo() -> RunConfig:
       with ``compare_views``, docs/evaluation.md);
     - smaller networks (torsos (8, 16, 16), predictor MLP (128,), policy (64, 64), critic
       (128, 128)), batch 32, a 100k replay, predictor and policy learning rates 3e-4;
-    - 150,000 agent steps (2,500 episodes, about 37,000 updates).
+    - 80,000 agent steps (1,333 episodes, about 20,000 updates).
+
+    Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
+    Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
+    training windows by 2 px (DrQ; not in the paper), which on a tuning seed brought the
+    effect from about 130,000 steps to 60,000-80,000. A milestone every 10,000 steps, so
+    that ``looking time-to-effect`` can find when the policy started to look.
     """
     targets = ("wrist_flexion", "wrist_deviation")
     quarter = math.pi / 4
@@ -507,10 +513,11 @@ def _cpu_demo() -> RunConfig:
             reset_distance=(0.3, 0.6),
             reset_yaw=(-math.pi / 8, math.pi / 8),
         ),
-        predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=3e-4),
-        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4),
+        predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=3e-4, augment_shift=2),
+        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, n_step=3),
         replay=ReplayConfig(capacity=100_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
-        total_env_steps=150_000,
+        total_env_steps=80_000,
+        milestone_every_steps=10_000,
         checkpoint_every_s=300.0,
         log_every_updates=100,
         preset="cpu-demo",

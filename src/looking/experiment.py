@@ -204,6 +204,7 @@ def run_experiment(
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
     if experiment == "demo":
         _evaluate_demo_policies(out, seeds, episodes_per_target)
+        _demo_time_to_effect(out, seeds, episodes_per_target, progress)
         if report:
             from looking.analysis.demo import make_demo_report
 
@@ -230,6 +231,20 @@ def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> 
             if not (run / "eval" / f"{policy}.json").exists():
                 log.info("evaluating %s with the %s camera policy", run, policy)
                 write_evaluation(run, episodes_per_target, policy, seed + EVAL_SEED_OFFSET)
+
+
+def _demo_time_to_effect(out: Path, seeds: int, episodes_per_target: int, progress: bool) -> None:
+    """Each Ours run's time to effect (``ours-sK/eval/time_to_effect.json``) when it kept
+    milestones: the earliest one whose policy passes the improvement tests, on
+    ``episodes_per_target`` episodes per target of an evaluation seed of its own (20000 + K)."""
+    from looking.analysis.effect import time_to_effect
+    from looking.checkpoint import milestones
+
+    for seed in range(seeds):
+        run = out / f"ours-s{seed}"
+        if milestones(run) and not (run / "eval" / "time_to_effect.json").exists():
+            log.info("time to effect of %s", run)
+            time_to_effect(run, episodes_per_target=episodes_per_target, seed=20_000 + seed, progress=progress)
 
 
 def _run_parallel(

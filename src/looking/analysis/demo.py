@@ -124,6 +124,16 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dic
     }
 
 
+def _load_effect(run: Path) -> dict[str, Any] | None:
+    """A run's time to effect (``looking time-to-effect``), as env steps and wall seconds."""
+    path = run / "eval" / "time_to_effect.json"
+    if not path.exists():
+        return None
+    data = json.loads(path.read_text())
+    first = data["first_passing"]
+    return {"env_steps": first and first["env_steps"], "wall_s": first and first["wall_s"], "points": len(data["points"]), "seed": data["seed"]}
+
+
 def _fmt_test(t: dict[str, float]) -> str:
     return f"{t['mean_diff']:+.3f} ± {t['se']:.3f} (p = {t['p']:.2g})"
 
@@ -158,6 +168,21 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
                 f"| {'yes' if t['observed'] else 'no: ' + ', '.join(k for k, v in t['checks'].items() if not v)} |"
             )
         lines.append("")
+    if "time_to_effect" in analysis:
+        lines += [
+            "## Time to effect",
+            "",
+            "The earliest milestone whose policy passes the improvement tests on every target (the same episodes per "
+            "target, on an evaluation seed of its own: `looking time-to-effect`).",
+            "",
+            "| seed | env steps | training wall s | milestones scanned |",
+            "|---|---|---|---|",
+        ]
+        for seed, e in analysis["time_to_effect"].items():
+            steps = "not reached" if e["env_steps"] is None else str(e["env_steps"])
+            wall = "" if e["wall_s"] is None else f"{e['wall_s']:.0f}"
+            lines.append(f"| {seed} | {steps} | {wall} | {e['points']} |")
+        lines.append("")
     lines += ["## Figures", ""] + [f"![{Path(f).stem}]({Path(f).name})" for f in analysis.get("figures", [])]
     return "\n".join(lines) + "\n"
 
@@ -179,6 +204,9 @@ def make_demo_report(out: Path, seeds: list[int], preset: str, episodes_per_targ
         "seeds": {str(seed): analyse_seed(res, alpha) for seed, res in loaded.items()},
     }
     analysis["observed"] = all(s["observed"] and s["paired"] for s in analysis["seeds"].values())
+    effects = {str(seed): _load_effect(out / f"ours-s{seed}") for seed in seeds}
+    if any(effects.values()):
+        analysis["time_to_effect"] = {seed: e for seed, e in effects.items() if e}
     first = loaded[seeds[0]]["agent"]
     sensors = tuple(first["per_target"])
     figures: list[str] = []
