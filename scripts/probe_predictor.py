@@ -41,10 +41,24 @@ def main() -> None:
             replay=ReplayConfig(capacity=20_000, batch_size=32, min_size=100),
         )
         t0 = time.time()
-        r = compare_views(dataclasses.replace(cfg), {"random": None, "blind": BLIND_POSE}, args.episodes, args.updates, args.eval_episodes, seed=args.seed)
-        print(json.dumps({"lr": float(lr), "augment_shift": int(shift), "episodes": args.episodes, "updates": args.updates,
-                          "whole_sphere": args.whole_sphere, "summary": {k: v["end_L"] for k, v in r["summary"].items()},
-                          "random_minus_blind": r["paired"].get("random-blind"), "seconds": round(time.time() - t0)}), flush=True)
+        r = compare_views(
+            dataclasses.replace(cfg), {"random": None, "blind": BLIND_POSE}, args.episodes, args.updates, args.eval_episodes, seed=args.seed
+        )
+        print(
+            json.dumps(
+                {
+                    "lr": float(lr),
+                    "augment_shift": int(shift),
+                    "episodes": args.episodes,
+                    "updates": args.updates,
+                    "whole_sphere": args.whole_sphere,
+                    "summary": {k: v["end_L"] for k, v in r["summary"].items()},
+                    "random_minus_blind": r["paired"].get("random-blind"),
+                    "seconds": round(time.time() - t0),
+                }
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ SMOKE = PRESETS["smoke"]
 def trained(tmp_path_factory) -> Path:
     """A finished smoke run with two checkpoints (replay included)."""
     run = tmp_path_factory.mktemp("edges") / "run"
-    train(dataclasses.replace(SMOKE, total_env_steps=80, checkpoint_every_s=0.0, act_ahead=False), run, progress=False)
+    train(dataclasses.replace(SMOKE, total_env_steps=80, checkpoint_every_s=0.0), run, progress=False)
     assert len(checkpoints(run)) == 2
     return run
 
@@ -206,7 +206,7 @@ def test_one_writer_per_run_directory_and_a_lost_holder_does_not_block(tmp_path)
 
 def test_a_full_disk_while_checkpointing_keeps_the_previous_checkpoint(tmp_path, capsys, monkeypatch):
     run = tmp_path / "run"
-    train(dataclasses.replace(SMOKE, total_env_steps=40, act_ahead=False), run, progress=False)
+    train(dataclasses.replace(SMOKE, total_env_steps=40), run, progress=False)
     before = latest_checkpoint(run)
     latest_text = (run / "checkpoints" / "latest").read_text()
 
@@ -238,17 +238,3 @@ def test_gymnasium_vector_entry_point():
         env.close()
     assert gymnasium.spec("looking/LookAt-v0").vector_entry_point == "looking.env.vector:make_vec_entry_point"
     assert looking.make_vec_env  # the function the entry point builds on
-
-
-def test_gymnasium_vector_entry_point_warp():
-    pytest.importorskip("mujoco_warp")
-    import torch as _torch
-
-    env = gymnasium.make_vec(
-        "looking/LookAt-v0", num_envs=2, vectorization_mode="vector_entry_point", camera="conventional", backend="warp", device="cpu"
-    )
-    try:
-        obs, _ = env.reset(seed=0)
-        assert isinstance(obs["image"], _torch.Tensor) and tuple(obs["image"].shape) == (2, 1, 21, 21, 3)
-    finally:
-        env.close()

@@ -100,21 +100,26 @@ class _InlineExecutor:
         return future
 
 
-def test_acting_thread_changes_when_not_what_is_learned(tmp_path, monkeypatch):
-    """act_ahead plays the next episode in a thread beside the updates; running the same
-    schedule in one thread gives bit-identical weights, and the summary records the overlap."""
+def test_acting_beside_learning_changes_when_not_what_is_learned(tmp_path, monkeypatch):
+    """acting="thread" and "process" play the next episode beside the updates; the same
+    schedule run in one thread gives bit-identical weights, the summary records the overlap,
+    and a run acting in a process resumes exactly."""
     torch.set_num_threads(1)
-    cfg = small(total=240, act_ahead=True)
+    cfg = small(total=160, acting="thread")
     threaded = train(cfg, tmp_path / "threaded", progress=False)
+    process = train(dataclasses.replace(cfg, acting="process", total_env_steps=80), tmp_path / "process", progress=False)
+    train(None, tmp_path / "process", resume=True, progress=False, total_env_steps=160)
     monkeypatch.setattr("looking.loop.ThreadPoolExecutor", _InlineExecutor)
     inline = train(cfg, tmp_path / "inline", progress=False)
-    a, b = _params(tmp_path / "threaded"), _params(tmp_path / "inline")
+    a, b, c = (_params(tmp_path / r) for r in ("threaded", "inline", "process"))
     for key in a:
-        assert torch.equal(a[key], b[key]), key
-    assert threaded["updates"] == inline["updates"] > 0
+        assert torch.equal(a[key], b[key]) and torch.equal(a[key], c[key]), key
+    assert threaded["updates"] == inline["updates"] > 0 and process["overlap_s"] > 0.0
     assert threaded["overlap_s"] > 0.0 and inline["overlap_s"] < threaded["overlap_s"]
     for key in ("acting_share", "learning_share", "overlap_share"):
         assert 0.0 <= threaded[key] <= 1.0
+    with pytest.raises(ValueError, match="acting"):
+        small(acting="fork")
 
 
 def test_kill_dash_nine_then_resume(tmp_path):

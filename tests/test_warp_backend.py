@@ -94,6 +94,23 @@ def warp_env():
     return looking.make_vec_env(CFG, W, backend="warp", device=DEVICE)
 
 
+def test_gymnasium_vector_entry_point_builds_the_warp_backend(warp_env):
+    """gymnasium.make_vec(..., vectorization_mode="vector_entry_point", backend="warp") is
+    make_vec_env's warp backend (the same config and size as the module's env, so warp's
+    compiled kernels are reused)."""
+    import gymnasium
+
+    env = gymnasium.make_vec(
+        "looking/LookAt-v0", num_envs=W, vectorization_mode="vector_entry_point", config=CFG, backend="warp", device=DEVICE
+    )
+    try:
+        assert type(env) is type(warp_env)
+        obs, _ = env.reset(seed=0)
+        assert isinstance(obs["image"], torch.Tensor) and tuple(obs["image"].shape) == (W, *warp_env.single_observation_space["image"].shape)
+    finally:
+        env.close()
+
+
 def _cpu_state(seed: int, steps: int) -> LookAtTask:
     task = LookAtTask(CFG)
     rng = np.random.default_rng(seed)
@@ -292,9 +309,11 @@ def test_warp_training_run_survives_kill_9_and_resumes(tmp_path):
     finally:
         proc.kill()
     killed_at = int(latest_checkpoint(run).name.split("_")[1])
-    cmd = [sys.executable, "-m", "looking.cli", "train", "--no-progress", "--resume", str(run), "--total-env-steps", str(killed_at + 12)]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-3000:]
+    # resumed and evaluated in this process (warp is loaded here already: no subprocess to pay for)
+    from looking.evaluation.rollouts import write_evaluation
+    from looking.training import train
+
+    train(None, run, resume=True, progress=False, total_env_steps=killed_at + 12)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["backend"] == "warp" and summary["num_worlds"] == 2 and summary["replay_device"] == "cpu"
     assert summary["env_steps"] >= killed_at + 12 and summary["updates"] > 0
@@ -306,22 +325,20 @@ def test_warp_training_run_survives_kill_9_and_resumes(tmp_path):
     # same episodes (equal hand motion), so the demo's paired tests apply to warp runs.
     evals = {}
     for policy in ("agent", "zero"):
-        cmd = [sys.executable, "-m", "looking.cli", "evaluate", str(run), "--episodes-per-target", "2", "--policy", policy]
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-        assert out.returncode == 0, out.stderr[-3000:]
-        evals[policy] = json.loads((run / "eval" / f"{policy}.json").read_text())
+        evals[policy] = write_evaluation(run, 2, policy, 10_000)[1]
     for name, rec in evals["agent"]["per_target"].items():
         assert len(rec["end_L"]) == 2 and np.isfinite(rec["end_L"]).all() and len(rec["trajectories"][0]) == 4
         assert rec["hand_digest"] == evals["zero"]["per_target"][name]["hand_digest"], name
 
 
-def test_bench_env_warp_prints_its_json():
+def test_bench_env_warp_prints_its_json(capsys):
     import json
 
+    from looking.cli import main
+
     pytest.importorskip("mujoco_warp")
-    cmd = [sys.executable, "-m", "looking.cli", "bench", "env", "--backend", "warp", "--num-worlds", "2", "--steps", "2", "--device", "cpu"]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
-    result = json.loads(out.stdout[out.stdout.index("{") :])
+    main(["bench", "env", "--backend", "warp", "--num-worlds", "2", "--steps", "2", "--device", "cpu"])
+    out = capsys.readouterr().out
+    result = json.loads(out[out.index("{") :])
     assert result["backend"] == "warp" and result["num_worlds"] == 2 and result["renderer"] == "mujoco_warp ray tracer"
     assert result["agent_steps_per_s"] > 0 and result["physics_steps_per_s"] > 0 and 0 < result["render_share"] < 1

@@ -385,12 +385,12 @@ class RunConfig:
     """Learner updates between two scalar logs."""
     threads: int = 0
     """torch intra-op threads (0: leave torch's default)."""
-    act_ahead: bool = False
-    """In-process runs: play the next episode in a thread beside the learner's updates, with
-    a copy of the policy taken before them (one episode older than the learner's). The run
-    is as reproducible under a seed as without it; on 2 cores acting and learning then
-    overlap (docs/learning.md, "Acting beside learning"). False: act with the current policy,
-    then learn, one after the other."""
+    acting: Literal["sequential", "thread", "process"] = "sequential"
+    """In-process runs. ``sequential``: play an episode with the current policy, then learn.
+    ``thread`` or ``process``: play the next episode beside the learner's updates, in a thread
+    or in a child process, with a copy of the policy taken before them (one episode older than
+    the learner's; the same run either way, as reproducible under a seed). Measured on 2 cores
+    in docs/benchmarks.md ("Training")."""
     compile: bool = False
     """torch.compile the networks (pays on GPU; on CPU its minutes of compiling rarely do)."""
     precision: Literal["fp32", "bf16"] = "fp32"
@@ -431,6 +431,8 @@ class RunConfig:
             raise ValueError(f"RunConfig.milestone_every_steps={self.milestone_every_steps!r} is out of range; allowed integers >= 0")
         if not isinstance(self.log_every_updates, int) or self.log_every_updates < 1:
             raise ValueError(f"RunConfig.log_every_updates={self.log_every_updates!r} is out of range; allowed >= 1")
+        if self.acting not in ("sequential", "thread", "process"):
+            raise ValueError(f"RunConfig.acting={self.acting!r} is invalid; allowed 'sequential', 'thread' or 'process'")
         if self.precision not in ("fp32", "bf16"):
             raise ValueError(f"RunConfig.precision={self.precision!r} is invalid; allowed 'fp32' or 'bf16'")
         for name, lo in (("actors", 0), ("weights_every_updates", 1), ("episodes_per_push", 1), ("max_actor_restarts", 0)):

@@ -322,6 +322,7 @@ class Trainer(RunBase):
 
     def _setup_acting(self) -> tuple[np.ndarray, tuple[int, ...]]:
         cfg = self.cfg
+        self._acting_process: Any = None
         self.envs = [LookAtEnv(cfg.env) for _ in range(cfg.num_envs)]
         frame_shape = self.envs[0].observation_space["image"].shape
         self.replay = Replay(cfg.replay.capacity, frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed + 1)
@@ -330,6 +331,8 @@ class Trainer(RunBase):
         return self.envs[0].task.sensors.bounds, frame_shape
 
     def _acting_state(self) -> dict[str, Any]:
+        if self._acting_process is not None:  # the generators that advanced are the child's
+            return self._acting_process.state()
         return {"actor_rng": self.actor_rng.bit_generator.state, "env_rngs": [env.np_random.bit_generator.state for env in self.envs]}
 
     def _restore_acting(self, state: dict[str, Any], checkpoint: Path) -> None:
@@ -354,15 +357,17 @@ class Trainer(RunBase):
         """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN.
 
         One iteration: start playing an episode, learn while the limiter allows, store the
-        episode. With ``RunConfig.act_ahead`` the episode is played in a thread beside the
-        updates, by a copy of the policy taken before them (one episode older than the
-        learner's: the same weights whether the thread runs or not, so a run is as
-        reproducible under a seed as before); without it the episode is played and stored
-        first, by the current policy, and the updates follow (the loop before act_ahead).
+        episode. With ``RunConfig.acting`` ``thread`` or ``process`` the episode is played
+        beside the updates (the thread waits on the child process in the latter), by a copy of
+        the policy taken before them (one episode older than the learner's: the same weights
+        whether anything runs beside or not, so a run is as reproducible under a seed as
+        before); ``sequential`` plays and stores it first, by the current policy, and the
+        updates follow.
         """
         cfg = self.cfg
         actor = self._make_actor()
         ahead = self._acts_ahead()
+        self._start_acting_process()
         last_ckpt = time.monotonic()
         last_update_metrics: dict[str, float] = {}
         with self._running() as bar, ThreadPoolExecutor(1, thread_name_prefix="acting") if ahead else contextlib.nullcontext() as pool:
@@ -399,8 +404,8 @@ class Trainer(RunBase):
         return self._finish(self._summary(samples_per_insert=self.replay.sampled / max(1, self.replay.inserted), **self._summary_extra()))
 
     def _acts_ahead(self) -> bool:
-        """Whether this run plays the next episode beside the updates (RunConfig.act_ahead)."""
-        return self.cfg.act_ahead
+        """Whether this run plays the next episode beside the updates (RunConfig.acting)."""
+        return self.cfg.acting != "sequential"
 
     def _learn_allowed(self) -> tuple[dict[str, float], tuple[float, float]]:
         """Updates while the limiter allows; the last update's metrics ({} if none) and the
@@ -426,6 +431,17 @@ class Trainer(RunBase):
     def _summary_extra(self) -> dict[str, Any]:
         return {}
 
+    def _start_acting_process(self) -> None:
+        """With ``acting="process"``: start the child and hand it this trainer's generator
+        states (fresh seeds, or a checkpoint's), so it continues exactly where they stand."""
+        if self.cfg.acting == "process" and self._acting_process is None:
+            from looking.acting_process import ActingProcess
+
+            self._acting_process = ActingProcess(config_to_dict(self.cfg))
+            self._acting_process.restore(
+                {"actor_rng": self.actor_rng.bit_generator.state, "env_rngs": [env.np_random.bit_generator.state for env in self.envs]}
+            )
+
     def _make_actor(self) -> Actor:
         # The actor's own copy of the agent: the learner's weights change in place while an
         # episode is played ahead; _sync_actor copies them in before each episode.
@@ -433,13 +449,18 @@ class Trainer(RunBase):
 
     def _sync_actor(self, actor: Actor) -> None:
         """Give the actor the learner's current weights (between iterations)."""
-        actor.agent.load_state_dict(self.learner.agent.state_dict())
+        if self._acting_process is not None:
+            self._weights = {k: v.detach().clone() for k, v in self.learner.agent.state_dict().items()}
+        else:
+            actor.agent.load_state_dict(self.learner.agent.state_dict())
 
     def _play(self, actor: Actor, version: int) -> Episode:
         """Play one episode (round robin over the environments) by the policy of learner update
         ``version``. Touches only the actor and the environments, so it may run in the acting thread."""
-        env = self.envs[self.episodes % len(self.envs)]
-        episode, _ = run_episode(env, actor, explore=True, version=version)
+        index = self.episodes % len(self.envs)
+        if self._acting_process is not None:
+            return self._acting_process.play(self._weights, version, index)[0]
+        episode, _ = run_episode(self.envs[index], actor, explore=True, version=version)
         return episode
 
     def _store(self, episode: Episode) -> int:
@@ -456,7 +477,10 @@ class Trainer(RunBase):
         return self._learn(batch, extra)
 
     def close(self) -> None:
-        """Release environments and log files."""
+        """Release the acting process, environments and log files."""
+        if self._acting_process is not None:
+            self._acting_process.close()
+            self._acting_process = None
         for env in self.envs:
             env.close()
         super().close()

@@ -80,6 +80,9 @@ class VectorTrainer(Trainer):
     def _make_actor(self) -> BatchedActor:
         return BatchedActor(self.learner.agent, self.cfg.agent.sigma, self.actor_generator)
 
+    def _start_acting_process(self) -> None:
+        pass  # the worlds are on the learner's device
+
     def _acts_ahead(self) -> bool:
         return False  # one policy forward for all worlds on the learner's device: no thread to overlap with
 

@@ -1,11 +1,12 @@
-"""``looking bench train``: a few minutes of real training, acting ahead in a thread against
-acting and learning one after the other, side by side in one invocation.
+"""``looking bench train``: a few minutes of real training, acting beside learning in a child
+process and in a thread against acting and learning one after the other, side by side in one
+invocation.
 
 Each variant is a real in-process run of the preset (same seed, same environment, the
 learner's real updates) in a temporary directory, started with a small ``min_size`` so
 that nearly all of its steps are in the learning regime. Reported per variant from the
 run's summary: wall time, the acting, learning and overlapped shares of it, agent steps/s
-and updates/s over the wall time, and the speed ratio of acting ahead to sequential.
+and updates/s over the wall time, and each variant's speed ratio to sequential.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from looking.config import preset_config
 
 
 def run(
-    preset: str = "cpu-demo", steps: int = 6000, seed: int = 0, threads: int = 0, variants: tuple[str, ...] = ("ahead", "sequential")
+    preset: str = "cpu-demo", steps: int = 6000, seed: int = 0, threads: int = 0, variants: tuple[str, ...] = ("process", "thread", "sequential")
 ) -> dict[str, Any]:
     """Train ``steps`` env steps per variant; return their shares and rates.
 
@@ -30,7 +31,7 @@ def run(
         steps: env steps per variant (after min_size = 10 episodes).
         seed: seed of every variant (the same for all).
         threads: torch intra-op threads (0: torch's default).
-        variants: ``ahead`` (RunConfig.act_ahead) and/or ``sequential``.
+        variants: values of ``RunConfig.acting`` (``sequential``, ``thread``, ``process``).
     """
     from looking.training import train
 
@@ -38,11 +39,9 @@ def run(
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
     for name in variants:
-        if name not in ("ahead", "sequential"):
-            raise ValueError(f"variant {name!r} is unknown; allowed 'ahead' and 'sequential'")
         cfg = dataclasses.replace(
             base,
-            act_ahead=name == "ahead",
+            acting=name,
             seed=seed,
             threads=threads,
             total_env_steps=min_size + steps,
@@ -62,6 +61,7 @@ def run(
             "updates_per_s": summary["updates"] / wall,
             "updates": summary["updates"],
         }
-    if "ahead" in results and "sequential" in results:
-        results["speedup_ahead_over_sequential"] = results["sequential"]["wall_s"] / results["ahead"]["wall_s"]
+    for name in variants:
+        if name != "sequential" and "sequential" in results:
+            results[f"speedup_{name}_over_sequential"] = results["sequential"]["wall_s"] / results[name]["wall_s"]
     return results

@@ -123,7 +123,7 @@ class SceneRenderer:
     Owns a GL context, a MuJoCo render context and a scene. Not thread-safe; create
     one per environment. The context is current only during a call (``as_current``), so
     successive calls may come from different threads (the in-process run acts in a thread
-    beside the learner: ``RunConfig.act_ahead``).
+    beside the learner: ``RunConfig.acting``).
     """
 
     _logged_renderer = False
