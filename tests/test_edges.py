@@ -123,6 +123,10 @@ def test_every_run_command_fails_on_a_bad_run_with_one_line_and_writes_nothing(c
         ["view", "--env.camera.resolution", "0"],
         ["sensors", "--env.camera.kind", "nose"],
         ["time-to-effect", "RUN", "--alpha", "x"],
+        ["time-to-effect", "RUN", "--episodes-per-target", "1"],
+        ["evaluate", "RUN", "--episodes-per-target", "0"],
+        ["calibrate", "--episodes", "0"],
+        ["view", "--out", "/proc/no/such/x.png"],
     ],
 )
 def test_bad_values_fail_with_one_line_and_write_nothing(argv, tmp_path, capsys, monkeypatch):
@@ -131,7 +135,7 @@ def test_bad_values_fail_with_one_line_and_write_nothing(argv, tmp_path, capsys,
     if argv[0] in ("train", "baseline", "experiment"):
         argv += ["--run-dir", str(tmp_path / "new")] if argv[0] == "train" else ["--out", str(tmp_path / "new")]
     line = _one_line_exit_2(capsys, argv)
-    assert "nope" in line or "no_such_joint" in line or "-3" in line or "many" in line or "0" in line or "nose" in line or "x" in line
+    assert any(word in line for word in ("nope", "no_such_joint", "-3", "many", "0", "nose", "x", "1", "No such file")), line
     assert list(tmp_path.iterdir()) == [], "a failed command wrote files"
 
 

@@ -49,6 +49,11 @@ def _setup_logging() -> None:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
 
 
+def _at_least(flag: str, value: int, lowest: int) -> None:
+    if value < lowest:
+        raise UserError(f"{flag} {value} is out of range; allowed >= {lowest}")
+
+
 def view(
     out: Path = Path("view.png"),
     env: EnvConfig = EnvConfig(),
@@ -109,6 +114,7 @@ def calibrate(
     from looking.evaluation.calibration import calibrate_blind, calibration_markdown
 
     _setup_logging()
+    _at_least("--episodes", episodes, 1)
     result = calibrate_blind(env, episodes=episodes, seed=seed)
     if out is not None:
         write_atomic_text(out, json.dumps(result, indent=2))
@@ -232,6 +238,7 @@ def evaluate(
     from looking.evaluation.rollouts import write_evaluation
 
     _setup_logging()
+    _at_least("--episodes-per-target", episodes_per_target, 1)
     path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out)
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
@@ -260,6 +267,9 @@ def time_to_effect(
     from looking.analysis.effect import time_to_effect as scan
 
     _setup_logging()
+    _at_least("--episodes-per-target", episodes_per_target, 2)  # a paired t-test needs two episodes
+    if not 0.0 < alpha < 1.0:
+        raise UserError(f"--alpha {alpha} is out of range; allowed (0, 1)")
     summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress)
     print(effect_markdown(summary))
 
@@ -506,7 +516,15 @@ def train_cli(argv: list[str]) -> dict:
 
 
 #: Exceptions that report a user's mistake or a damaged input, printed as one line (exit 2).
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError, FileNotFoundError, FileExistsError, NotADirectoryError, ValueError)
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    UserError,
+    FileNotFoundError,
+    FileExistsError,
+    NotADirectoryError,
+    IsADirectoryError,
+    PermissionError,
+    ValueError,
+)
 
 
 def _one_line(exc: BaseException) -> str:
