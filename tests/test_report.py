@@ -190,6 +190,8 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert (run / "eval" / "time_to_effect.json").exists() and len(list((run / "eval" / "effect").glob("*.json"))) == 6
     again = time_to_effect(run, episodes_per_target=2, seed=5, progress=False)  # from the cache
     assert again["points"] == summary["points"]
+    late = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, from_steps=50)
+    assert [p["env_steps"] for p in late["points"]] == [80] and late["from_steps"] == 50
 
     # the test itself on known numbers: both comparisons must be larger and significant
     def result(imps):

@@ -248,6 +248,7 @@ def time_to_effect(
     episodes_per_target: int = 24,
     seed: int = 31_337,
     alpha: float = 0.05,
+    from_steps: int = 0,
     no_progress: bool = False,
 ) -> None:
     """The earliest point of a run at which its policy passes the demo's improvement test:
@@ -261,6 +262,8 @@ def time_to_effect(
         episodes_per_target: evaluation episodes per target at every point.
         seed: seed of the evaluation episodes (use one you did not tune on).
         alpha: significance level of each test.
+        from_steps: skip the milestones before this many env steps (the earliest passing point
+            is then the earliest from here on).
         no_progress: no progress bar.
     """
     from looking.analysis.effect import effect_markdown
@@ -270,7 +273,7 @@ def time_to_effect(
     _at_least("--episodes-per-target", episodes_per_target, 2)  # a paired t-test needs two episodes
     if not 0.0 < alpha < 1.0:
         raise UserError(f"--alpha {alpha} is out of range; allowed (0, 1)")
-    summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress)
+    summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps)
     print(effect_markdown(summary))
 
 

@@ -496,13 +496,15 @@ def _cpu_demo() -> RunConfig:
       with ``compare_views``, docs/evaluation.md);
     - smaller networks (torsos (8, 16, 16), predictor MLP (128,), policy (64, 64), critic
       (128, 128)), batch 32, a 100k replay, predictor and policy learning rates 3e-4;
-    - 80,000 agent steps (1,333 episodes, about 20,000 updates).
+    - 140,000 agent steps (2,333 episodes, about 34,000 updates): the slowest seed measured
+      (7) first passed the demo's tests at 110,000, seed 11 at 90,000 (docs/results-cpu-demo.md).
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
-    training windows by 2 px (DrQ; not in the paper), which on a tuning seed brought the
-    effect from about 130,000 steps to 60,000-80,000. A milestone every 10,000 steps, so
-    that ``looking time-to-effect`` can find when the policy started to look.
+    training windows by 2 px (DrQ; not in the paper), which on tuning seed 1 brought the
+    training curves' separation from about 130,000 steps to 60,000 (flexion) and 80,000
+    (deviation). A milestone every 10,000 steps, so that ``looking time-to-effect`` can
+    find when the policy started to look.
     """
     targets = ("wrist_flexion", "wrist_deviation")
     quarter = math.pi / 4
@@ -518,7 +520,7 @@ def _cpu_demo() -> RunConfig:
         predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=3e-4, augment_shift=2),
         agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, n_step=3),
         replay=ReplayConfig(capacity=100_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
-        total_env_steps=80_000,
+        total_env_steps=140_000,
         milestone_every_steps=10_000,
         checkpoint_every_s=300.0,
         log_every_updates=100,

@@ -52,13 +52,20 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dict[s
 
 
 def time_to_effect(
-    run_dir: str | Path, episodes_per_target: int = 24, seed: int = 31_337, alpha: float = 0.05, progress: bool = True
+    run_dir: str | Path,
+    episodes_per_target: int = 24,
+    seed: int = 31_337,
+    alpha: float = 0.05,
+    progress: bool = True,
+    from_steps: int = 0,
 ) -> dict[str, Any]:
-    """Evaluate every milestone and the latest checkpoint of a run, oldest first; return
-    each point's tests and the earliest point that passes (None when none does), with its
-    env steps and training wall time. Written to ``RUN_DIR/eval/time_to_effect.json``."""
+    """Evaluate every milestone (from ``from_steps`` env steps on) and the latest checkpoint
+    of a run, oldest first; return each point's tests and the earliest point that passes
+    (None when none does), with its env steps and training wall time. Written to
+    ``RUN_DIR/eval/time_to_effect.json``. With ``from_steps`` the earliest passing point is
+    the earliest at or after it (``from_steps`` is recorded)."""
     run = Path(run_dir)
-    points = milestones(run)
+    points = [p for p in milestones(run) if int(p.name.split("_")[1]) >= from_steps]
     latest = latest_checkpoint(run)
     if latest is not None and latest.name not in {p.name for p in points}:
         points.append(latest)
@@ -82,6 +89,7 @@ def time_to_effect(
         "episodes_per_target": episodes_per_target,
         "seed": seed,
         "alpha": alpha,
+        "from_steps": from_steps,
         "points": scanned,
         "first_passing": None if first is None else {k: first[k] for k in ("checkpoint", "env_steps", "wall_s", "updates")},
         "passes_at_end": scanned[-1]["passes"],
