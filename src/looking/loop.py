@@ -377,15 +377,14 @@ class Trainer(RunBase):
                 while not self.limiter.can_insert(self.replay.inserted, self.replay.sampled) and self.replay.size:
                     last_update_metrics = self._learn_one()
                 self._sync_actor(actor)
-                if ahead:
+                if ahead:  # play the next episode beside the updates, then store it
                     played = pool.submit(self._timed_play, actor, self.learner.updates)
                     learned = self._learn_allowed()
                     result, acted = played.result()
-                else:
+                    bar.update(self._store(result))
+                else:  # play and store it, then learn from it
                     result, acted = self._timed_play(actor, self.learner.updates)
-                    learned = None
-                bar.update(self._store(result))
-                if not ahead:
+                    bar.update(self._store(result))
                     learned = self._learn_allowed()
                 last_update_metrics = learned[0] or last_update_metrics
                 self._account(acted, learned[1], ahead)
