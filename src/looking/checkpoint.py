@@ -125,6 +125,12 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     return done[-1] if done else None
 
 
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none)."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def _is_disk_full(exc: BaseException) -> bool:
     while exc is not None:
         if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
@@ -146,15 +152,13 @@ def load_state(checkpoint: Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         if "Weights only load failed" in str(exc):
             raise CheckpointError(f"{path} holds more than data (refused, nothing in it was run: {_unsafe_global(exc)})") from exc
-        raise CheckpointError(f"{path} is damaged ({first})") from exc
+        raise CheckpointError(f"{path} is damaged ({first_line(exc)})") from exc
     except FileNotFoundError as exc:
         raise CheckpointError(f"{path} is missing") from exc
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"{path} is truncated or damaged ({first})") from exc
+        raise CheckpointError(f"{path} is truncated or damaged ({first_line(exc)})") from exc
     if not isinstance(state, dict) or "learner" not in state:
         raise CheckpointError(f"{path} is not a looking checkpoint (no learner state)")
     return state
@@ -172,8 +176,7 @@ def load_replay(replay: Replay, path: Path) -> None:
     try:
         replay.load(path)
     except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"{path} is truncated or damaged ({first})") from exc
+        raise CheckpointError(f"{path} is truncated or damaged ({first_line(exc)})") from exc
 
 
 def checkpoints(run_dir: Path) -> list[Path]:

@@ -28,6 +28,7 @@ from tqdm import tqdm
 from looking.actor import Actor, run_episode
 from looking.checkpoint import (
     checkpoints,
+    first_line,
     first_readable,
     latest_checkpoint,
     load_replay,
@@ -168,7 +169,7 @@ class RunBase:
         try:
             self.learner.load_state_dict(state["learner"])
         except (KeyError, RuntimeError, ValueError) as exc:
-            raise CheckpointError(f"{checkpoint / 'state.pt'} does not fit this run's networks ({str(exc).splitlines()[0]})") from exc
+            raise CheckpointError(f"{checkpoint / 'state.pt'} does not fit this run's networks ({first_line(exc)})") from exc
         self._restore_acting(state, checkpoint)
         return state
 
@@ -333,6 +334,10 @@ class Trainer(RunBase):
     def _acting_state(self) -> dict[str, Any]:
         if self._acting_process is not None:  # the generators that advanced are the child's
             return self._acting_process.state()
+        return self._generator_states()
+
+    def _generator_states(self) -> dict[str, Any]:
+        """This process's actor-noise and environment generator states."""
         return {"actor_rng": self.actor_rng.bit_generator.state, "env_rngs": [env.np_random.bit_generator.state for env in self.envs]}
 
     def _restore_acting(self, state: dict[str, Any], checkpoint: Path) -> None:
@@ -437,9 +442,7 @@ class Trainer(RunBase):
             from looking.acting_process import ActingProcess
 
             self._acting_process = ActingProcess(config_to_dict(self.cfg))
-            self._acting_process.restore(
-                {"actor_rng": self.actor_rng.bit_generator.state, "env_rngs": [env.np_random.bit_generator.state for env in self.envs]}
-            )
+            self._acting_process.restore(self._generator_states())
 
     def _make_actor(self) -> Actor:
         # The actor's own copy of the agent: the learner's weights change in place while an
