@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -188,6 +189,15 @@ def test_random_shift_is_a_crop_of_the_replicate_padded_window_shared_by_its_fra
         assert torch.equal(shifted[b], expect)  # one offset for every frame and scale of the window
     with pytest.raises(ValueError):
         random_shift(frames, -1)
+    # scales="widest": scale 0 moves exactly as above, the narrow scales are left as they were
+    torch.manual_seed(1)
+    widest = random_shift(frames, 2, scales="widest")
+    assert torch.equal(widest[:, :, 0], shifted[:, :, 0]) and torch.equal(widest[:, :, 1:], frames[:, :, 1:])
+    assert not torch.equal(shifted[:, :, 1:], frames[:, :, 1:])
+    with pytest.raises(ValueError, match="scales"):
+        random_shift(frames, 2, scales="narrowest")
+    with pytest.raises(ValueError, match="augment_scales"):
+        PredictorConfig(augment_scales="narrowest")
 
 
 def test_augmented_learner_updates_and_its_reward_of_a_batch_is_unshifted():
@@ -212,3 +222,33 @@ def test_augmented_learner_updates_and_its_reward_of_a_batch_is_unshifted():
     m_aug = augmented.step(batch)
     assert all(np.isfinite(m_aug[k]) for k in ("predictor_loss", "critic_loss", "policy_loss"))
     assert m_aug["predictor_loss"] != m_plain["predictor_loss"]  # the predictor saw shifted windows
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_relabelled_losses_are_the_mean_of_each_targets_losses(fused):
+    """relabel_targets trains each transition once per target with that target's own reward:
+    its critic and policy losses are the means of the losses the plain update computes with
+    every transition's target set to sensor 0, then to sensor 1; its predictor loss is the
+    plain one (the predictor does not depend on the target)."""
+    cfg = tiny_config(n_step=2)
+    relabel = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, relabel_targets=True))
+    batch = filled_replay(cfg).sample(8)
+    torch.manual_seed(0)
+    learner = Learner(relabel, BOUNDS, fused=fused)
+    state = copy.deepcopy(learner.state_dict())  # the step below changes the tensors in place
+    both = _losses_of_one_step(learner, batch)
+    per_target = []
+    for target in (0, 1):
+        plain = Learner(cfg, BOUNDS, fused=fused)
+        plain.load_state_dict(state)
+        forced = dataclasses.replace(batch, target=np.full_like(batch.target, target))
+        per_target.append(_losses_of_one_step(plain, forced))
+    for name in ("critic_loss", "policy_loss"):
+        assert both[name] == pytest.approx((per_target[0][name] + per_target[1][name]) / 2, rel=1e-5), name
+    assert both["predictor_loss"] == pytest.approx(per_target[0]["predictor_loss"], rel=1e-6)
+    assert per_target[0]["critic_loss"] != pytest.approx(per_target[1]["critic_loss"], rel=1e-3)  # the targets differ
+
+
+def _losses_of_one_step(learner: Learner, batch) -> dict[str, float]:
+    metrics = learner.step(batch)
+    return {k: metrics[k] for k in ("predictor_loss", "critic_loss", "policy_loss")}

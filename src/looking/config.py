@@ -58,10 +58,13 @@ def _check_interval(obj: object, name: str, lo: float, hi: float) -> None:
 
 
 def _check_shift(obj: object) -> None:
-    """Raise ValueError unless ``obj.augment_shift`` is an integer in [0, 8] pixels."""
+    """Raise ValueError unless ``obj.augment_shift`` is an integer in [0, 8] pixels and
+    ``obj.augment_scales`` is all or widest."""
     value = obj.augment_shift
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 8:
         raise ValueError(f"{type(obj).__name__}.augment_shift={value!r} is out of range; allowed integers in [0, 8] (pixels)")
+    if obj.augment_scales not in ("all", "widest"):
+        raise ValueError(f"{type(obj).__name__}.augment_scales={obj.augment_scales!r} is invalid; allowed 'all' or 'widest'")
 
 
 @dataclass(frozen=True)
@@ -238,6 +241,10 @@ class PredictorConfig:
     padded by this many pixels (edges repeated) and cropped back at a random offset, the
     same for all its frames and scales. Learner only; never at acting or evaluation. 0: off
     (the paper's)."""
+    augment_scales: Literal["all", "widest"] = "all"
+    """Which scales of a foveal camera the shift moves: ``all`` by the same pixels (so by a
+    different angle in each), ``widest`` only the widest, the narrow ones left in place.
+    No effect on a one-scale camera."""
 
     def gamma_pred(self, control_dt: float) -> float:
         """The predictor's discount for a frame period ``control_dt`` (0.25 by default)."""
@@ -297,6 +304,15 @@ class AgentConfig:
     augment_shift: int = 0
     """Random-shift augmentation of the agent's (critic's and policy's) training windows, as
     ``PredictorConfig.augment_shift`` but drawn separately. 0: off (the paper's)."""
+    augment_scales: Literal["all", "widest"] = "all"
+    """Which scales of a foveal camera the agent's shift moves (as ``PredictorConfig.augment_scales``)."""
+    relabel_targets: bool = False
+    """Train the critic and the policy on every sampled transition once per target sensor,
+    each copy with that sensor's one-hot and its own learned reward -L^i (the predictor
+    scores every sensor anyway). Off-policy, as D4PG is; the shared torso runs once and only
+    the heads see the S copies. The same objective per target (each target's Q), more of
+    it per update: like training a goal-conditioned critic on every goal (UVFA, HER). Not in
+    the paper, which trains each transition for its episode's target only. False: the paper's."""
     preact_penalty: float = 1e-3
     """Weight of a penalty on the policy's squared pre-tanh outputs. Not in the paper: without
     it DPG drives the tanh into saturation, where its gradient vanishes and the policy

@@ -185,26 +185,36 @@ class D4PG:
         action: torch.Tensor,
         n_step_return: torch.Tensor,
         bootstrap_discount: torch.Tensor,
+        copies: int = 1,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Critic loss, policy loss and the critic's logits at (x_t, a_t).
 
         The critic's target is proj(n_step_return + bootstrap_discount * Z_target(x_tn,
         pi_target(x_tn))); the policy loss is -mean Q(x_t, pi(x_t)) on detached features,
         plus ``preact_penalty`` times the mean squared pre-tanh action.
+
+        ``copies`` > 1: x_t, x_tn and action hold B transitions and onehot, n_step_return and
+        bootstrap_discount B * copies rows (transition-major); each torso runs on the B
+        observations once and the heads on every copy (target relabelling).
         """
         agent, target = self.agent, self.agent_target
+
+        def rows(t: torch.Tensor) -> torch.Tensor:
+            return t if copies == 1 else t.repeat_interleave(copies, dim=0)
+
+        action = rows(action)
         with torch.autocast(x_t.device.type, dtype=torch.bfloat16, enabled=self.bf16):  # networks only
             features = agent.torso(x_t)
-            logits_q = agent.critic(features, onehot, action)
+            logits_q = agent.critic(rows(features), onehot, action)
             with torch.no_grad():
                 if self.fused:
-                    feat_tn = target.torso(x_tn)
+                    feat_tn = rows(target.torso(x_tn))
                     a_tn = target.policy(feat_tn, onehot)
                     logits_q_tn = target.critic(feat_tn, onehot, a_tn)
                 else:  # plain: every network computes its own torso
-                    a_tn = target.policy(target.torso(x_tn), onehot)
-                    logits_q_tn = target.critic(target.torso(x_tn), onehot, a_tn)
-            policy_features = features.detach() if self.fused else agent.torso(x_t).detach()
+                    a_tn = target.policy(rows(target.torso(x_tn)), onehot)
+                    logits_q_tn = target.critic(rows(target.torso(x_tn)), onehot, a_tn)
+            policy_features = rows(features.detach() if self.fused else agent.torso(x_t).detach())
             preact = agent.policy.preactivation(policy_features, onehot).float()
             action_pi = torch.tanh(preact)
             logits_q_pi = agent.critic(policy_features, onehot, action_pi)
@@ -292,10 +302,10 @@ class Learner:
         sensors = torch.as_tensor(batch.sensors).to(dev)
         return frames, sensors, torch.as_tensor(batch.actions).to(dev), torch.as_tensor(batch.target).to(dev)
 
-    def _pairs(self, frames: torch.Tensor, shift: int = 0) -> torch.Tensor:
+    def _pairs(self, frames: torch.Tensor, shift: int = 0, scales: str = "all") -> torch.Tensor:
         """Inputs x [B, P, C, H, W] for x_t .. x_{t+n+1} from a window's frames, after a random
-        shift of up to ``shift`` pixels per window (0: none)."""
-        frames = random_shift(frames, shift)
+        shift of up to ``shift`` pixels per window (0: none) of ``scales`` (all or widest)."""
+        frames = random_shift(frames, shift, scales=scales)
         bsz, positions = frames.shape[0], frames.shape[1] - 1
         # x_j = (f_{j-1}, f_j): a sliding pair over the window's frames.
         pairs = frames.unfold(1, 2, 1).permute(0, 1, 6, 2, 3, 4, 5)  # [B, P, 2, N, H, W, 3]
@@ -304,7 +314,10 @@ class Learner:
     def _predictor_terms(
         self, logits: torch.Tensor, sensors: torch.Tensor, target_idx: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, PredictionErrors]:
-        """Predictor loss, learned rewards [B, n] and the errors [B, P-1, S] from logits [B, P, S, K]."""
+        """Predictor loss, learned rewards [B, n] and the errors [B, P-1, S] from logits [B, P, S, K].
+
+        ``target_idx`` [R]: the sensor whose error rewards each row; R = B * S with
+        transition-major rows (b, i) for target relabelling, rewards then [B * S, n]."""
         sup, n = self.sup, self.sup.n_step
         bsz, positions = logits.shape[:2]
         # 1. Predictor: TD losses at x_t .. x_{t+n}, each bootstrapping from the next position.
@@ -319,8 +332,9 @@ class Learner:
         with torch.no_grad():
             errors = PredictionErrors.of(td, target_dist)  # [B, P-1, S]
             chosen = errors.L if self.reward_kind == "ce" else errors.KL
-            at_target = chosen.gather(2, target_idx.view(bsz, 1, 1).expand(bsz, positions - 1, 1)).squeeze(2)  # [B, P-1]
-            rewards = -at_target[:, 1 : n + 1].clamp(max=sup.reward_bound)  # [B, n]
+            per_row = target_idx.view(bsz, -1)  # [B, copies]
+            at_target = chosen.transpose(1, 2).gather(1, per_row.unsqueeze(2).expand(-1, -1, positions - 1))  # [B, copies, P-1]
+            rewards = -at_target[:, :, 1 : n + 1].reshape(-1, n).clamp(max=sup.reward_bound)  # [B * copies, n]
         return predictor_loss, rewards, errors
 
     def _error_metrics(self, errors: PredictionErrors) -> dict[str, float]:
@@ -339,7 +353,7 @@ class Learner:
     def predictor_step(self, batch: Batch) -> dict[str, float]:
         """An update of the predictor alone (the Blind and Oracle baselines, fixed-camera studies)."""
         frames, sensors, _, target_idx = self._window(batch)
-        x = self._pairs(frames, self.cfg.predictor.augment_shift)
+        x = self._pairs(frames, self.cfg.predictor.augment_shift, self.cfg.predictor.augment_scales)
         predictor_loss, _, errors = self._predictor_terms(self._predict(x), sensors, target_idx)
         if not torch.isfinite(predictor_loss):
             raise TrainingDiverged(f"predictor_loss became {predictor_loss.item()} at update {self.updates}")
@@ -354,23 +368,29 @@ class Learner:
         """One update of all three networks; returns scalar metrics."""
         dev, sup, n = self.device, self.sup, self.sup.n_step
         frames, sensors, action, target_idx = self._window(batch)
-        bsz = frames.shape[0]
-        onehot = nn.functional.one_hot(target_idx, len(self.sensor_names)).float()
+        bsz, num_sensors = frames.shape[0], len(self.sensor_names)
+        # Relabelling: every transition once per target sensor, rows (b, i) transition-major;
+        # otherwise once, for its episode's target.
+        copies = num_sensors if self.cfg.agent.relabel_targets else 1
+        row_target = torch.arange(num_sensors, device=dev).repeat(bsz) if copies > 1 else target_idx
+        onehot = nn.functional.one_hot(row_target, num_sensors).float()
         # Inputs; with augmentation the predictor and the agent see independently shifted
         # copies of the window (the rewards come from the predictor's shifted forward).
         shift_pred, shift_agent = self.cfg.predictor.augment_shift, self.cfg.agent.augment_shift
-        x_pred = self._pairs(frames, shift_pred)
-        x = x_pred if shift_pred == shift_agent == 0 else self._pairs(frames, shift_agent)
+        x_pred = self._pairs(frames, shift_pred, self.cfg.predictor.augment_scales)
+        x = x_pred if shift_pred == shift_agent == 0 else self._pairs(frames, shift_agent, self.cfg.agent.augment_scales)
 
         # 1-2. Predictor loss and the learned rewards, from one forward over every position.
-        predictor_loss, rewards, errors = self._predictor_terms(self._predict(x_pred), sensors, target_idx)
+        predictor_loss, rewards, errors = self._predictor_terms(self._predict(x_pred), sensors, row_target)
         with torch.no_grad():
             powers = sup.gamma ** torch.arange(n, device=dev, dtype=torch.float32)
             n_step_return = (rewards * powers).sum(dim=1)
-            bootstrap_discount = torch.full((bsz,), sup.gamma**n, device=dev)
+            bootstrap_discount = torch.full((bsz * copies,), sup.gamma**n, device=dev)
 
         # 3-4. Critic on (x_t, a_t) against the target networks at x_{t+n}; DPG for the policy.
-        critic_loss, policy_loss, logits_q = self.d4pg.losses(x[:, 0], x[:, n], onehot, action, n_step_return, bootstrap_discount)
+        critic_loss, policy_loss, logits_q = self.d4pg.losses(
+            x[:, 0], x[:, n], onehot, action, n_step_return, bootstrap_discount, copies=copies
+        )
 
         losses = {"predictor_loss": predictor_loss, "critic_loss": critic_loss, "policy_loss": policy_loss}
         for name, value in losses.items():
