@@ -19,6 +19,7 @@ import pytest
 from looking.logger import read_metrics
 
 ray = pytest.importorskip("ray")
+pytestmark = pytest.mark.xdist_group("ray")  # with test_distributed's: one Ray test at a time (conftest.py)
 from ray.cluster_utils import Cluster  # noqa: E402
 
 from test_distributed import _acting_actor_pid, _assert_no_ray_left, _ray_pids  # noqa: E402

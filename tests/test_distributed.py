@@ -19,6 +19,10 @@ from looking.distributed import ReplayService
 from looking.logger import read_metrics
 from looking.replay import Episode
 
+# Every test that starts Ray runs on one pytest-xdist worker, one at a time: they count the
+# machine's Ray processes before and after (conftest.py).
+pytestmark = pytest.mark.xdist_group("ray")
+
 pytest.importorskip("ray")
 
 SMOKE = PRESETS["smoke"]

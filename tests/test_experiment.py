@@ -36,6 +36,7 @@ def test_plan_lists_every_run_the_table_and_figures_need():
 
 
 @pytest.mark.timeout(900)
+@pytest.mark.xdist_group("ray")  # its parallel sweep starts Ray (conftest.py)
 def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     exp = tmp_path / "table1"
     # An interrupted sweep: the third job fails; the rerun continues without redoing the first two.
