@@ -7,31 +7,25 @@ metrics.jsonl: the "training curves" of docs/results-cpu-demo.md.
 
 from __future__ import annotations
 
-import collections
-import json
 import sys
 from pathlib import Path
 
+from looking.analysis.curves import episode_series
+from looking.logger import read_metrics
+
 
 def table(run: Path, bucket: int = 10_000) -> list[str]:
-    values: dict[tuple[int, str], list[float]] = collections.defaultdict(list)
-    updates: dict[int, int] = {}
-    wall: dict[int, float] = {}
-    targets: list[str] = []
-    for line in (run / "metrics.jsonl").read_text().splitlines():
-        row = json.loads(line)
-        if row.get("kind") != "episode":
-            continue
-        k = row["env_steps"] // bucket
-        target = row["target"]
-        if target not in targets:
-            targets.append(target)
-        values[(k, target)].append(row[f"improvement/{target}"])
-        updates[k], wall[k] = row["updates"], row["wall_s"]
-    lines = [f"{run}: " + "  ".join(targets)]
-    for k in sorted(updates):
-        cells = "  ".join(f"{sum(v) / len(v):+.2f}" if (v := values[(k, t)]) else "   - " for t in targets)
-        lines.append(f"  {k * bucket // 1000:4d}k  updates {updates[k]:6d}  wall {wall[k]:6.0f} s  {cells}")
+    records = read_metrics(run)
+    series = episode_series(records, "improvement")  # target -> (env_steps, values)
+    # updates and wall seconds of the last episode in each bucket
+    ends = {r["env_steps"] // bucket: (r["updates"], r["wall_s"]) for r in records if r.get("kind") == "episode"}
+    lines = [f"{run}: " + "  ".join(series)]
+    for k, (updates, wall) in sorted(ends.items()):
+        cells = []
+        for steps, values in series.values():
+            inside = values[steps // bucket == k]
+            cells.append(f"{inside.mean():+.2f}" if inside.size else "   - ")
+        lines.append(f"  {k * bucket // 1000:4d}k  updates {updates:6d}  wall {wall:6.0f} s  " + "  ".join(cells))
     return lines
 
 

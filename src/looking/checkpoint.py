@@ -125,6 +125,11 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     return done[-1] if done else None
 
 
+def step_of(path: Path) -> int:
+    """The env steps in a checkpoint's or milestone's directory name (``step_N``)."""
+    return int(Path(path).name.removeprefix("step_"))
+
+
 def first_line(exc: BaseException) -> str:
     """The first line of an exception's message (its type's name when it has none)."""
     text = str(exc).strip()

@@ -18,7 +18,7 @@ from typing import Any
 from tqdm import tqdm
 
 from looking.analysis.demo import paired_t
-from looking.checkpoint import latest_checkpoint, milestones, write_atomic_text
+from looking.checkpoint import latest_checkpoint, milestones, step_of, write_atomic_text
 from looking.evaluation.rollouts import evaluate_run
 
 #: The policies each point is evaluated with: the run's, a uniform random one, a still camera.
@@ -65,7 +65,7 @@ def time_to_effect(
     ``RUN_DIR/eval/time_to_effect.json``. With ``from_steps`` the earliest passing point is
     the earliest at or after it (``from_steps`` is recorded)."""
     run = Path(run_dir)
-    points = [p for p in milestones(run) if int(p.name.split("_")[1]) >= from_steps]
+    points = [p for p in milestones(run) if step_of(p) >= from_steps]
     latest = latest_checkpoint(run)
     if latest is not None and latest.name not in {p.name for p in points}:
         points.append(latest)
