@@ -122,6 +122,20 @@ def test_demo_experiment_end_to_end(tmp_path):
     assert "## Time to effect" in (out / "report" / "demo.md").read_text()
     for name in ("fig4a_improvement.png", "fig6a_first_last.png", "fig8_camera_positions.png", "demo.md"):
         assert (out / "report" / name).stat().st_size > 0
+    behaviours = seed0["behaviours"]  # section 4's tests, from the agent's, random policy's and swapped evaluations
+    assert set(behaviours["per_target"]) == {"wrist_flexion", "wrist_deviation"}
+    for t in behaviours["per_target"].values():
+        assert {"finding_the_hand", "framing", "swapped_target"} <= set(t)
+        assert "'visible'" not in t["finding_the_hand"].get("reason", "")  # recorded (the frontal reset rarely starts out of view)
+        assert 0.0 <= t["swapped_target"]["test"]["p"] <= 1.0
+    assert list(behaviours["viewpoints"]) == ["wrist_flexion vs wrist_deviation"]
+    assert "the behaviours of section 4" in (out / "report" / "demo.md").read_text()
+    agent = json.loads((out / "ours-s0" / "eval" / "agent.json").read_text())
+    swapped = json.loads((out / "ours-s0" / "eval" / "swapped.json").read_text())
+    for name, rec in agent["per_target"].items():
+        assert [len(v) for v in rec["visible"]] == [11] * 3  # steps 0 to 10 of a 2 s episode
+        assert [v[-1] for v in rec["visible"]] == [int(e[0]) for e in rec["end_visible"]]
+        assert swapped["per_target"][name]["hand_digest"] == rec["hand_digest"]  # the same episodes, another one-hot
     zero = json.loads((out / "ours-s0" / "eval" / "zero.json").read_text())
     for rec in zero["per_target"].values():  # the still camera never moves
         assert all(np.allclose(t[0], t[-1], atol=1e-4) for t in rec["trajectories"])

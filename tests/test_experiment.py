@@ -125,7 +125,9 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
         "fig9_occluder",
     ):
         assert (report / f"{fig}.png").stat().st_size > 5_000, fig
-    assert "Not drawn" not in (report / "report.md").read_text()
+    text = (report / "report.md").read_text()
+    assert "Not drawn" not in text
+    assert "the fovea pulls the framing" in text and "| mean end u at +0 | at +0.5 |" in text  # figure 7 claim, tested
     assert (report / "table1.csv").read_text().count("\n") > 10
     video = next(report.glob("episode_*.mp4"))
     assert len(imageio.mimread(video, memtest=False)) == 21  # f_0 .. f_20 of a 4 s episode

@@ -13,6 +13,14 @@ from looking.nets.heads import Agent
 from looking.nets.impala import frames_to_input
 from looking.replay import Episode
 
+#: Camera policies an actor can play (see :class:`Actor`).
+POLICIES = ("agent", "swapped", "zero", "random")
+
+
+def _check_policy(policy: str) -> None:
+    if policy not in POLICIES:
+        raise ValueError(f"policy={policy!r} is invalid; allowed {', '.join(repr(p) for p in POLICIES)}")
+
 
 class Actor:
     """Selects camera actions from frame pairs (x_t = (f_{t-1}, f_t), with f_{-1} = f_0).
@@ -22,13 +30,14 @@ class Actor:
         num_targets: size of the one-hot target input.
         sigma: std of the Gaussian exploration noise (0 for evaluation).
         rng: generator of the noise.
-        policy: ``"agent"`` (the network), ``"zero"`` (hold still) or ``"random"``
-            (uniform in [-1, 1]); the latter two ignore the network.
+        policy: one of :data:`POLICIES`: ``"agent"`` (the network), ``"swapped"`` (the
+            network told the next target's one-hot, i -> i + 1 mod S: the swapped-target
+            test of paper section 4.6), ``"zero"`` (hold still) or ``"random"`` (uniform in
+            [-1, 1]); the latter two ignore the network.
     """
 
     def __init__(self, agent: Agent, num_targets: int, sigma: float, rng: np.random.Generator, policy: str = "agent") -> None:
-        if policy not in ("agent", "zero", "random"):
-            raise ValueError(f"policy={policy!r} is invalid; allowed 'agent', 'zero' or 'random'")
+        _check_policy(policy)
         self.agent, self.num_targets, self.sigma, self.rng, self.policy = agent, num_targets, sigma, rng, policy
         self._prev: np.ndarray | None = None
 
@@ -50,7 +59,8 @@ class Actor:
             pair = torch.from_numpy(np.stack([self._prev, image])[None]).to(device)
             with torch.no_grad():
                 x = frames_to_input(pair, channels_last=False)
-                target = torch.from_numpy(obs["target"][None]).to(device)
+                one_hot = np.roll(obs["target"], 1) if self.policy == "swapped" else obs["target"]
+                target = torch.from_numpy(one_hot[None]).to(device)
                 action = self.agent.act(x, target)[0].cpu().numpy().astype(np.float64)
             if explore and self.sigma > 0:
                 action = action + self.rng.normal(0.0, self.sigma, 4)
@@ -67,8 +77,7 @@ class BatchedActor:
     """
 
     def __init__(self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent") -> None:
-        if policy not in ("agent", "zero", "random"):
-            raise ValueError(f"policy={policy!r} is invalid; allowed 'agent', 'zero' or 'random'")
+        _check_policy(policy)
         self.agent, self.sigma, self.generator, self.policy = agent, sigma, generator, policy
         self.device = next(agent.parameters()).device
         self._prev: torch.Tensor | None = None
@@ -90,7 +99,10 @@ class BatchedActor:
         else:
             with torch.no_grad():
                 x = frames_to_input(torch.stack([self._prev, image], dim=1), channels_last=False)
-                action = self.agent.act(x, torch.as_tensor(obs["target"], device=self.device)).float()
+                one_hot = torch.as_tensor(obs["target"], device=self.device)
+                if self.policy == "swapped":
+                    one_hot = one_hot.roll(1, dims=-1)
+                action = self.agent.act(x, one_hot).float()
             if explore and self.sigma > 0:
                 action = action + torch.randn(shape, generator=self.generator, device=self.device) * self.sigma
         self._prev = image

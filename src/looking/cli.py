@@ -217,7 +217,7 @@ def bench(
 def evaluate(
     run_dir: Annotated[Path, tyro.conf.Positional],
     episodes_per_target: int = 5,
-    policy: Literal["agent", "random", "zero"] = "agent",
+    policy: Literal["agent", "swapped", "random", "zero"] = "agent",
     out: Path | None = None,
     seed: int = 10_000,
 ) -> None:
@@ -230,8 +230,10 @@ def evaluate(
     Args:
         run_dir: the run directory.
         episodes_per_target: episodes for each target sensor.
-        policy: ``agent`` (the trained policy), ``random`` (uniform actions) or ``zero``
-            (the camera holds still), each with the run's predictor.
+        policy: ``agent`` (the trained policy), ``swapped`` (the trained policy told the
+            next target's one-hot, scored on the episode's own target: the swapped-target
+            test), ``random`` (uniform actions) or ``zero`` (the camera holds still), each
+            with the run's predictor.
         out: JSON file (default: RUN_DIR/eval/POLICY.json).
         seed: seed of the evaluation episodes.
     """

@@ -9,9 +9,11 @@ Experiments (each job is one directory under ``OUT``; a job is done when it hold
 * ``fovea``: Ours with the fovea at horizontal offsets ``offsets`` (figure 7).
 * ``occluder``: Ours trained with the occluding board (figure 9).
 * ``demo``: for each seed, Ours, the Random baseline and Blind on the preset's camera
-  (default preset ``cpu-demo``); then Ours' own predictor with a random-action policy and
-  a still camera on the same evaluation episodes, the paired tests of "learning to look,
-  observed" and their report (:mod:`looking.analysis.demo`).
+  (default preset ``cpu-demo``); then Ours' own predictor with a random-action policy, a
+  still camera and its policy told another target (swapped) on the same evaluation
+  episodes, the paired tests of "learning to look, observed", the behaviours of the
+  paper's section 4 (:mod:`looking.analysis.behaviours`) and their report
+  (:mod:`looking.analysis.demo`).
 
 Jobs run one after the other in this process, or with ``parallel_jobs`` > 1 as Ray tasks
 (``cpus_per_job`` CPUs each, at most ``parallel_jobs`` at once) on a local Ray or the
@@ -220,14 +222,17 @@ def run_experiment(
 
 
 def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> None:
-    """Ours' predictor with a random-action policy and a still camera, on the very episodes
-    its agent was evaluated on (``ours-sK/eval/{random,zero}.json``; done ones are kept)."""
+    """Ours' predictor with a random-action policy, a still camera and its own policy told
+    the next target's one-hot (the swapped-target test), on the very episodes its agent was
+    evaluated on (``ours-sK/eval/{random,zero,swapped}.json``; done ones are kept)."""
+    from looking.checkpoint import load_run_config
     from looking.evaluation.baselines import EVAL_SEED_OFFSET
     from looking.evaluation.rollouts import write_evaluation
 
     for seed in range(seeds):
         run = out / f"ours-s{seed}"
-        for policy in ("random", "zero"):
+        several = len(load_run_config(run).env.target_sensors) > 1
+        for policy in ("random", "zero", "swapped") if several else ("random", "zero"):
             if not (run / "eval" / f"{policy}.json").exists():
                 log.info("evaluating %s with the %s camera policy", run, policy)
                 write_evaluation(run, episodes_per_target, policy, seed + EVAL_SEED_OFFSET)

@@ -55,14 +55,23 @@ def paired_t(a: list[float] | np.ndarray, b: list[float] | np.ndarray) -> dict[s
     return {"mean_diff": float(d.mean()), "se": se, "t": t, "p": p, "n": int(len(d))}
 
 
+#: Evaluations a demo seed may also hold: the swapped-target test's (section 4.6).
+OPTIONAL_ROLES: dict[str, tuple[str, str]] = {"swapped": ("ours", "swapped.json")}
+
+
 def load_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
-    """The five evaluation results of seed ``seed`` under ``out``, by role (see :data:`ROLES`)."""
+    """The five evaluation results of seed ``seed`` under ``out``, by role (see :data:`ROLES`),
+    and those of :data:`OPTIONAL_ROLES` that exist."""
     results = {}
     for role, (prefix, name) in ROLES.items():
         path = Path(out) / f"{prefix}-s{seed}" / "eval" / name
         if not path.exists():
             raise FileNotFoundError(f"{path} is missing: run looking experiment demo (it continues where it stopped)")
         results[role] = json.loads(path.read_text())
+    for role, (prefix, name) in OPTIONAL_ROLES.items():
+        path = Path(out) / f"{prefix}-s{seed}" / "eval" / name
+        if path.exists():
+            results[role] = json.loads(path.read_text())
     return results
 
 
@@ -115,8 +124,13 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dic
             "checks": checks,
             "observed": all(checks.values()),
         }
+    from looking.analysis.behaviours import run_behaviours
+
+    camera = results["agent"].get("config", {}).get("env", {}).get("camera", {})
+    fovea_u = float(camera["fovea_offset"]) if camera.get("kind") == "foveal" else None
     return {
         "per_target": per_target,
+        "behaviours": run_behaviours(results, fovea_u=fovea_u, alpha=alpha),
         "paired": check_paired(results),
         "env_steps": results["agent"].get("env_steps"),
         "updates": results["agent"].get("updates"),
@@ -136,6 +150,63 @@ def _load_effect(run: Path) -> dict[str, Any] | None:
 
 def _fmt_test(t: dict[str, float]) -> str:
     return f"{t['mean_diff']:+.3f} ± {t['se']:.3f} (p = {t['p']:.2g})"
+
+
+def _yes(entry: dict[str, Any]) -> str:
+    return "yes" if entry.get("holds") else ("no: " + entry["reason"] if "reason" in entry else "no")
+
+
+def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
+    """Lines of a markdown section for :func:`looking.analysis.behaviours.run_behaviours`."""
+    lines = [
+        f"### {title}",
+        "",
+        "Agent against the random-action policy on the same episodes. Finding the hand: episodes starting with the target "
+        "out of the widest scale, the fraction ending with it in view (McNemar's exact test) and the mean steps until it "
+        "is first in view. Framing: the 95 % box of the target's end position (u, v in [-1, 1]) and the mean distance "
+        "from the policy's median end position (one-sided Mann-Whitney U). Swapped: end L with the episode's own one-hot "
+        "against the next target's (paired t-test).",
+        "",
+        "| target | start out of view | end in view: agent / random | p | steps to view: agent / random "
+        "| 95 % box u x v: agent / random | spread: agent / random (p) | swapped - own end L | holds: find / frame / swapped |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, t in b["per_target"].items():
+        f, fr = t["finding_the_hand"], t["framing"]
+        if "end_in_view" in f:
+            ends = f"{f['end_in_view']['agent']:.2f} / {f['end_in_view']['random_policy']:.2f}"
+            steps = " / ".join(
+                "-" if f["steps_to_view"][k]["mean_steps"] is None else f"{f['steps_to_view'][k]['mean_steps']:.1f}"
+                for k in ("agent", "random_policy")
+            )
+            p, start = f"{f['p']:.2g}", f"{f['start_out_of_view']} of {f['episodes']}"
+        else:
+            ends = steps = p = "-"
+            start = f.get("start_out_of_view", "-")
+        if "box95" in fr:
+            box = " / ".join(
+                f"{np.diff(fr['box95'][k]['u'])[0]:.2f} x {np.diff(fr['box95'][k]['v'])[0]:.2f}" for k in ("agent", "random_policy")
+            )
+            spread = f"{fr['spread']['agent']:.3f} / {fr['spread']['random_policy']:.3f} ({fr['spread']['p']:.2g})"
+        else:
+            box = spread = "-"
+        sw = t.get("swapped_target")
+        swapped = _fmt_test(sw["test"]) if sw else "-"
+        lines.append(
+            f"| {name} | {start} | {ends} | {p} | {steps} | {box} | {spread} | {swapped} "
+            f"| {_yes(f)} / {_yes(fr)} / {_yes(sw) if sw else '-'} |"
+        )
+    for pair, v in b["viewpoints"].items():
+        if "mean_pos" not in v:
+            lines += ["", f"Viewpoints, {pair}: {_yes(v)}."]
+            continue
+        lines += [
+            "",
+            f"Viewpoints, {pair}: mean end camera positions {np.round(v['mean_pos'][0], 3).tolist()} and "
+            f"{np.round(v['mean_pos'][1], 3).tolist()} (spread {v['spread_m'][0]:.3f} and {v['spread_m'][1]:.3f} m); "
+            f"energy distance {v['energy_distance']:.4f}, permutation p = {v['p']:.3g}: differ: {_yes(v)}.",
+        ]
+    return lines + [""]
 
 
 def demo_markdown(analysis: dict[str, Any]) -> str:
@@ -168,6 +239,9 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
                 f"| {'yes' if t['observed'] else 'no: ' + ', '.join(k for k, v in t['checks'].items() if not v)} |"
             )
         lines.append("")
+    for seed, res in analysis["seeds"].items():
+        if "behaviours" in res:
+            lines += behaviours_markdown(res["behaviours"], f"Seed {seed}: the behaviours of section 4")
     if "time_to_effect" in analysis:
         lines += [
             "## Time to effect",

@@ -114,6 +114,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
     )
     files.append(_write(out / "table1.csv", to_csv(table)))
     sensors = table.sensors
+    tests: list[str] = []  # markdown lines of the behaviours' tests
     ours = _ours(results)
     plain = [r for r in ours if _is_plain(r)]
 
@@ -191,6 +192,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         files.append(
             pf.uv_histograms(groups, sensors, out / "fig7_fovea_offset.png", "Figure 7: target location at episode end, off-centre fovea")
         )
+        tests += fovea_pull_lines(by_offset, sensors)
     else:
         skipped["fig7"] = "needs foveal Ours runs at two or more fovea_offset values (looking experiment fovea)"
 
@@ -240,10 +242,39 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         "",
     ]
     lines += [f"![{f.stem}]({f.name})" if f.suffix == ".png" else f"- [{f.name}]({f.name})" for f in files if f.suffix in (".png", ".mp4")]
+    if tests:
+        lines += ["", "## Tests of the figures' claims", ""] + tests
     if skipped:
         lines += ["", "## Not drawn", ""] + [f"- {k}: {v}" for k, v in skipped.items()]
     files.append(_write(out / "report.md", "\n".join(lines) + "\n"))
     return {"files": [str(f) for f in files], "skipped": skipped, "rows": [table.row_name(k) for k in table.rows()]}
+
+
+def fovea_pull_lines(by_offset: dict[float, list[dict[str, Any]]], sensors: tuple[str, ...]) -> list[str]:
+    """Figure 7's claim tested per target between the leftmost and rightmost fovea offsets
+    (:func:`looking.analysis.behaviours.fovea_pull`, every run at an offset pooled)."""
+    from looking.analysis.behaviours import fovea_pull
+
+    lo, hi = min(by_offset), max(by_offset)
+
+    def pooled(rs: list[dict[str, Any]], sensor: str) -> dict[str, list]:
+        recs = [r["per_target"][sensor] for r in rs]
+        return {k: [x for rec in recs for x in rec[k]] for k in ("end_uv", "end_visible")}
+
+    lines = [
+        f"Figure 7, the fovea pulls the framing: mean end u (widest scale, episodes ending in view) with the fovea at "
+        f"{lo:+g} and at {hi:+g}; the claim holds when the second is larger (Welch's t-test, p < 0.05).",
+        "",
+        "| target | mean end u at " + f"{lo:+g} | at {hi:+g} | difference | p | holds |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in sensors:
+        t = fovea_pull(pooled(by_offset[lo], s), pooled(by_offset[hi], s), lo, hi)
+        if "mean_u" in t:
+            lines.append(f"| {s} | {t['mean_u'][0]:+.3f} | {t['mean_u'][1]:+.3f} | {t['diff']:+.3f} | {t['p']:.2g} | {'yes' if t['holds'] else 'no'} |")
+        else:
+            lines.append(f"| {s} | - | - | - | - | no: {t['reason']} |")
+    return lines + [""]
 
 
 # -- figures that render episodes ---------------------------------------------------------

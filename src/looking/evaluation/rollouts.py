@@ -26,7 +26,9 @@ def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
     ... (every :data:`~looking.loop.EPISODE_METRICS`, L in the paper's cross-entropy unit
     and the same with ``_KL``), "end_uv": [...], "end_visible": [...], "end_camera_pos":
-    [...], "trajectories": [...], "hand_digest": [...]}}, "summary": {name: {metric: mean}}}``. Episode k of
+    [...], "visible": [...], "trajectories": [...], "hand_digest": [...]}}, "summary": {name:
+    {metric: mean}}}``; ``visible`` is, per episode, whether the target is inside the widest
+    scale at each step (0/1, steps 0 to T), for the finding-the-hand analysis. Episode k of
     every target starts from the same environment state for any policy given the same
     ``seed`` (the policy's own randomness has its own generator), so two policies'
     results are paired episode by episode.
@@ -43,6 +45,7 @@ def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per
             rec["end_uv"].append(np.asarray(traj.target_uv[-1]).tolist())
             rec["end_visible"].append(np.asarray(traj.target_visible[-1]).tolist())
             rec["end_camera_pos"].append(np.asarray(traj.camera_pos[-1]).tolist())
+            rec["visible"].append([int(v[0]) for v in traj.target_visible])
             rec["trajectories"].append(np.asarray(traj.camera_pos).round(4).tolist())
             # The hand's motion does not depend on the camera: equal digests show two
             # evaluations played the same episodes (the pairing of a paired test).
@@ -53,7 +56,7 @@ def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per
 
 
 def _empty_record() -> dict[str, list]:
-    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "trajectories", "hand_digest")}
+    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "visible", "trajectories", "hand_digest")}
 
 
 def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) -> dict[str, Any]:
@@ -76,6 +79,7 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
             rec["end_uv"].append(host["target_uv"][world, -1].tolist())
             rec["end_visible"].append(host["target_visible"][world, -1].tolist())
             rec["end_camera_pos"].append(host["camera_pos"][world, -1].tolist())
+            rec["visible"].append(host["target_visible"][world, :, 0].astype(int).tolist())
             rec["trajectories"].append(host["camera_pos"][world].round(4).tolist())
             rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))
         per_target[name] = rec

@@ -1,0 +1,230 @@
+"""The behaviours of the paper's section 4, each as a test on evaluation records.
+
+Every function takes the per-target records of :func:`looking.evaluation.rollouts.evaluate_policy`
+(``result["per_target"][name]``) and returns a JSON-ready dict with the numbers, the test's
+statistic and p-value, and ``holds``: whether the behaviour is seen at ``alpha`` in the
+direction the paper claims. Records of two policies on the same evaluation seed play the
+same episodes, so tests between policies of one run are paired where the quantity is per
+episode; quantities of a distribution (a spread, a set of positions) get two-sample tests.
+
+* :func:`finding_the_hand` (4.1: the hand starts out of view about half the time): of the
+  episodes whose target starts outside the widest scale, the fraction that end with it
+  inside, agent against the random-action policy, by McNemar's exact test on the same
+  episodes; and the mean number of steps until it first comes into view.
+* :func:`framing` (4.4, figure 6b/c, the behavioural fovea): the paper's 95 % box of the
+  target's end position in the image, and each episode's distance from the policy's median
+  end position, agent against random-action policy (Mann-Whitney U, one-sided: the agent's
+  is tighter). With a foveal camera also the distance from the physical fovea.
+* :func:`fovea_pull` (4.5, figure 7): the mean end u of two runs whose fovea is offset to
+  either side differs in the offset's direction (Welch's t-test).
+* :func:`viewpoints` (4.6, figure 8): the end camera positions of two targets differ, by an
+  energy-distance permutation test.
+* :func:`swapped_target` (4.6): the policy given the episode's own one-hot against the same
+  policy given another target's one-hot (``looking evaluate --policy swapped``), scored on
+  the episode's true target: the own one-hot's end L is lower (paired t-test).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+#: Steps counted as "the episode's end" when asking where the target is framed: the last one.
+END = -1
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Two-sided exact McNemar p-value for ``b`` and ``c`` discordant pairs (a binomial
+    test of b against n = b + c at one half); 1.0 when there are none."""
+    from scipy import stats
+
+    n = b + c
+    if n == 0:
+        return 1.0
+    return float(stats.binomtest(b, n, 0.5).pvalue)
+
+
+def energy_distance_test(x: np.ndarray, y: np.ndarray, permutations: int = 2000, seed: int = 0) -> dict[str, float]:
+    """Energy distance between two samples of points (rows) and its permutation p-value
+    (the fraction of label shufflings, with the observed one counted, whose distance is at
+    least as large)."""
+    x, y = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(y, float))
+    if len(x) < 2 or len(y) < 2 or x.shape[1] != y.shape[1]:
+        raise ValueError(f"an energy-distance test needs two samples of at least 2 points of one dimension, got {x.shape} and {y.shape}")
+    z = np.concatenate([x, y])
+    d = np.linalg.norm(z[:, None, :] - z[None, :, :], axis=-1)
+    n = len(x)
+
+    def stat(idx: np.ndarray) -> float:
+        a, b = idx[:n], idx[n:]
+        return float(2 * d[np.ix_(a, b)].mean() - d[np.ix_(a, a)].mean() - d[np.ix_(b, b)].mean())
+
+    observed = stat(np.arange(len(z)))
+    rng = np.random.default_rng(seed)
+    as_large = sum(stat(rng.permutation(len(z))) >= observed - 1e-12 for _ in range(permutations))
+    return {"energy_distance": observed, "p": (as_large + 1) / (permutations + 1), "permutations": permutations}
+
+
+def _visible(rec: dict[str, Any]) -> np.ndarray:
+    return np.asarray(rec["visible"], dtype=bool)
+
+
+def _shown(test: Any, *args: Any, **kwargs: Any) -> dict[str, Any]:
+    """``test(*args, **kwargs)``, or why the records cannot show it: an evaluation made
+    before a field was recorded (e.g. per-step ``visible``) lacks it."""
+    try:
+        return test(*args, **kwargs)
+    except KeyError as error:
+        return {"holds": False, "reason": f"the evaluation has no {error.args[0]!r}: evaluate the run again with this version"}
+
+
+def finding_the_hand(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0.05) -> dict[str, Any]:
+    """Episodes whose target starts out of view: how many end with it in view, agent
+    against the random-action policy on the same episodes (McNemar's exact test), and the
+    mean steps until it first comes into view (over the episodes where it does)."""
+    va, vr = _visible(agent), _visible(random)
+    if va.shape != vr.shape:
+        raise ValueError(f"the two evaluations are not paired: visibility of shape {va.shape} and {vr.shape}")
+    start_out = ~va[:, 0]
+    if not np.array_equal(start_out, ~vr[:, 0]):
+        raise ValueError("the two evaluations are not paired: the target starts in view in different episodes")
+    out: dict[str, Any] = {"episodes": int(len(va)), "start_out_of_view": int(start_out.sum())}
+    if not start_out.any():
+        return {**out, "holds": False, "reason": "no episode starts with the target out of view"}
+    ea, er = va[start_out, END], vr[start_out, END]
+    b, c = int((ea & ~er).sum()), int((~ea & er).sum())  # discordant pairs
+    p = mcnemar_exact(b, c)
+
+    def steps_to_view(v: np.ndarray) -> dict[str, Any]:
+        found = v.any(axis=1)
+        first = v.argmax(axis=1)[found]
+        return {"found": int(found.sum()), "mean_steps": float(first.mean()) if found.any() else None}
+
+    return {
+        **out,
+        "end_in_view": {"agent": float(ea.mean()), "random_policy": float(er.mean())},
+        "only_agent": b,
+        "only_random_policy": c,
+        "p": p,
+        "steps_to_view": {"agent": steps_to_view(va[start_out]), "random_policy": steps_to_view(vr[start_out])},
+        "holds": bool(b > c and p < alpha),
+    }
+
+
+def box95(uv: np.ndarray) -> dict[str, list[float]]:
+    """The paper's red box (figure 6): 2.5 % to 97.5 % of the end positions along each axis."""
+    lo, hi = np.percentile(uv, [2.5, 97.5], axis=0)
+    return {"u": [float(lo[0]), float(hi[0])], "v": [float(lo[1]), float(hi[1])]}
+
+
+def _end_uv_in_view(rec: dict[str, Any]) -> np.ndarray:
+    """(M, 2) widest-scale end positions of the episodes whose target ends in view."""
+    uv = np.asarray(rec["end_uv"], float)[:, 0]
+    seen = np.asarray(rec["end_visible"], bool)[:, 0]
+    return uv[seen]
+
+
+def framing(agent: dict[str, Any], random: dict[str, Any], fovea_u: float | None = None, alpha: float = 0.05) -> dict[str, Any]:
+    """The behavioural fovea: where and how tightly each policy frames the target at the
+    episode's end (widest scale, episodes ending with the target in view). The test: each
+    in-view episode's distance from its policy's median end position is smaller for the
+    agent (one-sided Mann-Whitney U). ``fovea_u``: the physical fovea's u (a foveal camera's
+    ``fovea_offset``; v = 0): also the mean distance from it, with the same test."""
+    from scipy import stats
+
+    ua, ur = _end_uv_in_view(agent), _end_uv_in_view(random)
+    out: dict[str, Any] = {
+        "in_view": {"agent": int(len(ua)), "random_policy": int(len(ur)), "episodes": len(agent["end_uv"])},
+    }
+    if len(ua) < 3 or len(ur) < 3:
+        return {**out, "holds": False, "reason": "fewer than 3 episodes end with the target in view"}
+
+    def spread(uv: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(uv - np.median(uv, axis=0), axis=1)
+
+    sa, sr = spread(ua), spread(ur)
+    test = stats.mannwhitneyu(sa, sr, alternative="less")
+    out.update(
+        box95={"agent": box95(ua), "random_policy": box95(ur)},
+        median_uv={"agent": np.median(ua, axis=0).tolist(), "random_policy": np.median(ur, axis=0).tolist()},
+        spread={"agent": float(sa.mean()), "random_policy": float(sr.mean()), "p": float(test.pvalue)},
+        holds=bool(sa.mean() < sr.mean() and test.pvalue < alpha),
+    )
+    if fovea_u is not None:
+        centre = np.array([fovea_u, 0.0])
+        da, dr = np.linalg.norm(ua - centre, axis=1), np.linalg.norm(ur - centre, axis=1)
+        t = stats.mannwhitneyu(da, dr, alternative="less")
+        out["from_fovea"] = {"fovea_u": fovea_u, "agent": float(da.mean()), "random_policy": float(dr.mean()), "p": float(t.pvalue)}
+    return out
+
+
+def fovea_pull(left: dict[str, Any], right: dict[str, Any], left_offset: float, right_offset: float, alpha: float = 0.05) -> dict[str, Any]:
+    """Figure 7's claim for one target: two runs whose fovea sits at ``left_offset`` <
+    ``right_offset`` frame the target at a larger mean end u in the second (Welch's t-test,
+    two-sided, on the episodes ending with the target in view)."""
+    from scipy import stats
+
+    if not left_offset < right_offset:
+        raise ValueError(f"left_offset {left_offset} must be below right_offset {right_offset}")
+    ul, ur = _end_uv_in_view(left)[:, 0], _end_uv_in_view(right)[:, 0]
+    out: dict[str, Any] = {"offsets": [left_offset, right_offset], "in_view": [int(len(ul)), int(len(ur))]}
+    if len(ul) < 2 or len(ur) < 2:
+        return {**out, "holds": False, "reason": "fewer than 2 episodes end with the target in view"}
+    t = stats.ttest_ind(ur, ul, equal_var=False)
+    diff = float(ur.mean() - ul.mean())
+    p = float(t.pvalue) if math.isfinite(t.pvalue) else (0.0 if diff != 0 else 1.0)
+    return {**out, "mean_u": [float(ul.mean()), float(ur.mean())], "diff": diff, "p": p, "holds": bool(diff > 0 and p < alpha)}
+
+
+def viewpoints(a: dict[str, Any], b: dict[str, Any], alpha: float = 0.05, permutations: int = 2000) -> dict[str, Any]:
+    """Figure 8's claim for two targets: their end camera positions come from different
+    distributions (energy-distance permutation test)."""
+    pa, pb = np.asarray(a["end_camera_pos"], float), np.asarray(b["end_camera_pos"], float)
+    test = energy_distance_test(pa, pb, permutations=permutations)
+    return {
+        "mean_pos": [pa.mean(axis=0).tolist(), pb.mean(axis=0).tolist()],
+        "spread_m": [float(np.linalg.norm(pa - pa.mean(0), axis=1).mean()), float(np.linalg.norm(pb - pb.mean(0), axis=1).mean())],
+        **test,
+        "holds": bool(test["p"] < alpha),
+    }
+
+
+def swapped_target(own: dict[str, Any], swapped: dict[str, Any], alpha: float = 0.05) -> dict[str, Any]:
+    """The policy told the episode's own target against the same policy told another's,
+    on the same episodes and scored on the episode's own target: end L is lower with the
+    own one-hot (paired t-test, two-sided)."""
+    from looking.analysis.demo import paired_t
+
+    test = paired_t(swapped["end_L"], own["end_L"])  # positive: the swapped one-hot ends worse
+    return {
+        "end_L": {"own": float(np.mean(own["end_L"])), "swapped": float(np.mean(swapped["end_L"]))},
+        "test": test,
+        "holds": bool(test["mean_diff"] > 0 and test["p"] < alpha),
+    }
+
+
+def run_behaviours(
+    results: dict[str, dict[str, Any]], fovea_u: float | None = None, pairs: list[tuple[str, str]] | None = None, alpha: float = 0.05
+) -> dict[str, Any]:
+    """Every single-run behaviour of one run's evaluations: ``results`` maps a role
+    (``agent``, ``random_policy`` and optionally ``swapped``) to an evaluation result.
+    Per target: finding the hand and framing; the swapped-target test where ``swapped`` is
+    given; viewpoints for each pair of targets in ``pairs`` (default: the last two, the
+    paper's wrist flexion and deviation). A behaviour the records cannot show (an old
+    evaluation without per-step visibility) is reported with its reason."""
+    agent, random = results["agent"]["per_target"], results["random_policy"]["per_target"]
+    targets = list(agent)
+    out: dict[str, Any] = {"per_target": {}, "viewpoints": {}}
+    for name in targets:
+        entry = {
+            "finding_the_hand": _shown(finding_the_hand, agent[name], random[name], alpha),
+            "framing": _shown(framing, agent[name], random[name], fovea_u, alpha),
+        }
+        if "swapped" in results and len(targets) > 1:
+            entry["swapped_target"] = _shown(swapped_target, agent[name], results["swapped"]["per_target"][name], alpha)
+        out["per_target"][name] = entry
+    for first, second in pairs if pairs is not None else ([tuple(targets[-2:])] if len(targets) > 1 else []):
+        out["viewpoints"][f"{first} vs {second}"] = _shown(viewpoints, agent[first], agent[second], alpha)
+    return out
