@@ -34,6 +34,7 @@ def _child(conn: Any, cfg_dict: dict[str, Any]) -> None:
     torch.set_num_threads(1)
     from looking.actor import Actor, run_episode
     from looking.config import run_config_from_dict
+    from looking.curriculum import reset_options
     from looking.env.gym import LookAtEnv
     from looking.learner import build_networks
 
@@ -52,7 +53,7 @@ def _child(conn: Any, cfg_dict: dict[str, Any]) -> None:
                 weights, version, index = payload
                 agent.load_state_dict(weights)
                 t0 = time.perf_counter()
-                episode, _ = run_episode(envs[index], actor, explore=True, version=version)
+                episode, _ = run_episode(envs[index], actor, explore=True, version=version, options=reset_options(cfg, version))
                 conn.send(("episode", (episode, (t0, time.perf_counter()))))
             elif command == "state":
                 conn.send(("state", {"actor_rng": actor.rng.bit_generator.state, "env_rngs": [e.np_random.bit_generator.state for e in envs]}))

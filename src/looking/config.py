@@ -368,6 +368,63 @@ class ReplayConfig:
         _check_range(self, "spi_tolerance", 0.0, 1e6)
 
 
+#: ``cpu-demo``'s frontal reset ranges (azimuth, elevation, distance, yaw): the start of the
+#: reset curriculum by default.
+FRONTAL_RESET_RANGES: tuple[tuple[float, float], ...] = (
+    (-math.pi / 4, math.pi / 4),
+    (0.3, 1.4),
+    (0.3, 0.6),
+    (-math.pi / 8, math.pi / 8),
+)
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """A reset curriculum (off by default, and in the ``paper`` preset): the camera bot's
+    training resets widen from ``start_*`` ranges to the environment's ``reset_*`` ranges.
+    Each range's bounds move linearly, by the widening w = (u - from) / (until - from)
+    clipped to [0, 1], where u is the learner update of the policy playing the episode (the
+    version every acting path already carries, so in-line, thread, process and Ray actors
+    widen alike, and a resumed run where it stood). Evaluation always uses the
+    environment's own ranges: a run is judged on the reset it widens to."""
+
+    widen_from_updates: int = 0
+    """Learner update at which the resets start to widen (before it: the start ranges)."""
+    widen_until_updates: int = 0
+    """Learner update at which they reach the environment's ranges. 0: no curriculum."""
+    start_azimuth: tuple[float, float] = FRONTAL_RESET_RANGES[0]
+    """Reset azimuth range at the start, rad (default: ``cpu-demo``'s frontal reset)."""
+    start_elevation: tuple[float, float] = FRONTAL_RESET_RANGES[1]
+    """Reset elevation range at the start, rad."""
+    start_distance: tuple[float, float] = FRONTAL_RESET_RANGES[2]
+    """Reset distance range at the start, m."""
+    start_yaw: tuple[float, float] = FRONTAL_RESET_RANGES[3]
+    """Reset yaw range at the start, rad."""
+
+    def __post_init__(self) -> None:
+        for name in ("widen_from_updates", "widen_until_updates"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"CurriculumConfig.{name}={value!r} is out of range; allowed integers >= 0")
+        if self.widen_until_updates and self.widen_until_updates <= self.widen_from_updates:
+            raise ValueError(
+                f"CurriculumConfig.widen_until_updates={self.widen_until_updates} must exceed "
+                f"widen_from_updates={self.widen_from_updates} (or be 0: no curriculum)"
+            )
+        for (lo, hi), name in zip(CAMBOT_RANGES, CAMBOT_JOINT_NAMES):
+            _check_interval(self, f"start_{name}", lo, hi)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the resets widen at all."""
+        return self.widen_until_updates > 0
+
+    @property
+    def start_ranges(self) -> tuple[tuple[float, float], ...]:
+        """The four start ranges in action order."""
+        return (self.start_azimuth, self.start_elevation, self.start_distance, self.start_yaw)
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """A training run: what to train, for how long, where to write."""
@@ -380,6 +437,8 @@ class RunConfig:
     """The camera agent."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     """Replay and rate limiting."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """Reset curriculum of the training episodes (off by default)."""
     total_env_steps: int = 10_000_000
     """Agent steps of acting after which the run stops."""
     seed: int = 0
@@ -460,6 +519,8 @@ class RunConfig:
             raise ValueError(f"RunConfig.backend={self.backend!r} is invalid; allowed 'mujoco' or 'warp'")
         if not isinstance(self.num_worlds, int) or isinstance(self.num_worlds, bool) or not 1 <= self.num_worlds <= 1_000_000:
             raise ValueError(f"RunConfig.num_worlds={self.num_worlds!r} is out of range; allowed [1, 1000000]")
+        if self.backend == "warp" and self.curriculum.enabled:
+            raise ValueError("RunConfig.curriculum is not implemented for backend='warp'; use the mujoco backend")
         if self.backend == "warp" and self.actors > 0:
             raise ValueError("RunConfig.backend='warp' batches every world on one device; it does not combine with --actors (use 0)")
         if self.backend == "warp" and self.num_worlds * (self.env.steps_per_episode + 1) > self.replay.capacity:
@@ -576,9 +637,14 @@ def _build(cls: type, data: dict) -> object:
     for key, value in data.items():
         if key not in hints:
             raise ValueError(f"{cls.__name__} has no field {key!r} (config from another version?)")
-        sub = {"camera": CameraConfig, "env": EnvConfig, "predictor": PredictorConfig, "agent": AgentConfig, "replay": ReplayConfig}.get(
-            key
-        )
+        sub = {
+            "camera": CameraConfig,
+            "env": EnvConfig,
+            "predictor": PredictorConfig,
+            "agent": AgentConfig,
+            "replay": ReplayConfig,
+            "curriculum": CurriculumConfig,
+        }.get(key)
         if sub is not None and isinstance(value, dict):
             value = _build(sub, value)
         elif isinstance(value, list):

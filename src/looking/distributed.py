@@ -40,6 +40,7 @@ import torch
 
 from looking.actor import Actor, run_episode
 from looking.config import RunConfig
+from looking.curriculum import reset_options
 from looking.env.gym import LookAtEnv
 from looking.learner import build_networks
 from looking.loop import RunBase
@@ -147,7 +148,7 @@ class ActorWorker:
         _, self.agent = build_networks(cfg)
         self.agent.eval()
         self.actor = Actor(self.agent, len(cfg.env.target_sensors), cfg.agent.sigma, np.random.default_rng(int(seeds[0])))
-        self.replay, self.explore = replay, explore
+        self.cfg, self.replay, self.explore = cfg, replay, explore
         self.version = 0
         self.episodes = 0
 
@@ -181,7 +182,9 @@ class ActorWorker:
                 stats["wait_s"] += time.perf_counter() - t0
             env = self.envs[self.episodes % len(self.envs)]
             t0 = time.perf_counter()
-            episode, _ = run_episode(env, self.actor, explore=self.explore, version=self.version, options=options)
+            # Training episodes follow the reset curriculum; the evaluator's use the env's ranges.
+            opts = reset_options(self.cfg, self.version, options) if self.explore else options
+            episode, _ = run_episode(env, self.actor, explore=self.explore, version=self.version, options=opts)
             stats["acting_s"] += time.perf_counter() - t0
             stats["steps"] += episode.num_transitions
             stats["episodes"] += 1

@@ -39,6 +39,7 @@ from looking.checkpoint import (
     write_atomic_text,
 )
 from looking.config import RunConfig, config_to_dict
+from looking.curriculum import reset_options, widening
 from looking.env.gym import LookAtEnv
 from looking.errors import CheckpointError
 from looking.learner import Learner, TrainingDiverged, prediction_errors
@@ -265,6 +266,8 @@ class RunBase:
         record: dict[str, Any] = {"target": target}
         for key, value in m.items():
             record[f"{key}/{target}"] = value
+        if kind == "episode" and self.cfg.curriculum.enabled:
+            record["widening"] = widening(self.cfg.curriculum, episode.version)
         self.logger.log(kind, self.env_steps, self.learner.updates, record)
 
     def _summary(self, **extra: Any) -> dict[str, Any]:
@@ -462,7 +465,7 @@ class Trainer(RunBase):
         index = self.episodes % len(self.envs)
         if self._acting_process is not None:
             return self._acting_process.play(self._weights, version, index)[0]
-        episode, _ = run_episode(self.envs[index], actor, explore=True, version=version)
+        episode, _ = run_episode(self.envs[index], actor, explore=True, version=version, options=reset_options(self.cfg, version))
         return episode
 
     def _store(self, episode: Episode) -> int:

@@ -182,7 +182,7 @@ def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
             p, start = f"{f['p']:.2g}", f"{f['start_out_of_view']} of {f['episodes']}"
         else:
             ends = steps = p = "-"
-            start = f.get("start_out_of_view", "-")
+            start = f"{f['start_out_of_view']} of {f['episodes']}" if "episodes" in f else "-"
         if "box95" in fr:
             box = " / ".join(
                 f"{np.diff(fr['box95'][k]['u'])[0]:.2f} x {np.diff(fr['box95'][k]['v'])[0]:.2f}" for k in ("agent", "random_policy")

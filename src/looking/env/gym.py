@@ -69,10 +69,12 @@ class LookAtEnv(gymnasium.Env):
         return self.task.info(noisy, true)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Start an episode. ``options={"target_index": i}`` fixes the target sensor."""
+        """Start an episode. ``options={"target_index": i}`` fixes the target sensor;
+        ``"reset_ranges"``: the camera bot's four reset ranges for this episode (the reset
+        curriculum, :mod:`looking.curriculum`)."""
         super().reset(seed=seed)
-        target_index = None if options is None else options.get("target_index")
-        self.task.reset(self.np_random, target_index=target_index)
+        options = options or {}
+        self.task.reset(self.np_random, target_index=options.get("target_index"), reset_ranges=options.get("reset_ranges"))
         self._steps = 0
         return self._observation(), self._readings()
 

@@ -111,13 +111,20 @@ class LookAtTask:
 
     # -- dynamics ----------------------------------------------------------------
 
-    def reset(self, rng: np.random.Generator, target_index: int | None = None) -> None:
-        """Randomize hand, camera bot, box, lights, occluder and the target sensor."""
+    def reset(
+        self, rng: np.random.Generator, target_index: int | None = None, reset_ranges: tuple[tuple[float, float], ...] | None = None
+    ) -> None:
+        """Randomize hand, camera bot, box, lights, occluder and the target sensor.
+        ``reset_ranges``: the camera bot's four reset ranges for this episode instead of the
+        config's (the reset curriculum); the same draws either way."""
         m, d, ids, cfg = self.model, self.data, self.ids, self.cfg
         mujoco.mj_resetData(m, d)
         lo, hi = ids.hand_joint_ranges[:, 0], ids.hand_joint_ranges[:, 1]
         d.qpos[ids.hand_qpos] = rng.uniform(lo, hi)
-        random_pose = [rng.uniform(a, b) for a, b in cfg.cambot_reset_ranges]  # drawn always: same RNG stream
+        ranges = cfg.cambot_reset_ranges if reset_ranges is None else reset_ranges
+        if len(ranges) != 4:
+            raise ValueError(f"reset_ranges must give 4 (min, max) ranges, got {len(ranges)}")
+        random_pose = [rng.uniform(a, b) for a, b in ranges]  # drawn always: same RNG stream
         d.qpos[ids.cambot_qpos] = random_pose if cfg.camera_pose is None else cfg.camera_pose
         # Box: above the palm and fingers, where curling fingers reach it.
         c = ids.hand_center

@@ -1,0 +1,46 @@
+"""The reset curriculum (``RunConfig.curriculum``): training resets that widen from a
+narrow start (by default ``cpu-demo``'s frontal one) to the environment's own ranges.
+
+Why: on the paper's whole-sphere reset a small predictor trained on few views does not
+generalize across them (docs/evaluation.md, "Random against Blind at CPU scale"), so the
+agent's reward carries little contrast between views early on. Starting where the predictor
+does generalize and widening as training goes on is the option the issue on the paper's
+world allows; it is off unless configured, and a run is evaluated on the environment's
+ranges. The widening is a function of the learner update that produced the acting policy
+(the ``version`` every acting path carries), not of an acting process's own episode count,
+so every way of acting widens alike.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from looking.config import CurriculumConfig, RunConfig
+
+
+def widening(cfg: CurriculumConfig, version: int) -> float:
+    """w in [0, 1] at learner update ``version``: 0 before ``widen_from_updates``, 1 from
+    ``widen_until_updates`` (and always 1 without a curriculum)."""
+    if not cfg.enabled:
+        return 1.0
+    span = cfg.widen_until_updates - cfg.widen_from_updates
+    return min(1.0, max(0.0, (version - cfg.widen_from_updates) / span))
+
+
+def reset_ranges(cfg: RunConfig, version: int) -> tuple[tuple[float, float], ...]:
+    """The camera bot's reset ranges (azimuth, elevation, distance, yaw) of a training
+    episode played by the policy of update ``version``: each bound moved linearly from the
+    curriculum's start to the environment's range by :func:`widening`."""
+    w = widening(cfg.curriculum, version)
+    return tuple(
+        (a0 + w * (a1 - a0), b0 + w * (b1 - b0))
+        for (a0, b0), (a1, b1) in zip(cfg.curriculum.start_ranges, cfg.env.cambot_reset_ranges)
+    )
+
+
+def reset_options(cfg: RunConfig, version: int, options: dict[str, Any] | None = None) -> dict[str, Any] | None:
+    """``options`` for ``env.reset`` of a training episode: with a curriculum, ``options``
+    plus ``reset_ranges`` (:func:`reset_ranges`); without one, ``options`` unchanged."""
+    if not cfg.curriculum.enabled:
+        return options
+    return {**(options or {}), "reset_ranges": reset_ranges(cfg, version)}
