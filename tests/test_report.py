@@ -201,3 +201,19 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert effect_at(good)["passes"]
     worse = dict(good, zero=result([1.5, 1.6, 1.4, 1.7]))
     assert not effect_at(worse)["passes"]
+
+    # with targets given, only those must pass (a paper-world run judged on its wrist targets)
+    def two(imps_t, imps_u):
+        return {
+            "per_target": {"t": {"improvement": imps_t}, "u": {"improvement": imps_u}},
+            "checkpoint": "c",
+            "env_steps": 1,
+            "wall_s": 2.0,
+            "updates": 3,
+        }
+
+    flat = [0.0, 0.01, -0.01, 0.0]
+    mixed = {"agent": two([1.0, 1.1, 0.9, 1.2], flat), "random": two(flat, flat), "zero": two(flat, flat)}
+    assert not effect_at(mixed)["passes"] and effect_at(mixed, targets=("t",))["passes"]
+    with pytest.raises(ValueError, match="not the run's"):
+        effect_at(mixed, targets=("v",))

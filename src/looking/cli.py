@@ -251,10 +251,11 @@ def time_to_effect(
     seed: int = 31_337,
     alpha: float = 0.05,
     from_steps: int = 0,
+    targets: tuple[str, ...] = (),
     no_progress: bool = False,
 ) -> None:
     """The earliest point of a run at which its policy passes the demo's improvement test:
-    on every target, the improvement over a noise-free episode beats the random-action
+    on every target (or every one of TARGETS), the improvement over a noise-free episode beats the random-action
     policy's and the still camera's (two-sided paired t-tests at ALPHA, same episodes).
     Evaluates every milestone (train with --milestone-every-steps N) and the latest
     checkpoint; writes RUN_DIR/eval/time_to_effect.json and prints a table.
@@ -266,6 +267,8 @@ def time_to_effect(
         alpha: significance level of each test.
         from_steps: skip the milestones before this many env steps (the earliest passing point
             is then the earliest from here on).
+        targets: the targets that must pass (default: all of the run's); every target is
+            evaluated and shown.
         no_progress: no progress bar.
     """
     from looking.analysis.effect import effect_markdown
@@ -275,7 +278,10 @@ def time_to_effect(
     _at_least("--episodes-per-target", episodes_per_target, 2)  # a paired t-test needs two episodes
     if not 0.0 < alpha < 1.0:
         raise UserError(f"--alpha {alpha} is out of range; allowed (0, 1)")
-    summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps)
+    try:
+        summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None)
+    except ValueError as error:
+        raise UserError(str(error)) from None
     print(effect_markdown(summary))
 
 

@@ -25,13 +25,17 @@ from looking.evaluation.rollouts import evaluate_run
 EFFECT_POLICIES: tuple[str, ...] = ("agent", "random", "zero")
 
 
-def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dict[str, Any]:
+def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: tuple[str, ...] | None = None) -> dict[str, Any]:
     """The improvement tests of one point from its three evaluations (by policy).
 
     Returns ``{"per_target": {name: {"vs_random_policy": test, "vs_still_camera": test,
-    "passes": bool}}, "passes": bool, "env_steps", "wall_s", "updates", "checkpoint"}``.
+    "passes": bool}}, "passes": bool, "env_steps", "wall_s", "updates", "checkpoint"}``;
+    the point passes when every target in ``targets`` does (default: every target).
     """
     agent = results["agent"]
+    unknown = set(targets or ()) - set(agent["per_target"])
+    if unknown:
+        raise ValueError(f"targets {sorted(unknown)} are not the run's; allowed {', '.join(agent['per_target'])}")
     per_target = {}
     for name, rec in agent["per_target"].items():
         imp = rec["improvement"]
@@ -47,7 +51,7 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dict[s
         "wall_s": agent.get("wall_s"),
         "updates": agent["updates"],
         "per_target": per_target,
-        "passes": all(t["passes"] for t in per_target.values()),
+        "passes": all(t["passes"] for name, t in per_target.items() if targets is None or name in targets),
     }
 
 
@@ -58,12 +62,14 @@ def time_to_effect(
     alpha: float = 0.05,
     progress: bool = True,
     from_steps: int = 0,
+    targets: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Evaluate every milestone (from ``from_steps`` env steps on) and the latest checkpoint
     of a run, oldest first; return each point's tests and the earliest point that passes
     (None when none does), with its env steps and training wall time. Written to
     ``RUN_DIR/eval/time_to_effect.json``. With ``from_steps`` the earliest passing point is
-    the earliest at or after it (``from_steps`` is recorded)."""
+    the earliest at or after it (``from_steps`` is recorded). ``targets``: the targets that
+    must pass (default: all of the run's; every target is evaluated and reported)."""
     run = Path(run_dir)
     points = [p for p in milestones(run) if step_of(p) >= from_steps]
     latest = latest_checkpoint(run)
@@ -82,7 +88,7 @@ def time_to_effect(
             else:
                 results[policy] = evaluate_run(str(run), episodes_per_target, policy, seed, checkpoint=point)
                 write_atomic_text(path, json.dumps(results[policy]))
-        scanned.append(effect_at(results, alpha))
+        scanned.append(effect_at(results, alpha, targets))
     first = next((p for p in scanned if p["passes"]), None)
     summary = {
         "run_dir": str(run),
@@ -90,6 +96,7 @@ def time_to_effect(
         "seed": seed,
         "alpha": alpha,
         "from_steps": from_steps,
+        "targets": list(targets) if targets else None,
         "points": scanned,
         "first_passing": None if first is None else {k: first[k] for k in ("checkpoint", "env_steps", "wall_s", "updates")},
         "passes_at_end": scanned[-1]["passes"],
