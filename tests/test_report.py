@@ -192,6 +192,12 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert again["points"] == summary["points"]
     late = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, from_steps=50)
     assert [p["env_steps"] for p in late["points"]] == [80] and late["from_steps"] == 50
+    named = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, from_steps=50, targets=("wrist_flexion",))
+    assert named["targets"] == ["wrist_flexion"] and len(list((run / "eval" / "effect").glob("*wrist_flexion.json"))) == 3
+    # the run's only target, so the same episodes as without the subset
+    assert named["points"][0]["per_target"] == late["points"][0]["per_target"]
+    with pytest.raises(ValueError, match="not the run's"):
+        time_to_effect(run, episodes_per_target=2, seed=5, progress=False, targets=("nose",))
 
     # the test itself on known numbers: both comparisons must be larger and significant
     def result(imps):

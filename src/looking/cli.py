@@ -267,8 +267,8 @@ def time_to_effect(
         alpha: significance level of each test.
         from_steps: skip the milestones before this many env steps (the earliest passing point
             is then the earliest from here on).
-        targets: the targets that must pass (default: all of the run's); every target is
-            evaluated and shown.
+        targets: evaluate only these targets, and require them to pass (default: all of
+            the run's).
         no_progress: no progress bar.
     """
     from looking.analysis.effect import effect_markdown

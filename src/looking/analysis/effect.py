@@ -68,8 +68,8 @@ def time_to_effect(
     of a run, oldest first; return each point's tests and the earliest point that passes
     (None when none does), with its env steps and training wall time. Written to
     ``RUN_DIR/eval/time_to_effect.json``. With ``from_steps`` the earliest passing point is
-    the earliest at or after it (``from_steps`` is recorded). ``targets``: the targets that
-    must pass (default: all of the run's; every target is evaluated and reported)."""
+    the earliest at or after it (``from_steps`` is recorded). ``targets``: evaluate only
+    these targets, and require them to pass (default: all of the run's)."""
     run = Path(run_dir)
     points = [p for p in milestones(run) if step_of(p) >= from_steps]
     latest = latest_checkpoint(run)
@@ -82,11 +82,12 @@ def time_to_effect(
     for point in tqdm(points, desc="time to effect", unit="point", disable=not progress):
         results = {}
         for policy in EFFECT_POLICIES:
-            path = cache / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}.json"
+            subset = "" if targets is None else "-" + "+".join(targets)
+            path = cache / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}{subset}.json"
             if path.exists():
                 results[policy] = json.loads(path.read_text())
             else:
-                results[policy] = evaluate_run(str(run), episodes_per_target, policy, seed, checkpoint=point)
+                results[policy] = evaluate_run(str(run), episodes_per_target, policy, seed, checkpoint=point, targets=targets)
                 write_atomic_text(path, json.dumps(results[policy]))
         scanned.append(effect_at(results, alpha, targets))
     first = next((p for p in scanned if p["passes"]), None)

@@ -20,8 +20,12 @@ from looking.learner import Learner
 from looking.loop import EPISODE_METRICS, episode_metrics, resolve_device
 
 
-def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per_target: int, seed: int) -> dict[str, Any]:
-    """Run ``episodes_per_target`` noise-free episodes for every target sensor.
+def evaluate_policy(
+    learner: Learner, env: LookAtEnv, actor: Actor, episodes_per_target: int, seed: int, targets: tuple[str, ...] | None = None
+) -> dict[str, Any]:
+    """Run ``episodes_per_target`` noise-free episodes for every target sensor (or for each
+    of ``targets``, in the config's order: policies evaluated with the same ``targets`` are
+    paired as well).
 
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
     ... (every :data:`~looking.loop.EPISODE_METRICS`, L in the paper's cross-entropy unit
@@ -36,6 +40,8 @@ def evaluate_policy(learner: Learner, env: LookAtEnv, actor: Actor, episodes_per
     env.reset(seed=seed)
     per_target: dict[str, dict[str, list]] = {}
     for index, name in enumerate(env.config.target_sensors):
+        if targets is not None and name not in targets:
+            continue
         rec = _empty_record()
         for _ in range(episodes_per_target):
             episode, traj = run_episode(env, actor, explore=False, version=learner.updates, options={"target_index": index})
@@ -88,14 +94,27 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
 
 
 def evaluate_learner(
-    cfg: Any, learner: Learner, policy: str, episodes_per_target: int, seed: int, env: LookAtEnv | None = None
+    cfg: Any,
+    learner: Learner,
+    policy: str,
+    episodes_per_target: int,
+    seed: int,
+    env: LookAtEnv | None = None,
+    targets: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """:func:`evaluate_policy` of ``learner`` (its predictor, and its policy or ``random`` /
     ``zero``) on the backend ``cfg`` trained on: a warp run is evaluated on the warp
     backend (``episodes_per_target`` worlds at once on the learner's device, through
     :func:`evaluate_policy_vector`), so its predictor sees the images it learned from.
-    ``env``: a CPU environment of ``cfg.env`` to use (and close) instead of building one."""
+    ``env``: a CPU environment of ``cfg.env`` to use (and close) instead of building one.
+    ``targets``: evaluate only these targets (the CPU backend; default all)."""
     import torch
+
+    unknown = set(targets or ()) - set(cfg.env.target_sensors)
+    if unknown:
+        raise ValueError(f"targets {sorted(unknown)} are not the run's; allowed {', '.join(cfg.env.target_sensors)}")
+    if targets is not None and cfg.backend == "warp":
+        raise ValueError("evaluating a subset of targets is not implemented for the warp backend")
 
     with torch.no_grad():
         if cfg.backend == "warp":
@@ -110,17 +129,22 @@ def evaluate_learner(
         else:
             env = env or LookAtEnv(cfg.env)
             actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
-            result = evaluate_policy(learner, env, actor, episodes_per_target, seed)
+            result = evaluate_policy(learner, env, actor, episodes_per_target, seed, targets)
     env.close()
     return result
 
 
 def evaluate_run(
-    run_dir: str, episodes_per_target: int = 5, policy: str = "agent", seed: int = 10_000, checkpoint: Path | None = None
+    run_dir: str,
+    episodes_per_target: int = 5,
+    policy: str = "agent",
+    seed: int = 10_000,
+    checkpoint: Path | None = None,
+    targets: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a run's latest checkpoint (or ``checkpoint``: a milestone) with
     :func:`evaluate_learner`: its predictor, with its policy (no exploration noise) or with a
-    ``random`` / ``zero`` camera policy."""
+    ``random`` / ``zero`` camera policy; ``targets``: only these."""
     import torch
 
     from looking.analysis.episodes import load_run
@@ -130,7 +154,7 @@ def evaluate_run(
     saved = load_run_config(Path(run_dir))
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
     cfg, learner, state, checkpoint, env = load_run(run_dir, device=device, checkpoint=checkpoint)
-    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed, env=env)
+    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed, env=env, targets=targets)
     result.update(
         method=method_of(cfg),
         camera=cfg.env.camera.kind,
