@@ -157,3 +157,17 @@ def test_demo_defaults_and_help(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["experiment", "demo", "--preset", "nope"])
     assert exc.value.code == 2 and "unknown --preset" in capsys.readouterr().err
+
+
+def test_only_the_judged_targets_must_show_the_effect():
+    clear, null = _seed(np.random.default_rng(3), agent_gain=0.5), _seed(np.random.default_rng(4), agent_gain=0.0)
+    both = json.loads(json.dumps(clear))
+    for role, res in both.items():  # a second target with no effect, on the same episodes' shape
+        res["per_target"]["touch"] = null[role]["per_target"]["wrist_flexion"]
+    null_digests = null["agent"]["per_target"]["wrist_flexion"]["hand_digest"]
+    for res in both.values():
+        res["per_target"]["touch"]["hand_digest"] = null_digests
+    assert not analyse_seed(both)["observed"]
+    judged = analyse_seed(both, targets=("wrist_flexion",))
+    assert judged["observed"] and judged["judged_targets"] == ["wrist_flexion"]
+    assert not judged["per_target"]["touch"]["observed"]  # still tested and reported

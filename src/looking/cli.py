@@ -367,6 +367,7 @@ def experiment(
     ray_address: str | None = None,
     backend: Literal["mujoco", "warp"] = "mujoco",
     num_worlds: int = 64,
+    targets: tuple[str, ...] = (),
     no_report: bool = False,
     no_progress: bool = False,
 ) -> None:
@@ -398,6 +399,9 @@ def experiment(
         backend: ``warp``: train (and evaluate) every training run with NUM_WORLDS worlds
             batched on one device (MuJoCo Warp; the predictor-only baselines stay on the CPU).
         num_worlds: worlds per warp run.
+        targets: demo: the targets that must pass for the effect to count as observed and in
+            the time to effect (default: all the preset's; e.g. wrist_flexion wrist_deviation
+            for a five-target preset).
         no_report: skip the report at the end.
         no_progress: no progress bars.
     """
@@ -426,6 +430,7 @@ def experiment(
         parallel_jobs=parallel_jobs,
         cpus_per_job=cpus_per_job,
         ray_address=ray_address,
+        judge_targets=targets or None,
         **kwargs,
     )
     if name == "demo" and not no_report:

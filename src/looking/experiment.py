@@ -147,6 +147,7 @@ def run_experiment(
     parallel_jobs: int = 1,
     cpus_per_job: float = 1.0,
     ray_address: str | None = None,
+    judge_targets: tuple[str, ...] | None = None,
     **plan_kwargs: Any,
 ) -> dict[str, Any]:
     """Run (or continue) every job of ``experiment`` into ``out``, then ``looking report``.
@@ -157,6 +158,8 @@ def run_experiment(
     ``parallel_jobs`` > 1 runs jobs as Ray tasks (see the module docstring). A job that fails
     stops the sweep: no new job starts, those running finish, then the error is raised;
     rerunning continues from the finished jobs and the runs' checkpoints.
+    ``judge_targets`` (``demo``): the targets that must pass for the effect to count as
+    observed and for a milestone to count in the time to effect (default: every target).
     """
     preset = preset or experiment_default(experiment, "preset")
     seeds = seeds if seeds is not None else experiment_default(experiment, "seeds")
@@ -206,11 +209,11 @@ def run_experiment(
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
     if experiment == "demo":
         _evaluate_demo_policies(out, seeds, episodes_per_target)
-        _demo_time_to_effect(out, seeds, episodes_per_target, progress)
+        _demo_time_to_effect(out, seeds, episodes_per_target, progress, judge_targets)
         if report:
             from looking.analysis.demo import make_demo_report
 
-            analysis = make_demo_report(out, list(range(seeds)), preset, episodes_per_target)
+            analysis = make_demo_report(out, list(range(seeds)), preset, episodes_per_target, targets=judge_targets)
             result["report"] = str(out / "report" / "demo.md")
             result["observed"] = analysis["observed"]
         return result
@@ -238,10 +241,11 @@ def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> 
                 write_evaluation(run, episodes_per_target, policy, seed + EVAL_SEED_OFFSET)
 
 
-def _demo_time_to_effect(out: Path, seeds: int, episodes_per_target: int, progress: bool) -> None:
+def _demo_time_to_effect(out: Path, seeds: int, episodes_per_target: int, progress: bool, targets: tuple[str, ...] | None = None) -> None:
     """Each Ours run's time to effect (``ours-sK/eval/time_to_effect.json``) when it kept
-    milestones: the earliest one whose policy passes the improvement tests, on
-    ``episodes_per_target`` episodes per target of an evaluation seed of its own (20000 + K)."""
+    milestones: the earliest one whose policy passes the improvement tests (on ``targets``,
+    default all), on ``episodes_per_target`` episodes per target of an evaluation seed of its
+    own (20000 + K)."""
     from looking.analysis.effect import time_to_effect
     from looking.checkpoint import milestones
 
@@ -249,7 +253,7 @@ def _demo_time_to_effect(out: Path, seeds: int, episodes_per_target: int, progre
         run = out / f"ours-s{seed}"
         if milestones(run) and not (run / "eval" / "time_to_effect.json").exists():
             log.info("time to effect of %s", run)
-            time_to_effect(run, episodes_per_target=episodes_per_target, seed=20_000 + seed, progress=progress)
+            time_to_effect(run, episodes_per_target=episodes_per_target, seed=20_000 + seed, progress=progress, targets=targets)
 
 
 def _run_parallel(

@@ -93,8 +93,9 @@ def check_paired(results: dict[str, dict[str, Any]]) -> bool:
     return True
 
 
-def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dict[str, Any]:
-    """Per target: means, the paired tests of the criteria and whether each holds."""
+def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Per target: means, the paired tests of the criteria and whether each holds; the seed
+    is ``observed`` when every target in ``targets`` (default: every target) is."""
     per_target: dict[str, Any] = {}
     for name in results["agent"]["per_target"]:
         rec = {role: r["per_target"][name] for role, r in results.items()}
@@ -134,7 +135,8 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dic
         "paired": check_paired(results),
         "env_steps": results["agent"].get("env_steps"),
         "updates": results["agent"].get("updates"),
-        "observed": all(t["observed"] for t in per_target.values()),
+        "observed": all(t["observed"] for name, t in per_target.items() if targets is None or name in targets),
+        "judged_targets": list(targets) if targets else list(per_target),
     }
 
 
@@ -218,7 +220,8 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
         f"and seed. L is the distributional TD loss (cross-entropy, nats; the paper's Table 1 unit). Differences are "
         f"mean ± s.e. of the paired per-episode differences, p from a two-sided paired t-test (criterion p < {analysis['alpha']}).",
         "",
-        f"**Observed on every seed: {'yes' if analysis['observed'] else 'no'}.**",
+        f"**Observed on every seed: {'yes' if analysis['observed'] else 'no'}** "
+        f"(judged on {', '.join(next(iter(analysis['seeds'].values()), {}).get('judged_targets', ['every target']))}).",
         "",
     ]
     for seed, res in analysis["seeds"].items():
@@ -261,9 +264,12 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def make_demo_report(out: Path, seeds: list[int], preset: str, episodes_per_target: int, alpha: float = 0.05) -> dict[str, Any]:
-    """Analyse every seed, draw figures 4a (against the random policy's and the still
-    camera's evaluated levels), 6a and 8, and write ``out/report/demo.{json,md}``."""
+def make_demo_report(
+    out: Path, seeds: list[int], preset: str, episodes_per_target: int, alpha: float = 0.05, targets: tuple[str, ...] | None = None
+) -> dict[str, Any]:
+    """Analyse every seed (observed when every target in ``targets``, default all, is), draw
+    figures 4a (against the random policy's and the still camera's evaluated levels), 6a and
+    8, and write ``out/report/demo.{json,md}``."""
     from looking.analysis import paper_figures as pf
     from looking.analysis.report import curve_groups, figure6a, hand_center
 
@@ -275,7 +281,7 @@ def make_demo_report(out: Path, seeds: list[int], preset: str, episodes_per_targ
         "preset": preset,
         "episodes_per_target": episodes_per_target,
         "alpha": alpha,
-        "seeds": {str(seed): analyse_seed(res, alpha) for seed, res in loaded.items()},
+        "seeds": {str(seed): analyse_seed(res, alpha, targets) for seed, res in loaded.items()},
     }
     analysis["observed"] = all(s["observed"] and s["paired"] for s in analysis["seeds"].values())
     effects = {str(seed): _load_effect(out / f"ours-s{seed}") for seed in seeds}
