@@ -252,3 +252,23 @@ def test_relabelled_losses_are_the_mean_of_each_targets_losses(fused):
 def _losses_of_one_step(learner: Learner, batch) -> dict[str, float]:
     metrics = learner.step(batch)
     return {k: metrics[k] for k in ("predictor_loss", "critic_loss", "policy_loss")}
+
+
+def test_an_agent_that_cannot_learn_costs_only_the_predictor_update():
+    """The Random and Geometric baselines (policy and critic rates 0): step() is the
+    predictor's update alone, which is what the full update would have changed."""
+    cfg = tiny_config()
+    batch = filled_replay(cfg).sample(8)
+    torch.manual_seed(0)
+    frozen = _learner_with_rates(cfg, 1e-3, 0.0, 0.0, fused=True)
+    torch.manual_seed(0)
+    alone = _learner_with_rates(cfg, 1e-3, 0.0, 0.0, fused=True)
+    assert not frozen.agent_learns and _learner_with_rates(cfg, 1e-3, 1e-4, 0.0, fused=True).agent_learns
+    agent_before = _snapshot(frozen.agent)
+    torch.manual_seed(1)
+    metrics = frozen.step(batch)
+    torch.manual_seed(1)
+    alone.predictor_step(batch)
+    assert all(torch.equal(a, b) for a, b in zip(frozen.predictor.parameters(), alone.predictor.parameters()))
+    assert not _changed(agent_before, frozen.agent) and frozen.updates == 1
+    assert "predictor_loss" in metrics and "critic_loss" not in metrics

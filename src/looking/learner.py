@@ -364,8 +364,20 @@ class Learner:
         self.updates += 1
         return {"predictor_loss": float(predictor_loss.detach()), **self._error_metrics(errors)}
 
+    @property
+    def agent_learns(self) -> bool:
+        """Whether an update can change the agent (False for the Random and Geometric
+        baselines, whose policy and critic learning rates are 0)."""
+        return self.cfg.agent.policy_lr > 0 or self.cfg.agent.critic_lr > 0
+
     def step(self, batch: Batch) -> dict[str, float]:
-        """One update of all three networks; returns scalar metrics."""
+        """One update of all three networks; returns scalar metrics. When the agent cannot
+        learn (:attr:`agent_learns` False), only the predictor's update is computed: Adam at
+        rate 0 leaves the agent and its targets as they are, so this is the same training
+        at about half the update's cost (not bit for bit: the agent's random shifts are not
+        drawn), and the metrics have no agent losses."""
+        if not self.agent_learns:
+            return self.predictor_step(batch)
         dev, sup, n = self.device, self.sup, self.sup.n_step
         frames, sensors, action, target_idx = self._window(batch)
         bsz, num_sensors = frames.shape[0], len(self.sensor_names)

@@ -401,7 +401,7 @@ class Trainer(RunBase):
                     bar.set_postfix(
                         upd=self.learner.updates,
                         pred=f"{last_update_metrics['predictor_loss']:.3g}",
-                        critic=f"{last_update_metrics['critic_loss']:.3g}",
+                        critic=f"{last_update_metrics.get('critic_loss', float('nan')):.3g}",
                         refresh=False,
                     )
                 if time.monotonic() - last_ckpt >= cfg.checkpoint_every_s:
