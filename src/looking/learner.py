@@ -374,7 +374,8 @@ class Learner:
         """One update of all three networks; returns scalar metrics. When the agent cannot
         learn (:attr:`agent_learns` False), only the predictor's update is computed: Adam at
         rate 0 leaves the agent and its targets as they are, so this is the same training
-        at about half the update's cost (not bit for bit: the agent's random shifts are not
+        at about two thirds of the update's time (measured: 0.63 and 0.67 for the
+        conventional and foveal camera at cpu-demo sizes; not bit for bit: the agent's random shifts are not
         drawn), and the metrics have no agent losses."""
         if not self.agent_learns:
             return self.predictor_step(batch)
