@@ -7,27 +7,28 @@ import pytest
 import torch
 
 from looking.analysis import behaviours as bh
+from looking.analysis import stats
 from looking.analysis.demo import behaviours_markdown
 
 
 def test_mcnemar_exact_known_values():
-    assert bh.mcnemar_exact(10, 0) == pytest.approx(2 * 0.5**10)
-    assert bh.mcnemar_exact(0, 0) == 1.0
-    assert bh.mcnemar_exact(3, 3) == pytest.approx(1.0)
+    assert stats.mcnemar_exact(10, 0) == pytest.approx(2 * 0.5**10)
+    assert stats.mcnemar_exact(0, 0) == 1.0
+    assert stats.mcnemar_exact(3, 3) == pytest.approx(1.0)
     # b = 1, c = 5: 2 * P(X <= 1), X ~ Bin(6, 1/2) = 2 * 7 / 64.
-    assert bh.mcnemar_exact(1, 5) == pytest.approx(14 / 64)
+    assert stats.mcnemar_exact(1, 5) == pytest.approx(14 / 64)
 
 
 def test_energy_distance_separates_shifted_samples_only():
     rng = np.random.default_rng(0)
     x, y = rng.normal(size=(30, 3)), rng.normal(size=(30, 3))
-    assert bh.energy_distance_test(x, x, permutations=200)["energy_distance"] == pytest.approx(0.0, abs=1e-12)
-    same = bh.energy_distance_test(x, y, permutations=500)
-    shifted = bh.energy_distance_test(x, y + [2.0, 0.0, 0.0], permutations=500)
+    assert stats.energy_distance_test(x, x, permutations=200)["energy_distance"] == pytest.approx(0.0, abs=1e-12)
+    same = stats.energy_distance_test(x, y, permutations=500)
+    shifted = stats.energy_distance_test(x, y + [2.0, 0.0, 0.0], permutations=500)
     assert same["p"] > 0.05 and shifted["p"] < 0.01 and shifted["energy_distance"] > same["energy_distance"]
     assert shifted["p"] >= 1 / 501  # the observed labelling counts
     with pytest.raises(ValueError, match="at least 2 points"):
-        bh.energy_distance_test(x[:1], y)
+        stats.energy_distance_test(x[:1], y)
 
 
 def _visible(n, start_in, found_at):

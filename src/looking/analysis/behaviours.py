@@ -31,40 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from looking.analysis.stats import energy_distance_test, mcnemar_exact, paired_t
+
 #: Steps counted as "the episode's end" when asking where the target is framed: the last one.
 END = -1
-
-
-def mcnemar_exact(b: int, c: int) -> float:
-    """Two-sided exact McNemar p-value for ``b`` and ``c`` discordant pairs (a binomial
-    test of b against n = b + c at one half); 1.0 when there are none."""
-    from scipy import stats
-
-    n = b + c
-    if n == 0:
-        return 1.0
-    return float(stats.binomtest(b, n, 0.5).pvalue)
-
-
-def energy_distance_test(x: np.ndarray, y: np.ndarray, permutations: int = 2000, seed: int = 0) -> dict[str, float]:
-    """Energy distance between two samples of points (rows) and its permutation p-value
-    (the fraction of label shufflings, with the observed one counted, whose distance is at
-    least as large)."""
-    x, y = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(y, float))
-    if len(x) < 2 or len(y) < 2 or x.shape[1] != y.shape[1]:
-        raise ValueError(f"an energy-distance test needs two samples of at least 2 points of one dimension, got {x.shape} and {y.shape}")
-    z = np.concatenate([x, y])
-    d = np.linalg.norm(z[:, None, :] - z[None, :, :], axis=-1)
-    n = len(x)
-
-    def stat(idx: np.ndarray) -> float:
-        a, b = idx[:n], idx[n:]
-        return float(2 * d[np.ix_(a, b)].mean() - d[np.ix_(a, a)].mean() - d[np.ix_(b, b)].mean())
-
-    observed = stat(np.arange(len(z)))
-    rng = np.random.default_rng(seed)
-    as_large = sum(stat(rng.permutation(len(z))) >= observed - 1e-12 for _ in range(permutations))
-    return {"energy_distance": observed, "p": (as_large + 1) / (permutations + 1), "permutations": permutations}
 
 
 def _visible(rec: dict[str, Any]) -> np.ndarray:
@@ -195,8 +165,6 @@ def swapped_target(own: dict[str, Any], swapped: dict[str, Any], alpha: float = 
     """The policy told the episode's own target against the same policy told another's,
     on the same episodes and scored on the episode's own target: end L is lower with the
     own one-hot (paired t-test, two-sided)."""
-    from looking.analysis.demo import paired_t
-
     test = paired_t(swapped["end_L"], own["end_L"])  # positive: the swapped one-hot ends worse
     return {
         "end_L": {"own": float(np.mean(own["end_L"])), "swapped": float(np.mean(swapped["end_L"]))},

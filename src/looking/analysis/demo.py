@@ -20,12 +20,12 @@ L is the paper's unit, the distributional TD loss value (a cross-entropy, nats).
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from looking.analysis.stats import paired_t
 from looking.checkpoint import write_atomic_text
 
 #: Evaluation files of a demo seed, by role: (job directory prefix, file under its eval/).
@@ -36,23 +36,6 @@ ROLES: dict[str, tuple[str, str]] = {
     "random_baseline": ("random", "agent.json"),
     "blind": ("blind", "agent.json"),
 }
-
-
-def paired_t(a: list[float] | np.ndarray, b: list[float] | np.ndarray) -> dict[str, float]:
-    """Paired t-test of a against b (two-sided): mean and s.e. of a - b, t, p and n."""
-    from scipy import stats
-
-    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if x.shape != y.shape or x.ndim != 1 or len(x) < 2:
-        raise ValueError(f"a paired test needs two equally long series of at least 2 values, got {x.shape} and {y.shape}")
-    d = x - y
-    se = float(d.std(ddof=1) / math.sqrt(len(d)))
-    if se == 0.0:
-        t, p = (math.inf if d.mean() > 0 else -math.inf if d.mean() < 0 else 0.0), (0.0 if d.mean() != 0 else 1.0)
-    else:
-        res = stats.ttest_rel(x, y)
-        t, p = float(res.statistic), float(res.pvalue)
-    return {"mean_diff": float(d.mean()), "se": se, "t": t, "p": p, "n": int(len(d))}
 
 
 #: Evaluations a demo seed may also hold: the swapped-target test's (section 4.6).

@@ -17,7 +17,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from looking.analysis.demo import paired_t
+from looking.analysis.stats import paired_t
 from looking.checkpoint import latest_checkpoint, milestones, step_of, write_atomic_text
 from looking.evaluation.rollouts import evaluate_run
 
