@@ -35,6 +35,8 @@ def test_widening_is_linear_between_its_updates_and_off_by_default():
     assert reset_options(off, 0, {"target_index": 1}) == {"target_index": 1}
     assert reset_options(cfg, 0, {"target_index": 1})["target_index"] == 1
     assert not PRESETS["paper"].curriculum.enabled
+    paper_world = PRESETS["cpu-paper"]  # the paper's environment exactly, reached by the curriculum
+    assert paper_world.env == EnvConfig() and paper_world.curriculum.enabled
     assert run_config_from_dict(config_to_dict(cfg)).curriculum == cur  # saved and read back with the run
 
 

@@ -573,8 +573,9 @@ def _cpu_demo() -> RunConfig:
       with ``compare_views``, docs/evaluation.md);
     - smaller networks (torsos (8, 16, 16), predictor MLP (128,), policy (64, 64), critic
       (128, 128)), batch 32, a 100k replay, predictor and policy learning rates 3e-4;
-    - 140,000 agent steps (2,333 episodes, about 34,000 updates): the slowest seed measured
-      (7) first passed the demo's tests at 110,000, seed 11 at 90,000 (docs/results-cpu-demo.md).
+    - 150,000 agent steps (2,500 episodes, about 37,000 updates): the slowest of the three
+      report seeds measured (12) first passed the demo's tests at 120,000, seed 7 at 110,000,
+      seed 11 at 90,000 (docs/results-cpu-demo.md); 1.25x the slowest.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
@@ -597,11 +598,39 @@ def _cpu_demo() -> RunConfig:
         predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=3e-4, augment_shift=2),
         agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, n_step=3),
         replay=ReplayConfig(capacity=100_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
-        total_env_steps=140_000,
+        total_env_steps=150_000,
         milestone_every_steps=10_000,
         checkpoint_every_s=300.0,
         log_every_updates=100,
         preset="cpu-demo",
+    )
+
+
+def _cpu_paper() -> RunConfig:
+    """The paper's world at the scale of a 2-core CPU (docs/results-cpu-paper.md).
+
+    The environment is exactly ``EnvConfig()``'s, the paper's: the whole-sphere reset (the
+    hand out of view about half the time), the foveal camera (5 x 21 px) and all five target
+    sensors, no occluder, no sensor noise. Sized for this machine as ``cpu-demo`` is: its
+    networks, batch 32, 3-step returns, 2 px predictor shift, and the 3x predictor and
+    critic learning rates (1e-3, 3e-4) with a 2 px agent shift that ``cpu-demo``'s probes
+    measured (docs/results-cpu-demo.md). One addition the issue allows: the reset
+    curriculum, widening from ``cpu-demo``'s frontal reset to the whole sphere between
+    learner updates 2,500 and 20,000 (about 12,000 and 82,000 env steps), so the predictor
+    first learns where it generalizes; the evaluation is on the whole sphere.
+    120,000 env steps, a milestone every 20,000 (``looking time-to-effect --targets
+    wrist_flexion wrist_deviation``).
+    """
+    base = _cpu_demo()
+    return dataclasses.replace(
+        base,
+        env=EnvConfig(camera=CameraConfig(kind="foveal")),
+        predictor=dataclasses.replace(base.predictor, learning_rate=1e-3),
+        agent=dataclasses.replace(base.agent, critic_lr=3e-4, augment_shift=2),
+        curriculum=CurriculumConfig(widen_from_updates=2_500, widen_until_updates=20_000),
+        total_env_steps=120_000,
+        milestone_every_steps=20_000,
+        preset="cpu-paper",
     )
 
 
@@ -616,7 +645,13 @@ def _paper() -> RunConfig:
 
 
 #: Named starting points for ``looking train --preset``; flags given after it override fields.
-PRESETS: dict[str, RunConfig] = {"smoke": _smoke(), "cpu-small": _cpu_small(), "cpu-demo": _cpu_demo(), "paper": _paper()}
+PRESETS: dict[str, RunConfig] = {
+    "smoke": _smoke(),
+    "cpu-small": _cpu_small(),
+    "cpu-demo": _cpu_demo(),
+    "cpu-paper": _cpu_paper(),
+    "paper": _paper(),
+}
 
 
 def preset_config(name: str, **changes: Any) -> RunConfig:
