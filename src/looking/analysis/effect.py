@@ -78,11 +78,11 @@ def time_to_effect(
     if not points:
         raise FileNotFoundError(f"{run} has no milestones or checkpoints to evaluate")
     cache = run / "eval" / "effect"
+    subset = "" if targets is None else "-" + "+".join(targets)  # a subset's evaluations are other episodes: their own files
     scanned = []
     for point in tqdm(points, desc="time to effect", unit="point", disable=not progress):
         results = {}
         for policy in EFFECT_POLICIES:
-            subset = "" if targets is None else "-" + "+".join(targets)
             path = cache / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}{subset}.json"
             if path.exists():
                 results[policy] = json.loads(path.read_text())
