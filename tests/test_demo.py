@@ -103,13 +103,14 @@ def test_demo_experiment_end_to_end(tmp_path):
     out = tmp_path / "demo"
     env = preset_config("cpu-demo").env.replace(episode_seconds=2.0)
     overrides = {"total_env_steps": 240, "milestone_every_steps": 120, "env": env}
-    result = run_experiment("demo", out, preset="smoke", seeds=1, episodes_per_target=3, progress=False, overrides=overrides)
+    result = run_experiment("demo", out, preset="smoke", seeds=1, first_seed=1, episodes_per_target=3, progress=False, overrides=overrides)
     analysis = json.loads((out / "report" / "demo.json").read_text())
     assert result["observed"] == analysis["observed"]
-    seed0 = analysis["seeds"]["0"]
-    assert seed0["paired"] is True
-    assert set(seed0["per_target"]) == {"wrist_flexion", "wrist_deviation"}
-    for t in seed0["per_target"].values():
+    assert list(analysis["seeds"]) == ["1"]  # --first-seed 1: seed 0 (a tuning seed, say) is not run
+    seed1 = analysis["seeds"]["1"]
+    assert seed1["paired"] is True
+    assert set(seed1["per_target"]) == {"wrist_flexion", "wrist_deviation"}
+    for t in seed1["per_target"].values():
         assert set(t["tests"]) == {
             "improvement_vs_random_policy",
             "improvement_vs_still_camera",
@@ -117,12 +118,13 @@ def test_demo_experiment_end_to_end(tmp_path):
             "end_L_vs_blind",
         }
         assert all(0.0 <= x["p"] <= 1.0 and x["n"] == 3 for x in t["tests"].values())
-    effect = analysis["time_to_effect"]["0"]  # each Ours run's milestones were scanned
-    assert effect["points"] == 2 and (out / "ours-s0" / "eval" / "time_to_effect.json").exists()
+    effect = analysis["time_to_effect"]["1"]  # each Ours run's milestones were scanned
+    assert not (out / "ours-s0").exists()
+    assert effect["points"] == 2 and (out / "ours-s1" / "eval" / "time_to_effect.json").exists()
     assert "## Time to effect" in (out / "report" / "demo.md").read_text()
     for name in ("fig4a_improvement.png", "fig6a_first_last.png", "fig8_camera_positions.png", "demo.md"):
         assert (out / "report" / name).stat().st_size > 0
-    behaviours = seed0["behaviours"]  # section 4's tests, from the agent's, random policy's and swapped evaluations
+    behaviours = seed1["behaviours"]  # section 4's tests, from the agent's, random policy's and swapped evaluations
     assert set(behaviours["per_target"]) == {"wrist_flexion", "wrist_deviation"}
     for t in behaviours["per_target"].values():
         assert {"finding_the_hand", "framing", "swapped_target"} <= set(t)
@@ -130,18 +132,18 @@ def test_demo_experiment_end_to_end(tmp_path):
         assert 0.0 <= t["swapped_target"]["test"]["p"] <= 1.0
     assert list(behaviours["viewpoints"]) == ["wrist_flexion vs wrist_deviation"]
     assert "the behaviours of section 4" in (out / "report" / "demo.md").read_text()
-    agent = json.loads((out / "ours-s0" / "eval" / "agent.json").read_text())
-    swapped = json.loads((out / "ours-s0" / "eval" / "swapped.json").read_text())
+    agent = json.loads((out / "ours-s1" / "eval" / "agent.json").read_text())
+    swapped = json.loads((out / "ours-s1" / "eval" / "swapped.json").read_text())
     for name, rec in agent["per_target"].items():
         assert [len(v) for v in rec["visible"]] == [11] * 3  # steps 0 to 10 of a 2 s episode
         assert [v[-1] for v in rec["visible"]] == [int(e[0]) for e in rec["end_visible"]]
         assert swapped["per_target"][name]["hand_digest"] == rec["hand_digest"]  # the same episodes, another one-hot
-    zero = json.loads((out / "ours-s0" / "eval" / "zero.json").read_text())
+    zero = json.loads((out / "ours-s1" / "eval" / "zero.json").read_text())
     for rec in zero["per_target"].values():  # the still camera never moves
         assert all(np.allclose(t[0], t[-1], atol=1e-4) for t in rec["trajectories"])
-    mtime = (out / "ours-s0" / "eval" / "random.json").stat().st_mtime
-    run_experiment("demo", out, preset="smoke", seeds=1, episodes_per_target=3, progress=False, overrides=overrides)
-    assert (out / "ours-s0" / "eval" / "random.json").stat().st_mtime == mtime
+    mtime = (out / "ours-s1" / "eval" / "random.json").stat().st_mtime
+    run_experiment("demo", out, preset="smoke", seeds=1, first_seed=1, episodes_per_target=3, progress=False, overrides=overrides)
+    assert (out / "ours-s1" / "eval" / "random.json").stat().st_mtime == mtime
 
 
 def test_demo_defaults_and_help(capsys):

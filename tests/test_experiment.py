@@ -33,6 +33,11 @@ def test_plan_lists_every_run_the_table_and_figures_need():
         plan("nonsense", base, seeds=1)
     with pytest.raises(ValueError, match="seeds"):
         plan("table1", base, seeds=0)
+    later = plan("demo", base, seeds=2, first_seed=2)  # report seeds after the tuning seeds 0 and 1
+    assert [j.name for j in later] == ["ours-s2", "random-s2", "blind-s2", "ours-s3", "random-s3", "blind-s3"]
+    assert [j.seed for j in later] == [2, 2, 2, 3, 3, 3]
+    with pytest.raises(ValueError, match="first_seed"):
+        plan("demo", base, seeds=1, first_seed=-1)
 
 
 @pytest.mark.timeout(900)

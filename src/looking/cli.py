@@ -354,6 +354,7 @@ def report(
 def experiment(
     name: Annotated[Literal["table1", "noise", "fovea", "occluder", "demo"], tyro.conf.Positional],
     seeds: int | None = None,
+    first_seed: int = 0,
     preset: str | None = None,
     out: Path | None = None,
     actors: int = 0,
@@ -382,7 +383,9 @@ def experiment(
 
     Args:
         name: the experiment.
-        seeds: seeds 0 .. SEEDS-1 (default 2 for demo, else 1).
+        seeds: how many training seeds: FIRST_SEED .. FIRST_SEED+SEEDS-1 (default 2 for
+            demo, else 1).
+        first_seed: the first training seed (e.g. 2 to leave out seeds 0 and 1, tuned on).
         preset: budgets and networks of every run (looking train --preset; default cpu-demo
             for demo, else smoke).
         out: experiment directory (default runs/experiments/NAME-PRESET).
@@ -431,6 +434,7 @@ def experiment(
         cpus_per_job=cpus_per_job,
         ray_address=ray_address,
         judge_targets=targets or None,
+        first_seed=first_seed,
         **kwargs,
     )
     if name == "demo" and not no_report:

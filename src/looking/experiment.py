@@ -86,15 +86,18 @@ def plan(
     alphas: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.4),
     offsets: tuple[float, ...] = (-0.5, 0.0, 0.5),
     noise_resolution: int = 47,
+    first_seed: int = 0,
 ) -> list[Job]:
-    """The jobs of ``experiment`` for seeds 0 .. seeds-1."""
+    """The jobs of ``experiment`` for seeds ``first_seed`` .. ``first_seed + seeds - 1``."""
     if experiment not in EXPERIMENTS:
         raise ValueError(f"experiment={experiment!r} is unknown; allowed {', '.join(EXPERIMENTS)}")
     if seeds < 1:
         raise ValueError(f"seeds={seeds} is out of range; allowed >= 1")
+    if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
+        raise ValueError(f"first_seed={first_seed!r} is out of range; allowed integers >= 0")
     env = base.env
     jobs: list[Job] = []
-    for seed in range(seeds):
+    for seed in seed_range(first_seed, seeds):
         if experiment == "table1":
             for camera in cameras:
                 for method in ("blind", "random", "geometric", "ours", "oracle"):
@@ -116,6 +119,12 @@ def plan(
             cfg = dataclasses.replace(base, env=env.replace(occluder=True))
             jobs.append(Job(f"occluder-s{seed}", "ours", "foveal", seed, cfg))
     return jobs
+
+
+def seed_range(first_seed: int, seeds: int) -> list[int]:
+    """The training seeds of an experiment: ``seeds`` of them from ``first_seed`` on (a
+    later start keeps tuning seeds out of a report: ``--first-seed 2 --seeds 2``)."""
+    return list(range(first_seed, first_seed + seeds))
 
 
 def _clear_unstarted(path: Path) -> None:
@@ -148,12 +157,14 @@ def run_experiment(
     cpus_per_job: float = 1.0,
     ray_address: str | None = None,
     judge_targets: tuple[str, ...] | None = None,
+    first_seed: int = 0,
     **plan_kwargs: Any,
 ) -> dict[str, Any]:
     """Run (or continue) every job of ``experiment`` into ``out``, then ``looking report``.
 
     ``preset``, ``seeds`` and ``episodes_per_target`` default per experiment
     (:func:`experiment_default`: cpu-demo, 2 and 48 for ``demo``; smoke, 1 and 5 otherwise).
+    The seeds are ``first_seed`` .. ``first_seed + seeds - 1``.
 
     ``parallel_jobs`` > 1 runs jobs as Ray tasks (see the module docstring). A job that fails
     stops the sweep: no new job starts, those running finish, then the error is raised;
@@ -171,14 +182,15 @@ def run_experiment(
         raise ValueError(f"cpus_per_job={cpus_per_job} is out of range; allowed > 0")
     # ray_address also reaches the runs, for their actors when the jobs run one by one here.
     base = preset_config(preset, actors=actors, ray_address=ray_address, **(overrides or {}))
-    jobs = plan(experiment, base, seeds, **plan_kwargs)
+    jobs = plan(experiment, base, seeds, first_seed=first_seed, **plan_kwargs)
+    seed_list = seed_range(first_seed, seeds)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     status_path = out / "experiment.json"
     status: dict[str, Any] = {
         "experiment": experiment,
         "preset": preset,
-        "seeds": seeds,
+        "seeds": seed_list,
         "jobs": {j.name: "pending" for j in jobs},
         "runs": json.loads(status_path.read_text()).get("runs", {}) if status_path.exists() else {},
     }
@@ -208,12 +220,12 @@ def run_experiment(
         bar.close()
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
     if experiment == "demo":
-        _evaluate_demo_policies(out, seeds, episodes_per_target)
-        _demo_time_to_effect(out, seeds, episodes_per_target, progress, judge_targets)
+        _evaluate_demo_policies(out, seed_list, episodes_per_target)
+        _demo_time_to_effect(out, seed_list, episodes_per_target, progress, judge_targets)
         if report:
             from looking.analysis.demo import make_demo_report
 
-            analysis = make_demo_report(out, list(range(seeds)), preset, episodes_per_target, targets=judge_targets)
+            analysis = make_demo_report(out, seed_list, preset, episodes_per_target, targets=judge_targets)
             result["report"] = str(out / "report" / "demo.md")
             result["observed"] = analysis["observed"]
         return result
@@ -224,7 +236,7 @@ def run_experiment(
     return result
 
 
-def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> None:
+def _evaluate_demo_policies(out: Path, seeds: list[int], episodes_per_target: int) -> None:
     """Ours' predictor with a random-action policy, a still camera and its own policy told
     the next target's one-hot (the swapped-target test), on the very episodes its agent was
     evaluated on (``ours-sK/eval/{random,zero,swapped}.json``; done ones are kept)."""
@@ -232,7 +244,7 @@ def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> 
     from looking.evaluation.baselines import EVAL_SEED_OFFSET
     from looking.evaluation.rollouts import write_evaluation
 
-    for seed in range(seeds):
+    for seed in seeds:
         run = out / f"ours-s{seed}"
         several = len(load_run_config(run).env.target_sensors) > 1
         for policy in ("random", "zero", "swapped") if several else ("random", "zero"):
@@ -241,7 +253,7 @@ def _evaluate_demo_policies(out: Path, seeds: int, episodes_per_target: int) -> 
                 write_evaluation(run, episodes_per_target, policy, seed + EVAL_SEED_OFFSET)
 
 
-def _demo_time_to_effect(out: Path, seeds: int, episodes_per_target: int, progress: bool, targets: tuple[str, ...] | None = None) -> None:
+def _demo_time_to_effect(out: Path, seeds: list[int], episodes_per_target: int, progress: bool, targets: tuple[str, ...] | None = None) -> None:
     """Each Ours run's time to effect (``ours-sK/eval/time_to_effect.json``) when it kept
     milestones: the earliest one whose policy passes the improvement tests (on ``targets``,
     default all), on ``episodes_per_target`` episodes per target of an evaluation seed of its
@@ -249,7 +261,7 @@ def _demo_time_to_effect(out: Path, seeds: int, episodes_per_target: int, progre
     from looking.analysis.effect import time_to_effect
     from looking.checkpoint import milestones
 
-    for seed in range(seeds):
+    for seed in seeds:
         run = out / f"ours-s{seed}"
         if milestones(run) and not (run / "eval" / "time_to_effect.json").exists():
             log.info("time to effect of %s", run)
