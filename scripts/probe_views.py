@@ -1,0 +1,124 @@
+"""Probe: which link fails for a target in the paper's world, the predictor from pixels, the
+joint run's predictor at good views, or the critic? Still cameras at fixed poses around the
+hand, scored on the same held-out hand motions (one JSON line per pose):
+
+    # predictors trained alone at each pose (the Oracle's way), cpu-paper's networks
+    python scripts/probe_views.py alone --poses top,front --episodes 200 --updates 3000
+    # a trained run's predictor, and its critic's value of holding still there
+    python scripts/probe_views.py run runs/paper/p2 --checkpoint runs/paper/p2/milestones/step_0000120000
+
+Poses are (azimuth, elevation, distance, yaw) about the hand (``EnvConfig.camera_pose``):
+elevation pi/2 is straight above; yaw 0 faces the hand. ``alone`` trains on the preset's five
+targets (so the predictor's capacity is shared as in the run) and scores the wrists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+POSES: dict[str, tuple[float, float, float, float]] = {
+    "top": (0.0, math.pi / 2, 0.3, 0.0),
+    "top45": (0.0, 1.1, 0.3, 0.0),
+    "top_far": (0.0, math.pi / 2, 0.6, 0.0),
+    "front": (0.0, 0.35, 0.3, 0.0),
+    "side": (math.pi / 2, 0.35, 0.3, 0.0),
+    # where cpu-paper seed 1's policy ends for both wrists: the bot's shortest distance, level
+    "corner": (0.0, 0.0, 0.2, 0.0),
+}
+WRISTS = ("wrist_flexion", "wrist_deviation")
+
+
+def _end_l(result: dict, targets: tuple[str, ...]) -> dict[str, float]:
+    return {t: float(np.mean(result["per_target"][t]["end_L"])) for t in targets}
+
+
+def alone(args: argparse.Namespace) -> None:
+    from looking.config import preset_config
+    from looking.evaluation.baselines import BLIND_POSE, _fixed_pose
+    from looking.evaluation.predictor_only import train_predictor_only
+    from looking.evaluation.rollouts import evaluate_learner
+
+    poses = {**POSES, "blind": BLIND_POSE}
+    base = preset_config(args.preset)
+    for name in args.poses.split(","):
+        start = time.time()
+        cfg = _fixed_pose(base, base.env.camera.kind, args.seed, poses[name])
+        learner = train_predictor_only(cfg, args.episodes, args.updates, seed=args.seed)
+        result = evaluate_learner(cfg, learner, "zero", args.eval_episodes, args.eval_seed, targets=WRISTS)
+        row = {"probe": "alone", "pose": name, "episodes": args.episodes, "updates": args.updates, "end_L": _end_l(result, WRISTS)}
+        row["per_episode_end_L"] = {t: result["per_target"][t]["end_L"] for t in WRISTS}
+        row["wall_s"] = round(time.time() - start, 1)
+        print(json.dumps(row), flush=True)
+
+
+def run(args: argparse.Namespace) -> None:
+    from looking.actor import Actor, run_episode
+    from looking.analysis.episodes import load_run
+    from looking.env.gym import LookAtEnv
+    from looking.evaluation.rollouts import evaluate_learner
+    from looking.losses import categorical_mean
+    from looking.nets.impala import frames_to_input
+
+    checkpoint = Path(args.checkpoint) if args.checkpoint else None
+    cfg, learner, state, checkpoint, env = load_run(args.run_dir, device=torch.device("cpu"), checkpoint=checkpoint)
+    env.close()
+    names, agent = cfg.env.target_sensors, learner.agent
+    for name in args.poses.split(","):
+        pose_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=POSES[name]))
+        result = evaluate_learner(pose_cfg, learner, "zero", args.eval_episodes, args.eval_seed, targets=WRISTS)
+        # The critic's value of this view: frame pairs of a still camera here, with the policy's
+        # action and with no action, per wrist target's one-hot (mean over the critic's atoms).
+        pose_env = LookAtEnv(pose_cfg.env)
+        pose_env.reset(seed=args.eval_seed)
+        actor = Actor(agent, len(names), 0.0, np.random.default_rng(0), policy="zero")
+        pairs = []
+        for _ in range(args.critic_episodes):
+            episode, _ = run_episode(pose_env, actor, explore=False, options={"target_index": 0})
+            pairs.append(np.stack([episode.frames[:-1], episode.frames[1:]], 1))
+        pose_env.close()
+        critic = {}
+        with torch.no_grad():
+            features = agent.torso(frames_to_input(torch.from_numpy(np.concatenate(pairs))))
+            for t in WRISTS:
+                one_hot = torch.zeros(len(features), len(names))
+                one_hot[:, names.index(t)] = 1.0
+                a_pi = agent.policy(features, one_hot)
+                q = [categorical_mean(agent.critic(features, one_hot, a), learner.critic_atoms).mean().item() for a in (a_pi, torch.zeros_like(a_pi))]
+                critic[t] = {"Q_policy": q[0], "Q_still": q[1], "mean_action": a_pi.mean(0).tolist()}
+        row = {"probe": "run", "run": str(args.run_dir), "checkpoint": checkpoint.name, "env_steps": int(state["env_steps"]), "pose": name}
+        row.update(end_L=_end_l(result, WRISTS), critic=critic)
+        print(json.dumps(row), flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    a = sub.add_parser("alone", help="predictors trained alone at fixed poses")
+    a.add_argument("--preset", default="cpu-paper")
+    a.add_argument("--poses", default="top,front,side,blind")
+    a.add_argument("--episodes", type=int, default=200)
+    a.add_argument("--updates", type=int, default=3000)
+    a.add_argument("--seed", type=int, default=0)
+    r = sub.add_parser("run", help="a run's predictor and critic at fixed poses")
+    r.add_argument("run_dir")
+    r.add_argument("--checkpoint", default=None, help="a milestone directory (default: the latest checkpoint)")
+    r.add_argument("--poses", default="top,top45,top_far,front,side")
+    r.add_argument("--critic-episodes", type=int, default=6)
+    for p in (a, r):
+        p.add_argument("--eval-episodes", type=int, default=16)
+        p.add_argument("--eval-seed", type=int, default=10_000)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    alone(args) if args.command == "alone" else run(args)
+
+
+if __name__ == "__main__":
+    main()
