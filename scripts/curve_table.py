@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from looking.analysis.curves import episode_series
-from looking.logger import read_metrics
+from looking.training.logger import read_metrics
 
 
 def table(run: Path, bucket: int = 10_000) -> list[str]:

@@ -134,7 +134,7 @@ class _EchoAgent(torch.nn.Module):
 
 
 def test_swapped_policy_tells_the_next_targets_one_hot():
-    from looking.actor import Actor, BatchedActor
+    from looking.training.actor import Actor, BatchedActor
 
     obs = {"image": np.zeros((1, 4, 4, 3), np.uint8), "target": np.array([0, 1, 0, 0, 0], np.float32)}
     for policy, expected in (("agent", [0, 1, 0, 0]), ("swapped", [0, 0, 1, 0])):

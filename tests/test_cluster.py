@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from looking.logger import read_metrics
+from looking.training.logger import read_metrics
 
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.xdist_group("ray")  # with test_distributed's: one Ray test at a time (conftest.py)
@@ -69,10 +69,10 @@ def test_a_run_survives_the_loss_of_a_worker_node(tmp_path):
 
 
 def _start_project_ray() -> tuple[subprocess.Popen, str]:
-    """A Ray started by the project's own code (looking.distributed.init_ray), held open."""
+    """A Ray started by the project's own code (looking.training.distributed.init_ray), held open."""
     code = (
         "import ray, sys, time\n"
-        "from looking.distributed import init_ray\n"
+        "from looking.training.distributed import init_ray\n"
         "init_ray(None, num_cpus=1)\n"
         "print(ray.get_runtime_context().gcs_address, flush=True)\n"
         "sys.stdin.read()\n"  # until the test closes our stdin

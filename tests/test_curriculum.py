@@ -68,8 +68,8 @@ def test_reset_ranges_option_moves_only_the_camera_start():
 
 
 def test_a_training_run_widens_its_resets(tmp_path, monkeypatch):
-    from looking.logger import read_metrics
     from looking.training import train
+    from looking.training.logger import read_metrics
 
     seen = []
     real_reset = LookAtEnv.reset

@@ -13,11 +13,11 @@ import time
 import numpy as np
 import pytest
 
-from looking.checkpoint import latest_checkpoint, load_state
 from looking.config import PRESETS
-from looking.distributed import ReplayService
-from looking.logger import read_metrics
 from looking.replay import Episode
+from looking.training.checkpoint import latest_checkpoint, load_state
+from looking.training.distributed import ReplayService
+from looking.training.logger import read_metrics
 
 # Every test that starts Ray runs on one pytest-xdist worker, one at a time: they count the
 # machine's Ray processes before and after (conftest.py).

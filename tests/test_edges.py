@@ -16,11 +16,11 @@ import pytest
 import torch
 
 import looking
-from looking.checkpoint import RunLock, checkpoints, latest_checkpoint, load_state
 from looking.cli import main
 from looking.config import PRESETS
 from looking.errors import CheckpointError, DiskFull, RunDirError, RunLocked
 from looking.training import train
+from looking.training.checkpoint import RunLock, checkpoints, latest_checkpoint, load_state
 
 SMOKE = PRESETS["smoke"]
 

@@ -179,8 +179,8 @@ def test_inertia_not_a_dead_band_keeps_brownian_and_untrained_actions_small():
     an untrained agent's deterministic policy and N(0, 0.3) actions move each joint much
     less than saturated actions do; and with no dead band small actions still move it,
     in proportion (the critic gets a slope where an untrained policy acts)."""
-    from looking.actor import Actor
     from looking.learner import build_networks
+    from looking.training.actor import Actor
 
     cfg = EnvConfig()
     assert cfg.cambot_deadband == 0.0

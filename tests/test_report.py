@@ -172,9 +172,9 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     import dataclasses
 
     from looking.analysis.effect import effect_at, time_to_effect
-    from looking.checkpoint import milestones
     from looking.config import PRESETS
     from looking.training import train
+    from looking.training.checkpoint import milestones
 
     run = tmp_path / "run"
     cfg = dataclasses.replace(

@@ -14,14 +14,14 @@ from pathlib import Path
 import pytest
 import torch
 
-from looking.checkpoint import latest_checkpoint, load_state
 from looking.cli import main
 from looking.config import PRESETS
 from looking.errors import RunLocked
 from looking.learner import Learner, TrainingDiverged
-from looking.logger import read_metrics
-from looking.loop import Trainer
 from looking.training import train
+from looking.training.checkpoint import latest_checkpoint, load_state
+from looking.training.logger import read_metrics
+from looking.training.loop import Trainer
 
 SMOKE = PRESETS["smoke"]
 
@@ -109,7 +109,7 @@ def test_acting_beside_learning_changes_when_not_what_is_learned(tmp_path, monke
     threaded = train(cfg, tmp_path / "threaded", progress=False)
     process = train(dataclasses.replace(cfg, acting="process", total_env_steps=80), tmp_path / "process", progress=False)
     train(None, tmp_path / "process", resume=True, progress=False, total_env_steps=160)
-    monkeypatch.setattr("looking.loop.ThreadPoolExecutor", _InlineExecutor)
+    monkeypatch.setattr("looking.training.loop.ThreadPoolExecutor", _InlineExecutor)
     inline = train(cfg, tmp_path / "inline", progress=False)
     a, b, c = (_params(tmp_path / r) for r in ("threaded", "inline", "process"))
     for key in a:

@@ -240,8 +240,8 @@ def test_warp_reset_distributions_and_sensor_statistics_match_cpu(warp_env):
 
 
 def test_batched_actor_acts_for_every_world_as_the_single_actor_does():
-    from looking.actor import Actor, BatchedActor
     from looking.nets.heads import Agent
+    from looking.training.actor import Actor, BatchedActor
 
     torch.manual_seed(0)
     agent = Agent(
@@ -290,8 +290,8 @@ def test_warp_training_run_survives_kill_9_and_resumes(tmp_path):
     import signal
     import time
 
-    from looking.checkpoint import latest_checkpoint
-    from looking.logger import read_metrics
+    from looking.training.checkpoint import latest_checkpoint
+    from looking.training.logger import read_metrics
 
     pytest.importorskip("mujoco_warp")
     run = tmp_path / "run"

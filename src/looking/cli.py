@@ -110,8 +110,8 @@ def calibrate(
         env: environment configuration (targets, hand speed, episode length, ...).
         out: also write the JSON here.
     """
-    from looking.checkpoint import write_atomic_text
     from looking.evaluation.calibration import calibrate_blind, calibration_markdown
+    from looking.training.checkpoint import write_atomic_text
 
     _setup_logging()
     _at_least("--episodes", episodes, 1)
@@ -174,7 +174,7 @@ def bench(
     _setup_logging()
     if which == "env" and backend == "warp":
         from looking.bench.env import run_warp
-        from looking.loop import resolve_device
+        from looking.training.loop import resolve_device
 
         result = run_warp(num_worlds=num_worlds, steps=steps, device=str(resolve_device(device)), camera=camera, seed=seed)
     elif which == "env":
@@ -458,7 +458,7 @@ def video(
         seed: reset seed of the episode.
     """
     from looking.analysis.episodes import record_run_episodes, write_video
-    from looking.checkpoint import load_run_config
+    from looking.training.checkpoint import load_run_config
 
     _setup_logging()
     cfg = load_run_config(run_dir)
@@ -501,8 +501,8 @@ def train_cli(argv: list[str]) -> dict:
     import time
 
     from looking.config import PRESETS, RunConfig
-    from looking.loop import RESUME_OVERRIDES
     from looking.training import train
+    from looking.training.loop import RESUME_OVERRIDES
 
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--preset", default="smoke")

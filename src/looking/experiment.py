@@ -41,10 +41,10 @@ from typing import Any
 
 from tqdm import tqdm
 
-from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import RunConfig, preset_config
 from looking.evaluation.baselines import run_baseline
 from looking.evaluation.methods import TRAINED_METHODS
+from looking.training.checkpoint import latest_checkpoint, write_atomic_text
 
 log = logging.getLogger(__name__)
 
@@ -240,9 +240,9 @@ def _evaluate_demo_policies(out: Path, seeds: list[int], episodes_per_target: in
     """Ours' predictor with a random-action policy, a still camera and its own policy told
     the next target's one-hot (the swapped-target test), on the very episodes its agent was
     evaluated on (``ours-sK/eval/{random,zero,swapped}.json``; done ones are kept)."""
-    from looking.checkpoint import load_run_config
     from looking.evaluation.baselines import EVAL_SEED_OFFSET
     from looking.evaluation.rollouts import write_evaluation
+    from looking.training.checkpoint import load_run_config
 
     for seed in seeds:
         run = out / f"ours-s{seed}"
@@ -259,7 +259,7 @@ def _demo_time_to_effect(out: Path, seeds: list[int], episodes_per_target: int, 
     default all), on ``episodes_per_target`` episodes per target of an evaluation seed of its
     own (20000 + K)."""
     from looking.analysis.effect import time_to_effect
-    from looking.checkpoint import milestones
+    from looking.training.checkpoint import milestones
 
     for seed in seeds:
         run = out / f"ours-s{seed}"
@@ -282,7 +282,7 @@ def _run_parallel(
     tasks are done."""
     import ray
 
-    from looking.distributed import init_ray
+    from looking.training.distributed import init_ray
 
     started_ray = init_ray(ray_address)
     # Ctrl-C must reach this loop even when the parent shell left SIGINT ignored (a

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from looking.logger import read_metrics  # noqa: E402
+from looking.training.logger import read_metrics  # noqa: E402
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:

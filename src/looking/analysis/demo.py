@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from looking.analysis.stats import paired_t
-from looking.checkpoint import write_atomic_text
+from looking.training.checkpoint import write_atomic_text
 
 #: Evaluation files of a demo seed, by role: (job directory prefix, file under its eval/).
 ROLES: dict[str, tuple[str, str]] = {

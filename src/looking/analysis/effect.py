@@ -18,8 +18,8 @@ from typing import Any
 from tqdm import tqdm
 
 from looking.analysis.stats import paired_t
-from looking.checkpoint import latest_checkpoint, milestones, step_of, write_atomic_text
 from looking.evaluation.rollouts import evaluate_run
+from looking.training.checkpoint import latest_checkpoint, milestones, step_of, write_atomic_text
 
 #: The policies each point is evaluated with: the run's, a uniform random one, a still camera.
 EFFECT_POLICIES: tuple[str, ...] = ("agent", "random", "zero")

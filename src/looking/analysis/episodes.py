@@ -11,12 +11,12 @@ import mujoco
 import numpy as np
 import torch
 
-from looking.actor import Actor
-from looking.checkpoint import first_readable, load_run_config, load_state
 from looking.config import RunConfig
 from looking.env.frames import composite_frame
 from looking.env.gym import LookAtEnv
 from looking.learner import Learner
+from looking.training.actor import Actor
+from looking.training.checkpoint import first_readable, load_run_config, load_state
 
 
 def load_run(

@@ -16,9 +16,9 @@ import numpy as np
 from looking.analysis import paper_figures as pf
 from looking.analysis.episodes import record_run_episodes
 from looking.analysis.table import build_table, camera_label, find_results, paper_markdown, to_csv, to_markdown
-from looking.checkpoint import write_atomic_text
 from looking.config import run_config_from_dict
-from looking.logger import read_metrics
+from looking.training.checkpoint import write_atomic_text
+from looking.training.logger import read_metrics
 
 log = logging.getLogger(__name__)
 

@@ -1,7 +1,7 @@
 """``looking bench actors``: env steps/s with 1 and 2 Ray actors pushing into one replay
 service, the learner paused, in one run (rounds alternate 1, 2, 1, 2, ... against drift).
 
-Actors are the training run's own :class:`~looking.distributed.ActorWorker` with the
+Actors are the training run's own :class:`~looking.training.distributed.ActorWorker` with the
 preset's environment and agent network, each with ``CALLS_IN_FLIGHT`` calls queued as in
 training. Also reported: the share of acting time spent inside Ray calls (pushing
 episodes), the goal being under 5 %.
@@ -18,7 +18,7 @@ import numpy as np
 import ray
 
 from looking.config import PRESETS
-from looking.distributed import CALLS_IN_FLIGHT, ActorWorker, init_ray, start_replay_service
+from looking.training.distributed import CALLS_IN_FLIGHT, ActorWorker, init_ray, start_replay_service
 
 
 def _measure(workers: list[Any], weights: Any, seconds: float, episodes_per_push: int) -> dict[str, float]:

@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from looking.checkpoint import latest_checkpoint, write_atomic_text
 from looking.config import RunConfig, config_to_dict
 from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config
+from looking.training.checkpoint import latest_checkpoint, write_atomic_text
 
 log = logging.getLogger(__name__)
 

@@ -13,12 +13,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from looking.actor import Actor, run_episode
 from looking.config import RunConfig
 from looking.env.gym import LookAtEnv
 from looking.learner import Learner
-from looking.loop import episode_metrics, resolve_device
 from looking.replay import DeviceReplay, Replay
+from looking.training.actor import Actor, run_episode
+from looking.training.loop import episode_metrics, resolve_device
 
 
 def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int = 0, camera_policy: str = "zero") -> Learner:
@@ -33,8 +33,8 @@ def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int 
     capacity = max(episodes * (cfg.env.steps_per_episode + 1), 100)
     S = len(cfg.env.target_sensors)
     if cfg.backend == "warp":  # the worlds of a warp run, its images, its device replay
-        from looking.actor import BatchedActor, run_vector_episodes
         from looking.env.vector import make_vec_env
+        from looking.training.actor import BatchedActor, run_vector_episodes
 
         worlds = min(cfg.num_worlds, episodes)
         venv = make_vec_env(cfg.env, worlds, backend="warp", device=str(device))

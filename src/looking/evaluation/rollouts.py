@@ -13,11 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from looking.actor import Actor, run_episode
 from looking.env.gym import LookAtEnv
 from looking.evaluation.methods import method_of
 from looking.learner import Learner
-from looking.loop import EPISODE_METRICS, episode_metrics, resolve_device
+from looking.training.actor import Actor, run_episode
+from looking.training.loop import EPISODE_METRICS, episode_metrics, resolve_device
 
 
 def evaluate_policy(
@@ -28,7 +28,7 @@ def evaluate_policy(
     paired as well).
 
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
-    ... (every :data:`~looking.loop.EPISODE_METRICS`, L in the paper's cross-entropy unit
+    ... (every :data:`~looking.training.loop.EPISODE_METRICS`, L in the paper's cross-entropy unit
     and the same with ``_KL``), "end_uv": [...], "end_visible": [...], "end_camera_pos":
     [...], "visible": [...], "trajectories": [...], "hand_digest": [...]}}, "summary": {name:
     {metric: mean}}}``; ``visible`` is, per episode, whether the target is inside the widest
@@ -70,7 +70,7 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
     worlds play W episodes of one target at once, each target from ``reset(seed=seed +
     index)``, so any two policies evaluated with the same seed see the same episodes.
     Returns the same structure as :func:`evaluate_policy` (W episodes per target)."""
-    from looking.actor import run_vector_episodes
+    from looking.training.actor import run_vector_episodes
 
     per_target: dict[str, dict[str, list]] = {}
     for index, name in enumerate(env.config.target_sensors):
@@ -118,8 +118,8 @@ def evaluate_learner(
 
     with torch.no_grad():
         if cfg.backend == "warp":
-            from looking.actor import BatchedActor
             from looking.env.vector import make_vec_env
+            from looking.training.actor import BatchedActor
 
             if env is not None:
                 env.close()
@@ -148,8 +148,8 @@ def evaluate_run(
     import torch
 
     from looking.analysis.episodes import load_run
-    from looking.checkpoint import load_run_config
     from looking.config import config_to_dict
+    from looking.training.checkpoint import load_run_config
 
     saved = load_run_config(Path(run_dir))
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
@@ -176,7 +176,7 @@ def write_evaluation(
 ) -> tuple[Path, dict[str, Any]]:
     """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``,
     where ``looking report`` and ``looking experiment demo`` look); returns (path, result)."""
-    from looking.checkpoint import write_atomic_text
+    from looking.training.checkpoint import write_atomic_text
 
     result = evaluate_run(str(run_dir), episodes_per_target, policy, seed)
     path = Path(out) if out is not None else Path(run_dir) / "eval" / f"{policy}.json"

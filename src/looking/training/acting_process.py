@@ -32,11 +32,11 @@ def _child(conn: Any, cfg_dict: dict[str, Any]) -> None:
     """The child's loop: build environments and actor, then serve commands until ``close``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the trainer's to handle: it checkpoints and closes us
     torch.set_num_threads(1)
-    from looking.actor import Actor, run_episode
     from looking.config import run_config_from_dict
     from looking.curriculum import reset_options
     from looking.env.gym import LookAtEnv
     from looking.learner import build_networks
+    from looking.training.actor import Actor, run_episode
 
     cfg = run_config_from_dict(cfg_dict)
     envs = [LookAtEnv(cfg.env) for _ in range(cfg.num_envs)]

@@ -38,13 +38,13 @@ import numpy as np
 import ray
 import torch
 
-from looking.actor import Actor, run_episode
 from looking.config import RunConfig
 from looking.curriculum import reset_options
 from looking.env.gym import LookAtEnv
 from looking.learner import build_networks
-from looking.loop import RunBase
 from looking.replay import Batch, Episode, RateLimiter, Replay
+from looking.training.actor import Actor, run_episode
+from looking.training.loop import RunBase
 
 log = logging.getLogger(__name__)
 

@@ -25,8 +25,15 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from looking.actor import Actor, run_episode
-from looking.checkpoint import (
+from looking.config import RunConfig, config_to_dict
+from looking.curriculum import reset_options, widening
+from looking.env.gym import LookAtEnv
+from looking.errors import CheckpointError
+from looking.learner import Learner, TrainingDiverged, prediction_errors
+from looking.nets.impala import frames_to_input
+from looking.replay import Batch, Episode, RateLimiter, Replay
+from looking.training.actor import Actor, run_episode
+from looking.training.checkpoint import (
     checkpoints,
     first_line,
     first_readable,
@@ -38,14 +45,7 @@ from looking.checkpoint import (
     save_milestone,
     write_atomic_text,
 )
-from looking.config import RunConfig, config_to_dict
-from looking.curriculum import reset_options, widening
-from looking.env.gym import LookAtEnv
-from looking.errors import CheckpointError
-from looking.learner import Learner, TrainingDiverged, prediction_errors
-from looking.logger import RunLogger
-from looking.nets.impala import frames_to_input
-from looking.replay import Batch, Episode, RateLimiter, Replay
+from looking.training.logger import RunLogger
 
 log = logging.getLogger(__name__)
 
@@ -442,7 +442,7 @@ class Trainer(RunBase):
         """With ``acting="process"``: start the child and hand it this trainer's generator
         states (fresh seeds, or a checkpoint's), so it continues exactly where they stand."""
         if self.cfg.acting == "process" and self._acting_process is None:
-            from looking.acting_process import ActingProcess
+            from looking.training.acting_process import ActingProcess
 
             self._acting_process = ActingProcess(config_to_dict(self.cfg))
             self._acting_process.restore(self._generator_states())

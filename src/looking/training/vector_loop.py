@@ -1,7 +1,7 @@
 """The one-device training run: a batched actor over the warp backend's worlds, replay in
 device memory, and the learner, alternating as the in-process run does.
 
-:class:`VectorTrainer` is :class:`looking.loop.Trainer` with its acting swapped: each
+:class:`VectorTrainer` is :class:`looking.training.loop.Trainer` with its acting swapped: each
 iteration resets every world (they run in lockstep), plays them to the time limit with one
 policy forward per step for all worlds, and inserts the W episodes into a
 :class:`~looking.replay.DeviceReplay` without leaving the device; the learner then takes
@@ -18,12 +18,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from looking.actor import BatchedActor, VectorEpisodes, run_vector_episodes
-from looking.checkpoint import load_replay
 from looking.config import RunConfig
 from looking.env.vector import make_vec_env
-from looking.loop import RunBase, Trainer
 from looking.replay import DeviceReplay, RateLimiter
+from looking.training.actor import BatchedActor, VectorEpisodes, run_vector_episodes
+from looking.training.checkpoint import load_replay
+from looking.training.loop import RunBase, Trainer
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +36,7 @@ class VectorTrainer(Trainer):
     """A resumable run on the warp backend (``RunConfig.backend = "warp"``).
 
     Args:
-        cfg: the resolved config (see :func:`looking.loop.resolve_run`).
+        cfg: the resolved config (see :func:`looking.training.loop.resolve_run`).
         run_dir: where everything goes.
         checkpoint: the checkpoint to resume from, or None for a new run.
         progress: show a progress bar.
