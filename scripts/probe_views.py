@@ -60,12 +60,12 @@ def alone(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from looking.actor import Actor, run_episode
     from looking.analysis.episodes import load_run
     from looking.env.gym import LookAtEnv
     from looking.evaluation.rollouts import evaluate_learner
     from looking.losses import categorical_mean
     from looking.nets.impala import frames_to_input
+    from looking.training.actor import Actor, run_episode
 
     checkpoint = Path(args.checkpoint) if args.checkpoint else None
     cfg, learner, state, checkpoint, env = load_run(args.run_dir, device=torch.device("cpu"), checkpoint=checkpoint)
