@@ -6,6 +6,10 @@ commands the tests start as subprocesses: two workers' OpenMP pools spinning on 
 cores would run both at a fraction of their speed. Tests that start Ray share the group
 ``ray`` (one worker, one at a time), because they check that a run leaves no Ray process
 behind by counting the machine's Ray processes before and after.
+
+The longest units go first (:func:`pytest_collection_modifyitems`): the ``ray`` group (about
+six minutes of one worker) and then the slow learning tests, so that the short tests fill the
+other worker around them instead of one long test starting last on an otherwise idle suite.
 """
 
 from __future__ import annotations
@@ -17,3 +21,14 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     import torch
 
     torch.set_num_threads(1)
+
+
+def _schedule_rank(item) -> int:
+    if any(m.args[:1] == ("ray",) for m in item.iter_markers("xdist_group")):
+        return 0
+    return 1 if item.get_closest_marker("slow") else 2
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Longest-first: the Ray group, then the slow tests, then the rest (each in file order)."""
+    items.sort(key=_schedule_rank)  # stable, and the same on every worker, as xdist requires

@@ -30,7 +30,6 @@ def test_oracle_beats_random_beats_blind_on_wrist_flexion():
     from looking.evaluation.baselines import BLIND_POSE, ORACLE_POSES
     from looking.evaluation.predictor_only import compare_views
 
-    torch.set_num_threads(2)
     demo = PRESETS["cpu-demo"].env
     cfg = RunConfig(
         env=EnvConfig(
