@@ -619,7 +619,9 @@ def _cpu_paper() -> RunConfig:
     learner updates 2,500 and 20,000 (about 12,000 and 82,000 env steps), so the predictor
     first learns where it generalizes; the evaluation is on the whole sphere.
     120,000 env steps, a milestone every 20,000 (``looking time-to-effect --targets
-    wrist_flexion wrist_deviation``).
+    wrist_flexion wrist_deviation``). Not yet a budget at which the effect holds: on report
+    seeds 2 and 3 each wrist passes the paired tests at some points, never both at once
+    (docs/results-cpu-paper.md).
     """
     base = _cpu_demo()
     return dataclasses.replace(
