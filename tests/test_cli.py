@@ -53,6 +53,7 @@ def test_bench_learner_and_replay_json(capsys):
     result = json.loads(capsys.readouterr().out)
     for camera in ("conventional", "foveal"):
         assert result[camera]["updates_per_s"] > 0 and result[camera]["plain_updates_per_s"] > 0
+        assert result[camera]["relabel_updates_per_s"] > 0 and result[camera]["relabel_cost"] > 0
     main(["bench", "replay", "--capacity", "2000", "--batch-size", "16"])
     result = json.loads(capsys.readouterr().out)
     assert result["bytes_per_transition_over_frame"] <= 1.1 and result["sample_ms"] > 0

@@ -5,7 +5,8 @@ torso (the policy loss recomputes the online torso, policy and critic targets ea
 the target torso, the predictor runs once per window position) in contiguous NCHW.
 "Fused" computes each torso once per batch and runs convolutions channels-last; "fused_bf16"
 adds bf16 autocast of the networks (``RunConfig.precision``), which pays where the hardware has
-bf16 units (AMX or AVX512-BF16 CPUs, any recent GPU). Both
+bf16 units (AMX or AVX512-BF16 CPUs, any recent GPU); "fused_relabel" is the fused update with
+``AgentConfig.relabel_targets`` (its ``relabel_cost`` is the time ratio against "fused"). All
 see the same batches (random frames: speed does not depend on content) and are timed in
 alternating blocks so machine noise hits them alike.
 """
@@ -71,6 +72,8 @@ def run(
         bounds = _bounds(len(cfg.env.target_sensors))
         learners = {"fused": Learner(cfg, bounds, dev, fused=True), "plain": Learner(cfg, bounds, dev, fused=False)}
         learners["fused_bf16"] = Learner(dataclasses.replace(cfg, precision="bf16"), bounds, dev, fused=True)
+        relabel_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, relabel_targets=True))
+        learners["fused_relabel"] = Learner(relabel_cfg, bounds, dev, fused=True)
         if compile:
             learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev, fused=True)
         batches = [replay.sample(batch_size) for _ in range(block)]
@@ -95,12 +98,16 @@ def run(
             done += block
         fused, plain = done / elapsed["fused"], done / elapsed["plain"]
         bf16 = done / elapsed["fused_bf16"]
+        relabel = done / elapsed["fused_relabel"]
         result[kind] = {
             "updates_per_s": fused,
             "plain_updates_per_s": plain,
             "speedup": fused / plain,
             "bf16_updates_per_s": bf16,
             "bf16_speedup": bf16 / plain,
+            # target relabelling's cost: the heads on S copies of each transition
+            "relabel_updates_per_s": relabel,
+            "relabel_cost": fused / relabel,
         }
         if compile:
             compiled = done / elapsed["compiled"]
