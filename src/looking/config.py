@@ -614,23 +614,31 @@ def _cpu_paper() -> RunConfig:
     sensors, no occluder, no sensor noise. Sized for this machine as ``cpu-demo`` is: its
     networks, batch 32, 3-step returns, 2 px predictor shift, and the 3x predictor and
     critic learning rates (1e-3, 3e-4) with a 2 px agent shift that ``cpu-demo``'s probes
-    measured (docs/results-cpu-demo.md). One addition the issue allows: the reset
-    curriculum, widening from ``cpu-demo``'s frontal reset to the whole sphere between
-    learner updates 2,500 and 20,000 (about 12,000 and 82,000 env steps), so the predictor
-    first learns where it generalizes; the evaluation is on the whole sphere.
-    120,000 env steps, a milestone every 20,000 (``looking time-to-effect --targets
-    wrist_flexion wrist_deviation``). Not yet a budget at which the effect holds: on report
-    seeds 2 and 3 each wrist passes the paired tests at some points, never both at once
-    (docs/results-cpu-paper.md).
+    measured (docs/results-cpu-demo.md). Two additions that the paper does not have:
+
+    - the reset curriculum (the issue allows it), widening from ``cpu-demo``'s frontal reset
+      to the whole sphere between learner updates 2,500 and 20,000 (about 12,000 and 82,000
+      env steps), so the predictor first learns where it generalizes; every evaluation is on
+      the whole sphere;
+    - target relabelling (``AgentConfig.relabel_targets``): every sampled transition trains
+      the critic and the policy once per target with that target's own learned reward, so
+      each of the five targets' Q sees all the data (1.04x per update here). Without it no
+      seed passed on both wrists by 120,000 steps.
+
+    200,000 env steps, a milestone every 20,000 (``looking time-to-effect --targets
+    wrist_flexion wrist_deviation``): on seeds 2 and 3 flexion passed the paired tests from
+    120,000 on and both wrists passed at 180,000; at 200,000 seed 2's deviation narrowly
+    missed (p = 0.050). So the effect appears in the paper's world at this budget, but it is
+    not yet a budget with margin, nor confirmed on other seeds (docs/results-cpu-paper.md).
     """
     base = _cpu_demo()
     return dataclasses.replace(
         base,
         env=EnvConfig(camera=CameraConfig(kind="foveal")),
         predictor=dataclasses.replace(base.predictor, learning_rate=1e-3),
-        agent=dataclasses.replace(base.agent, critic_lr=3e-4, augment_shift=2),
+        agent=dataclasses.replace(base.agent, critic_lr=3e-4, augment_shift=2, relabel_targets=True),
         curriculum=CurriculumConfig(widen_from_updates=2_500, widen_until_updates=20_000),
-        total_env_steps=120_000,
+        total_env_steps=200_000,
         milestone_every_steps=20_000,
         preset="cpu-paper",
     )
