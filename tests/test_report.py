@@ -198,6 +198,12 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert named["points"][0]["per_target"] == late["points"][0]["per_target"]
     with pytest.raises(ValueError, match="not the run's"):
         time_to_effect(run, episodes_per_target=2, seed=5, progress=False, targets=("nose",))
+    # A run still training: its latest checkpoint is not a milestone; milestones_only leaves it out.
+    import shutil
+
+    shutil.rmtree(run / "milestones" / "step_0000000080")
+    following = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, milestones_only=True)
+    assert [p["env_steps"] for p in following["points"]] == [40] and following["points"][0] == summary["points"][0]
 
     # the test itself on known numbers: both comparisons must be larger and significant
     def result(imps):

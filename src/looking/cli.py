@@ -252,6 +252,7 @@ def time_to_effect(
     alpha: float = 0.05,
     from_steps: int = 0,
     targets: tuple[str, ...] = (),
+    milestones_only: bool = False,
     no_progress: bool = False,
 ) -> None:
     """The earliest point of a run at which its policy passes the demo's improvement test:
@@ -269,6 +270,8 @@ def time_to_effect(
             is then the earliest from here on).
         targets: evaluate only these targets, and require them to pass (default: all of
             the run's).
+        milestones_only: leave out the latest checkpoint (follow a run that is still
+            training: each call evaluates only the milestones that are new since the last).
         no_progress: no progress bar.
     """
     from looking.analysis.effect import effect_markdown
@@ -279,7 +282,7 @@ def time_to_effect(
     if not 0.0 < alpha < 1.0:
         raise UserError(f"--alpha {alpha} is out of range; allowed (0, 1)")
     try:
-        summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None)
+        summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None, milestones_only=milestones_only)
     except ValueError as error:
         raise UserError(str(error)) from None
     print(effect_markdown(summary))

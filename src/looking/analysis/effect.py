@@ -63,16 +63,19 @@ def time_to_effect(
     progress: bool = True,
     from_steps: int = 0,
     targets: tuple[str, ...] | None = None,
+    milestones_only: bool = False,
 ) -> dict[str, Any]:
     """Evaluate every milestone (from ``from_steps`` env steps on) and the latest checkpoint
     of a run, oldest first; return each point's tests and the earliest point that passes
     (None when none does), with its env steps and training wall time. Written to
     ``RUN_DIR/eval/time_to_effect.json``. With ``from_steps`` the earliest passing point is
     the earliest at or after it (``from_steps`` is recorded). ``targets``: evaluate only
-    these targets, and require them to pass (default: all of the run's)."""
+    these targets, and require them to pass (default: all of the run's). ``milestones_only``:
+    leave out the latest checkpoint (to follow a run that is still training, milestone by
+    milestone, without evaluating each passing periodic checkpoint)."""
     run = Path(run_dir)
     points = [p for p in milestones(run) if step_of(p) >= from_steps]
-    latest = latest_checkpoint(run)
+    latest = None if milestones_only else latest_checkpoint(run)
     if latest is not None and latest.name not in {p.name for p in points}:
         points.append(latest)
     if not points:
