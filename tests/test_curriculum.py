@@ -37,7 +37,7 @@ def test_widening_is_linear_between_its_updates_and_off_by_default():
     assert not PRESETS["paper"].curriculum.enabled
     paper_world = PRESETS["cpu-paper"]  # the paper's environment exactly, reached by the curriculum
     assert paper_world.env == EnvConfig() and paper_world.curriculum.enabled
-    assert paper_world.agent.relabel_targets and not PRESETS["paper"].agent.relabel_targets  # cpu-paper's one agent addition
+    assert paper_world.agent.relabel_targets and not PRESETS["paper"].agent.relabel_targets  # on in cpu-paper only, not the paper's
     assert run_config_from_dict(config_to_dict(cfg)).curriculum == cur  # saved and read back with the run
 
 

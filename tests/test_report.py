@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -199,8 +200,6 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     with pytest.raises(ValueError, match="not the run's"):
         time_to_effect(run, episodes_per_target=2, seed=5, progress=False, targets=("nose",))
     # A run still training: its latest checkpoint is not a milestone; milestones_only leaves it out.
-    import shutil
-
     shutil.rmtree(run / "milestones" / "step_0000000080")
     following = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, milestones_only=True)
     assert [p["env_steps"] for p in following["points"]] == [40] and following["points"][0] == summary["points"][0]

@@ -72,7 +72,7 @@ def time_to_effect(
     the earliest at or after it (``from_steps`` is recorded). ``targets``: evaluate only
     these targets, and require them to pass (default: all of the run's). ``milestones_only``:
     leave out the latest checkpoint (to follow a run that is still training, milestone by
-    milestone, without evaluating each passing periodic checkpoint)."""
+    milestone, without evaluating whichever periodic checkpoint it happens to hold)."""
     run = Path(run_dir)
     points = [p for p in milestones(run) if step_of(p) >= from_steps]
     latest = None if milestones_only else latest_checkpoint(run)
