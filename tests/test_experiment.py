@@ -118,6 +118,9 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     for row in ("Blind (c)", "Blind (f)", "Random (f)", "Geometric (f)", "Ours (f)", "Oracle (f)"):
         assert f"| {row} [" in table
     assert "| Ours (c) [" not in table  # the only conventional Ours run has sensor noise: figure 5, not Table 1
+    # one evaluation episode per target admits no paired test between rows (test_report tests them)
+    assert "Paired steps between neighbouring rows:\n\n(none: no two neighbouring rows share" in table
+    assert json.loads((report / "table1_steps.json").read_text()) == []
     for fig in (
         "fig1_view",
         "fig4a_improvement",

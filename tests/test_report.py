@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from looking.analysis.paper_figures import binned_band
-from looking.analysis.table import build_table, find_results, mean_ci, to_csv, to_markdown, welch_p
+from looking.analysis.table import build_table, find_results, mean_ci, neighbour_steps, steps_markdown, to_csv, to_markdown, welch_p
 from looking.config import PRESETS
 from looking.evaluation.baselines import predictor_updates
 from looking.evaluation.methods import method_config, method_of
@@ -63,6 +63,42 @@ def test_table_aggregates_seeds_and_marks_significance():
     assert len(rows) == 4 * len(SENSORS)
     blind_a = next(r for r in rows if r["row"] == "Blind (f)" and r["sensor"] == "a")
     assert float(blind_a["mean"]) == pytest.approx(2.0) and blind_a["significant"] == "1" and blind_a["seeds"] == "3"
+
+
+def test_neighbour_steps_pair_rows_episode_by_episode_and_pool_seeds():
+    """Each step is a paired t on the same episodes: a constant per-episode offset is
+    significant however noisy the episodes are, which an unpaired test could not say."""
+    rng = np.random.default_rng(0)
+    results = []
+    for seed in (4, 5):
+        base = rng.normal(3.0, 1.0, size=6)  # noisy episodes shared by every method of the seed
+        digest = list(rng.uniform(0, 100, size=6))
+        for method, offset_a, offset_b in (("blind", 0.6, 0.6), ("random", 0.3, 0.3), ("geometric", 0.3, 0.5), ("ours", 0.0, 0.0)):
+            r = _result(method, "foveal", seed, {"a": list(base + offset_a), "b": list(base + offset_b)})
+            for rec in r["per_target"].values():
+                rec["hand_digest"] = digest
+            results.append(r)
+    steps = {(s.upper, s.lower, s.sensor): s for s in neighbour_steps(results)}
+    assert set(steps) == {
+        (up, low, x) for up, low in (("blind", "random"), ("random", "geometric"), ("geometric", "ours")) for x in SENSORS
+    }
+    step = steps[("blind", "random", "a")]
+    assert step.seeds == [4, 5] and step.test["n"] == 12 and step.test["mean_diff"] == pytest.approx(0.3) and step.holds
+    assert steps[("random", "geometric", "a")].test["mean_diff"] == pytest.approx(0.0) and not steps[("random", "geometric", "a")].holds
+    # on sensor b Geometric is 0.2 worse than Random: that step goes the wrong way, however sure
+    wrong = steps[("random", "geometric", "b")]
+    assert wrong.test["mean_diff"] == pytest.approx(-0.2) and wrong.test["p"] < 1e-6 and not wrong.holds
+    md = steps_markdown(list(steps.values()))
+    assert "Blind − Random (f) [2 seeds]" in md and "**+0.300" in md
+    # the solver's slight coupling of camera and hand (digests 0.3 % apart) still pairs; a
+    # seed whose methods played other episodes (10 % apart) is refused, not silently paired
+    blind_a = results[0]["per_target"]["a"]
+    digest = list(blind_a["hand_digest"])
+    blind_a["hand_digest"] = [d * 1.003 for d in digest]
+    assert len(neighbour_steps(results)) == len(steps)
+    blind_a["hand_digest"] = [d * 1.1 for d in digest]
+    with pytest.raises(ValueError, match="not the same evaluation episodes"):
+        neighbour_steps(results)
 
 
 def test_table_rejects_mismatched_or_foreign_results(tmp_path):
@@ -157,6 +193,21 @@ def test_predictor_only_training_uses_the_run_device():
     cfg = dataclasses.replace(PRESETS["smoke"], device="cuda")
     with pytest.raises(ValueError, match="CUDA is not available"):
         train_predictor_only(cfg, episodes=1, updates=1)
+
+
+def test_predictor_only_training_shows_its_progress(capsys):
+    """The Blind and Oracle fits run for most of an hour at a preset's budget: they show bars
+    for the collection and the fit, labelled with the pose."""
+    import dataclasses
+
+    from looking.evaluation.predictor_only import train_predictor_only
+
+    cfg = dataclasses.replace(PRESETS["smoke"], seed=0)
+    cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=(0.0, 0.35, 0.3, 0.0)))
+    learner = train_predictor_only(cfg, episodes=2, updates=1, progress=True, desc="oracle pose 1/6")
+    err = capsys.readouterr().err
+    assert "oracle pose 1/6: collect" in err and "oracle pose 1/6: fit" in err
+    assert learner.updates == 1
 
 
 def test_paper_table_shows_only_the_columns_asked_for():

@@ -1,12 +1,15 @@
 """``looking report``: Table 1 and figures 1, 4 to 9 and an episode video from result files.
 
 Given run, baseline or experiment directories, it finds every ``eval/agent.json``, writes
-``table1.md`` / ``table1.csv`` and, as far as the runs allow, the figures; ``report.md``
+``table1.md`` / ``table1.csv`` (with the paired steps between neighbouring rows, also in
+``table1_steps.json``) and, as far as the runs allow, the figures; ``report.md``
 links them and says which figure needs which runs when one cannot be drawn.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 from pathlib import Path
 from typing import Any
@@ -15,7 +18,16 @@ import numpy as np
 
 from looking.analysis import paper_figures as pf
 from looking.analysis.episodes import record_run_episodes
-from looking.analysis.table import build_table, camera_label, find_results, paper_markdown, to_csv, to_markdown
+from looking.analysis.table import (
+    build_table,
+    camera_label,
+    find_results,
+    neighbour_steps,
+    paper_markdown,
+    steps_markdown,
+    to_csv,
+    to_markdown,
+)
 from looking.config import run_config_from_dict
 from looking.training.checkpoint import write_atomic_text
 from looking.training.logger import read_metrics
@@ -104,10 +116,20 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         }
     )
     note = "Scale of each result:\n" + "\n".join(scale_lines)
+    try:
+        steps = neighbour_steps(in_table)
+        steps_md = steps_markdown(steps)
+        files.append(
+            _write(out / "table1_steps.json", json.dumps([dataclasses.asdict(st) | {"holds": st.holds} for st in steps], indent=2))
+        )
+    except ValueError as error:  # results of one seed on different episodes: no paired steps
+        steps_md = f"(no paired steps: {error})\n"
     files.append(
         _write(
             out / "table1.md",
             to_markdown(table, note)
+            + "\nPaired steps between neighbouring rows:\n\n"
+            + steps_md
             + "\nThe paper's Table 1 (10 seeds, ~72 h on 512 actors and a TPU):\n\n"
             + paper_markdown(table.sensors),
         )
@@ -271,7 +293,9 @@ def fovea_pull_lines(by_offset: dict[float, list[dict[str, Any]]], sensors: tupl
     for s in sensors:
         t = fovea_pull(pooled(by_offset[lo], s), pooled(by_offset[hi], s), lo, hi)
         if "mean_u" in t:
-            lines.append(f"| {s} | {t['mean_u'][0]:+.3f} | {t['mean_u'][1]:+.3f} | {t['diff']:+.3f} | {t['p']:.2g} | {'yes' if t['holds'] else 'no'} |")
+            lines.append(
+                f"| {s} | {t['mean_u'][0]:+.3f} | {t['mean_u'][1]:+.3f} | {t['diff']:+.3f} | {t['p']:.2g} | {'yes' if t['holds'] else 'no'} |"
+            )
         else:
             lines.append(f"| {s} | - | - | - | - | no: {t['reason']} |")
     return lines + [""]

@@ -143,6 +143,121 @@ def build_table(results: list[dict[str, Any]], alpha: float = 0.05) -> Table:
     return table
 
 
+@dataclass
+class Step:
+    """The paired difference between two neighbouring rows of Table 1 for one camera and
+    sensor: ``upper``'s end L minus ``lower``'s on the same evaluation episodes, pooled
+    over the seeds both rows have (positive: the lower row, nearer Ours, is better)."""
+
+    upper: str
+    lower: str
+    camera: str
+    sensor: str
+    seeds: list[int]
+    test: dict[str, float]
+    alpha: float = 0.05
+
+    @property
+    def holds(self) -> bool:
+        """Whether the step goes the paper's way: positive, by a two-sided paired t at alpha."""
+        return bool(self.test["mean_diff"] > 0 and self.test["p"] < self.alpha)
+
+
+#: How closely two methods' hand digests (sum of |sensors| over an episode) must agree for
+#: their episodes to count as the same: MuJoCo's constraint solver is solved for the whole
+#: scene at once, so a camera that moves otherwise (Geometric's servoed yaw) perturbs the
+#: hand's trajectory slightly (measured: 0.02 % and 0.3 % on two episodes of the smoke
+#: preset), where different episodes differ by tens of per cent.
+DIGEST_RTOL = 0.02
+
+#: The order of Table 1's claim, worst first (Ours < Geometric < Random < Blind), then Oracle.
+STEP_ORDER = ("blind", "random", "geometric", "ours", "oracle")
+
+
+def _episodes(r: dict[str, Any], sensor: str) -> tuple[np.ndarray, np.ndarray | None]:
+    rec = r["per_target"][sensor]
+    digest = np.asarray(rec["hand_digest"], dtype=float) if "hand_digest" in rec else None
+    return np.asarray(rec["end_L"], dtype=float), digest
+
+
+def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[Step]:
+    """Paired tests between neighbouring rows (in :data:`STEP_ORDER`, skipping absent ones)
+    of each camera and sensor.
+
+    Every method of a training seed is evaluated on the same episodes (environment seed
+    ``seed + EVAL_SEED_OFFSET``: the same hand motion; the camera's start differs by
+    method), so row against row is paired episode by episode. Episodes are pooled over the
+    seeds that both rows have. Raises ``ValueError`` when two results of one seed did not
+    play the same hand motion (different episode counts or hand digests)."""
+    from looking.analysis.stats import paired_t
+
+    by_key: dict[tuple[str, str, int], dict[str, Any]] = {}
+    for r in results:
+        key = (r["method"], camera_label(r), int(r.get("seed", 0)))
+        if key in by_key:
+            raise ValueError(f"two results for {key[0]} ({key[1]}), seed {key[2]}: {by_key[key].get('path', '?')} and {r.get('path', '?')}")
+        by_key[key] = r
+    cameras = sorted({k[1] for k in by_key})
+    sensors = tuple(results[0]["per_target"]) if results else ()
+    steps = []
+    for camera in cameras:
+        present = [m for m in STEP_ORDER if any(k[0] == m and k[1] == camera for k in by_key)]
+        for upper, lower in zip(present, present[1:]):
+            seeds = sorted(k[2] for k in by_key if k[0] == upper and k[1] == camera and (lower, camera, k[2]) in by_key)
+            if not seeds:
+                continue
+            for sensor in sensors:
+                a_all, b_all = [], []
+                for seed in seeds:
+                    (a, da), (b, db) = _episodes(by_key[(upper, camera, seed)], sensor), _episodes(by_key[(lower, camera, seed)], sensor)
+                    if a.shape != b.shape or (da is not None and db is not None and not np.allclose(da, db, rtol=DIGEST_RTOL)):
+                        raise ValueError(
+                            f"{upper} and {lower} ({camera}), seed {seed}, {sensor}: not the same evaluation episodes "
+                            "(evaluate every method of a seed with the same --seed and --episodes-per-target)"
+                        )
+                    a_all.append(a)
+                    b_all.append(b)
+                if sum(len(a) for a in a_all) < 2:
+                    continue
+                test = paired_t(np.concatenate(a_all), np.concatenate(b_all))
+                steps.append(Step(upper, lower, camera, sensor, seeds, test, alpha))
+    return steps
+
+
+def _step_cell(step: Step | None) -> str:
+    if step is None:
+        return "n/a"
+    t = step.test
+    text = f"{t['mean_diff']:+.3f} (p = {t['p']:.2g}, n = {t['n']})"
+    return f"**{text}**" if step.holds else text
+
+
+def steps_markdown(steps: list[Step]) -> str:
+    """The neighbouring-row steps as a Markdown table: mean paired difference (upper minus
+    lower, nats), its p-value and whether the step goes the paper's way."""
+    if not steps:
+        return "(none: no two neighbouring rows share a seed, a camera and at least two evaluation episodes)\n"
+    sensors = list(dict.fromkeys(s.sensor for s in steps))
+    head = "| step | " + " | ".join(sensors) + " |\n|---|" + "---|" * len(sensors) + "\n"
+    rows: dict[tuple[str, str, str], dict[str, Step]] = {}
+    for s in steps:
+        rows.setdefault((s.camera, s.upper, s.lower), {})[s.sensor] = s
+    lines = []
+    for (camera, upper, lower), cells in rows.items():
+        tag = CAMERA_TAG.get(camera, camera)
+        n_seeds = len(next(iter(cells.values())).seeds)
+
+        label = f"{ROW_NAMES.get(upper, upper)} − {ROW_NAMES.get(lower, lower)} ({tag}) [{n_seeds} seed{'s' if n_seeds != 1 else ''}]"
+        lines.append(f"| {label} | " + " | ".join(_step_cell(cells.get(s)) for s in sensors) + " |")
+    alpha = steps[0].alpha
+    legend = (
+        "\nPaired differences between neighbouring rows: the upper row's end L minus the lower row's on the same "
+        "evaluation episodes (same hand motion), pooled over the seeds both rows have; two-sided paired t-test. "
+        f"Bold: positive at p < {alpha}, the step goes the paper's way (Ours < Geometric < Random < Blind).\n"
+    )
+    return head + "\n".join(lines) + "\n" + legend
+
+
 def _fmt(cell: Cell) -> str:
     ci = "n/a" if math.isnan(cell.ci) else f"{cell.ci:.3f}"
     text = f"{cell.mean:.3f} ± {ci}"

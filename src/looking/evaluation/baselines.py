@@ -62,13 +62,16 @@ def _fixed_pose(base: RunConfig, camera: str, seed: int, pose: tuple[float, ...]
     return dataclasses.replace(base, env=env, seed=seed)
 
 
-def evaluate_fixed_pose(cfg: RunConfig, episodes_per_target: int, seed: int) -> dict[str, Any]:
-    """Train a predictor alone on ``cfg``'s fixed camera pose, then evaluate it there."""
+def evaluate_fixed_pose(
+    cfg: RunConfig, episodes_per_target: int, seed: int, progress: bool = False, desc: str = "predictor"
+) -> dict[str, Any]:
+    """Train a predictor alone on ``cfg``'s fixed camera pose, then evaluate it there
+    (``progress``: bars labelled ``desc`` for its collection and fit)."""
     from looking.evaluation.predictor_only import train_predictor_only
     from looking.evaluation.rollouts import evaluate_learner
 
     episodes = max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
-    learner = train_predictor_only(cfg, episodes, predictor_updates(cfg), seed=seed, camera_policy="zero")
+    learner = train_predictor_only(cfg, episodes, predictor_updates(cfg), seed=seed, camera_policy="zero", progress=progress, desc=desc)
     result = evaluate_learner(cfg, learner, "zero", episodes_per_target, seed + EVAL_SEED_OFFSET)
     result.update(env_steps=episodes * cfg.env.steps_per_episode, updates=learner.updates, pose=list(cfg.env.camera_pose))
     return result
@@ -114,17 +117,23 @@ def run_baseline(
         result = evaluate_run(str(out), episodes_per_target, "agent", seed + EVAL_SEED_OFFSET)
     elif method == "blind":
         cfg = _fixed_pose(base, camera, seed, BLIND_POSE)
-        result = evaluate_fixed_pose(cfg, episodes_per_target, seed)
+        result = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc="blind")
         result["config"] = config_to_dict(cfg)
     else:
-        result = _oracle(base, camera, seed, out, episodes_per_target, poses or ORACLE_POSES)
+        result = _oracle(base, camera, seed, out, episodes_per_target, poses or ORACLE_POSES, progress)
     result.update(meta)
     write_atomic_text(result_path, json.dumps(result))
     return result_path
 
 
 def _oracle(
-    base: RunConfig, camera: str, seed: int, out: Path, episodes_per_target: int, poses: tuple[tuple[float, ...], ...]
+    base: RunConfig,
+    camera: str,
+    seed: int,
+    out: Path,
+    episodes_per_target: int,
+    poses: tuple[tuple[float, ...], ...],
+    progress: bool = False,
 ) -> dict[str, Any]:
     """The Oracle sweep: per sensor, the pose with the lowest mean end-of-episode error."""
     per_pose = []
@@ -135,7 +144,7 @@ def _oracle(
             continue
         log.info("oracle pose %d/%d: %s", k + 1, len(poses), pose)
         cfg = _fixed_pose(base, camera, seed, pose)
-        res = evaluate_fixed_pose(cfg, episodes_per_target, seed)
+        res = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc=f"oracle pose {k + 1}/{len(poses)}")
         write_atomic_text(path, json.dumps(res))
         per_pose.append(res)
     names = list(per_pose[0]["per_target"])

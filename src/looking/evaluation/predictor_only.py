@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from tqdm import trange
 
 from looking.config import RunConfig
 from looking.env.gym import LookAtEnv
@@ -21,12 +22,15 @@ from looking.training.actor import Actor, run_episode
 from looking.training.loop import episode_metrics, resolve_device
 
 
-def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int = 0, camera_policy: str = "zero") -> Learner:
+def train_predictor_only(
+    cfg: RunConfig, episodes: int, updates: int, seed: int = 0, camera_policy: str = "zero", progress: bool = False, desc: str = "predictor"
+) -> Learner:
     """Fit a predictor on ``episodes`` episodes of ``camera_policy`` (zero: hold still).
 
     Uses ``cfg.replay.batch_size``, ``cfg.predictor`` and the learner device ``cfg.device``
     (so on a GPU machine the Blind and Oracle predictors train where Ours does); the agent
-    is never trained.
+    is never trained. ``progress``: bars for the collection and the fit (at a preset's full
+    budget each takes most of an hour on a CPU core), labelled ``desc``.
     """
     torch.manual_seed(seed)
     device = resolve_device(cfg.device)  # before building anything: a bad device fails at once
@@ -42,7 +46,7 @@ def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int 
         shape = venv.single_observation_space["image"].shape
         replay: Replay = DeviceReplay(capacity, shape, S, cfg.agent.n_step, seed=seed, device=device)  # worlds <= episodes
         actor = BatchedActor(learner.agent, 0.0, torch.Generator(device=device).manual_seed(seed), policy=camera_policy)
-        for i in range(-(-episodes // worlds)):
+        for i in trange(-(-episodes // worlds), desc=f"{desc}: collect", unit="batch", disable=not progress):
             batch = run_vector_episodes(venv, actor, explore=False, seed=seed if i == 0 else None)
             replay.add_episodes(batch.frames, batch.sensors, batch.actions, batch.targets, 0)
         venv.close()
@@ -52,11 +56,14 @@ def train_predictor_only(cfg: RunConfig, episodes: int, updates: int, seed: int 
         replay = Replay(capacity, env.observation_space["image"].shape, S, cfg.agent.n_step, seed=seed)
         cpu_actor = Actor(learner.agent, S, 0.0, np.random.default_rng(seed), policy=camera_policy)
         env.reset(seed=seed)
-        for _ in range(episodes):
+        for _ in trange(episodes, desc=f"{desc}: collect", unit="episode", disable=not progress):
             replay.add_episode(run_episode(env, cpu_actor, explore=False)[0])
         env.close()
-    for _ in range(updates):
-        learner.predictor_step(replay.sample(cfg.replay.batch_size))
+    bar = trange(updates, desc=f"{desc}: fit", unit="update", disable=not progress, mininterval=2.0)
+    for i in bar:
+        metrics = learner.predictor_step(replay.sample(cfg.replay.batch_size))
+        if progress and i % 200 == 0:
+            bar.set_postfix(pred=f"{metrics['predictor_loss']:.3g}")
     return learner
 
 
