@@ -59,6 +59,21 @@ def test_bench_learner_and_replay_json(capsys):
     assert result["bytes_per_transition_over_frame"] <= 1.1 and result["sample_ms"] > 0
 
 
+def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
+    """bench train runs each asked variant once (a repeat is one run), with the shares and
+    rates that docs/benchmarks.md reports, and its ratio to sequential."""
+    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "thread", "sequential", "thread", "--threads", "1"])
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {"preset", "steps", "seed", "threads", "thread", "sequential", "speedup_thread_over_sequential"}
+    assert result["threads"] == 1
+    for name in ("thread", "sequential"):
+        r = result[name]
+        assert r["agent_steps_per_s"] > 0 and r["updates"] > 0 and 0 < r["learning_share"] <= 1
+    assert result["sequential"]["overlap_share"] == 0  # one thing at a time
+    with pytest.raises(SystemExit):
+        main(["bench", "train", "--threads", "-1"])
+
+
 def test_experiment_passes_the_warp_backend_to_every_run(monkeypatch, tmp_path, capsys):
     import looking.experiment
 

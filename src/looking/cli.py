@@ -139,6 +139,8 @@ def bench(
     backend: Literal["mujoco", "warp"] = "mujoco",
     num_worlds: int = 4,
     camera: Literal["conventional", "foveal"] = "foveal",
+    acting: tuple[Literal["process", "thread", "sequential"], ...] = ("process", "thread", "sequential"),
+    threads: int = 0,
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
@@ -170,6 +172,9 @@ def bench(
             (auto: cuda when available, else warp's CPU device).
         num_worlds: worlds stepped together (env with --backend warp).
         camera: the camera (env with --backend warp).
+        acting: the ways of acting to time, one run each (train; e.g. ``sequential`` alone
+            for a preset's steps/s alone on this machine).
+        threads: torch intra-op threads of every variant (train; 0: torch's default).
     """
     _setup_logging()
     if which == "env" and backend == "warp":
@@ -198,7 +203,14 @@ def bench(
     elif which == "train":
         from looking.bench.train import run as run_train
 
-        result = run_train(preset="cpu-demo" if preset == "paper" else preset, steps=6000 if steps == 240 else steps, seed=seed)
+        _at_least("--threads", threads, 0)
+        result = run_train(
+            preset="cpu-demo" if preset == "paper" else preset,
+            steps=6000 if steps == 240 else steps,
+            seed=seed,
+            threads=threads,
+            variants=tuple(dict.fromkeys(acting)),
+        )
     elif which == "replay":
         from looking.bench.replay import run as run_replay
 
