@@ -246,7 +246,6 @@ def steps_markdown(steps: list[Step]) -> str:
     for (camera, upper, lower), cells in rows.items():
         tag = CAMERA_TAG.get(camera, camera)
         n_seeds = len(next(iter(cells.values())).seeds)
-
         label = f"{ROW_NAMES.get(upper, upper)} − {ROW_NAMES.get(lower, lower)} ({tag}) [{n_seeds} seed{'s' if n_seeds != 1 else ''}]"
         lines.append(f"| {label} | " + " | ".join(_step_cell(cells.get(s)) for s in sensors) + " |")
     alpha = steps[0].alpha
