@@ -628,8 +628,10 @@ def _cpu_paper() -> RunConfig:
     200,000 env steps, a milestone every 20,000 (``looking time-to-effect --targets
     wrist_flexion wrist_deviation``): on seeds 2 and 3 flexion passed the paired tests from
     120,000 on and both wrists passed at 180,000; at 200,000 seed 2's deviation narrowly
-    missed (p = 0.050). So the effect appears in the paper's world at this budget, but it is
-    not yet a budget with margin, nor confirmed on other seeds (docs/results-cpu-paper.md).
+    missed (p = 0.050). On fresh seeds 4 and 5 (registered before their runs) both wrists
+    pass at 200,000 and deviation at 180,000 on neither. So the effect appears in the paper's
+    world at this budget on four seeds, but 200,000 is at the edge, not a budget with margin
+    (docs/results-cpu-paper.md).
     """
     base = _cpu_demo()
     return dataclasses.replace(
