@@ -293,9 +293,7 @@ def fovea_pull_lines(by_offset: dict[float, list[dict[str, Any]]], sensors: tupl
     for s in sensors:
         t = fovea_pull(pooled(by_offset[lo], s), pooled(by_offset[hi], s), lo, hi)
         if "mean_u" in t:
-            lines.append(
-                f"| {s} | {t['mean_u'][0]:+.3f} | {t['mean_u'][1]:+.3f} | {t['diff']:+.3f} | {t['p']:.2g} | {'yes' if t['holds'] else 'no'} |"
-            )
+            lines.append(f"| {s} | {t['mean_u'][0]:+.3f} | {t['mean_u'][1]:+.3f} | {t['diff']:+.3f} | {t['p']:.2g} | {'yes' if t['holds'] else 'no'} |")
         else:
             lines.append(f"| {s} | - | - | - | - | no: {t['reason']} |")
     return lines + [""]

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from looking.analysis.stats import paired_t
 from looking.config import PAPER_TARGETS
 
 #: Row order of the paper's Table 1.
@@ -189,8 +190,6 @@ def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[
     method), so row against row is paired episode by episode. Episodes are pooled over the
     seeds that both rows have. Raises ``ValueError`` when two results of one seed did not
     play the same hand motion (different episode counts or hand digests)."""
-    from looking.analysis.stats import paired_t
-
     by_key: dict[tuple[str, str, int], dict[str, Any]] = {}
     for r in results:
         key = (r["method"], camera_label(r), int(r.get("seed", 0)))
