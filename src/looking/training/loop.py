@@ -398,12 +398,10 @@ class Trainer(RunBase):
                 self._account(acted, learned[1], ahead)
                 self._maybe_milestone()
                 if last_update_metrics:
-                    bar.set_postfix(
-                        upd=self.learner.updates,
-                        pred=f"{last_update_metrics['predictor_loss']:.3g}",
-                        critic=f"{last_update_metrics.get('critic_loss', float('nan')):.3g}",
-                        refresh=False,
-                    )
+                    shown = {"upd": self.learner.updates, "pred": f"{last_update_metrics['predictor_loss']:.3g}"}
+                    if "critic_loss" in last_update_metrics:  # absent where the agent cannot learn (Random, Geometric)
+                        shown["critic"] = f"{last_update_metrics['critic_loss']:.3g}"
+                    bar.set_postfix(shown, refresh=False)
                 if time.monotonic() - last_ckpt >= cfg.checkpoint_every_s:
                     self.checkpoint()
                     last_ckpt = time.monotonic()
