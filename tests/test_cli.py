@@ -54,6 +54,10 @@ def test_bench_learner_and_replay_json(capsys):
     for camera in ("conventional", "foveal"):
         assert result[camera]["updates_per_s"] > 0 and result[camera]["plain_updates_per_s"] > 0
         assert result[camera]["relabel_updates_per_s"] > 0 and result[camera]["relabel_cost"] > 0
+        assert result[camera]["projection_speedup"] > 0 and result[camera]["predictor_only_updates_per_s"] > 0
+        assert result[camera]["predictor_only_projection_speedup"] > 0
+        assert result[camera]["shift_slices_ms"] > 0 and result[camera]["shift_gather_ms"] > 0
+    assert result["machine"]["cpus_usable"] >= 1 and isinstance(result["machine"]["cpu_bf16"], bool)  # where it ran
     main(["bench", "replay", "--capacity", "2000", "--batch-size", "16"])
     result = json.loads(capsys.readouterr().out)
     assert result["bytes_per_transition_over_frame"] <= 1.1 and result["sample_ms"] > 0
@@ -64,7 +68,7 @@ def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
     rates that docs/benchmarks.md reports, and its ratio to sequential."""
     main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "thread", "sequential", "thread", "--threads", "1"])
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"preset", "steps", "seed", "threads", "thread", "sequential", "speedup_thread_over_sequential"}
+    assert set(result) == {"preset", "steps", "seed", "threads", "thread", "sequential", "speedup_thread_over_sequential", "machine"}
     assert result["threads"] == 1
     for name in ("thread", "sequential"):
         r = result[name]

@@ -187,6 +187,10 @@ def test_random_shift_is_a_crop_of_the_replicate_padded_window_shared_by_its_fra
         padded = torch.nn.functional.pad(flat, (2, 2, 2, 2), mode="replicate")
         expect = padded[:, :, dy : dy + 9, dx : dx + 9].permute(0, 2, 3, 1).reshape(4, 2, 9, 9, 3).to(torch.uint8)
         assert torch.equal(shifted[b], expect)  # one offset for every frame and scale of the window
+    # both ways to the crops (slices on a CPU, gathers elsewhere) give the same windows
+    from looking.augment import crop_by_gather, crop_by_slices
+
+    assert torch.equal(crop_by_gather(frames, offsets, 2), shifted) and torch.equal(crop_by_slices(frames, offsets, 2), shifted)
     with pytest.raises(ValueError):
         random_shift(frames, -1)
     # scales="widest": scale 0 moves exactly as above, the narrow scales are left as they were

@@ -11,6 +11,7 @@ import torch
 from looking.losses import (
     categorical_kl,
     categorical_l2_project,
+    categorical_l2_project_even,
     categorical_mean,
     categorical_td_loss,
     sensor_supports,
@@ -116,3 +117,58 @@ def test_mean_and_uniform_support():
     assert torch.allclose(atoms, torch.tensor([-2.0, -1.0, 0.0, 1.0, 2.0]))
     logits = torch.log(torch.tensor([0.0, 0.5, 0.0, 0.5, 0.0]) + 1e-30)
     assert categorical_mean(logits, atoms).item() == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("value", [-7.0, 0.0, 1.25, 2.0, 3.5, 4.0, 9.0])
+def test_even_projection_known_values(value):
+    """The O(K) form gives the general form's known values: on an atom, between, clipped."""
+    even = categorical_l2_project_even(torch.tensor([value]), torch.tensor([1.0]), ATOMS)
+    assert torch.allclose(even, _delta(value), atol=1e-7)
+    assert even.sum().item() == pytest.approx(1.0)
+
+
+def test_even_projection_equals_general_form_per_sensor_supports():
+    """Random bootstraps on per-sensor supports ([S, K], leading batch axes, sources past both
+    ends and exactly on atoms): the O(K) form equals the [K, K] form to float rounding."""
+    gen = torch.Generator().manual_seed(0)
+    supports = sensor_supports(torch.tensor([[0.0, 1.0], [-2.0, 3.0], [0.5, 0.6]]), gamma_pred=0.9, num_atoms=33)
+    r = torch.randn(4, 6, 3, generator=gen) * 8.0  # many sources fall outside the supports
+    discount = torch.rand(4, 6, 3, generator=gen)
+    discount[0] = 1.0  # r + atoms: sources off the grid by r only
+    r[0, 0] = 0.0  # sources exactly on the target atoms
+    z_p = r[..., None] + discount[..., None] * supports
+    probs = torch.softmax(torch.randn(4, 6, 3, 33, generator=gen), dim=-1)
+    even = categorical_l2_project_even(z_p, probs, supports)
+    general = categorical_l2_project(z_p, probs, supports)
+    assert even.shape == general.shape == (4, 6, 3, 33)
+    torch.testing.assert_close(even, general, atol=2e-6, rtol=0.0)
+    torch.testing.assert_close(even.sum(-1), torch.ones(4, 6, 3))
+
+
+def test_even_projection_single_support_broadcasts_and_one_atom():
+    """A [K] support against [B, K] sources (the critic's case), and a one-atom support."""
+    z_q = torch.linspace(-10.0, 10.0, 51, dtype=torch.float64)
+    rng = np.random.default_rng(1)
+    z_p = torch.tensor(rng.uniform(-5, 5, (8, 1)) + rng.uniform(0, 1, (8, 1)) * z_q.numpy())
+    probs = torch.tensor(rng.dirichlet(np.ones(51), size=8))
+    even = categorical_l2_project_even(z_p, probs, z_q).numpy()
+    for row in range(8):
+        np.testing.assert_allclose(even[row], _reference_project(z_p[row].numpy(), probs[row].numpy(), z_q.numpy()), atol=1e-10)
+    one = categorical_l2_project_even(torch.tensor([[3.0, -1.0]]), torch.tensor([[0.25, 0.75]]), torch.tensor([2.0]))
+    assert torch.allclose(one, torch.tensor([[1.0]]))
+
+
+def test_td_loss_evenly_spaced_matches_general():
+    gen = torch.Generator().manual_seed(3)
+    logits_tm1, logits_t = torch.randn(2, 7, 5, generator=gen)
+    r, d = torch.randn(7, generator=gen) * 3, torch.rand(7, generator=gen)
+    general = categorical_td_loss(logits_tm1, ATOMS, r, d, logits_t, ATOMS)
+    even = categorical_td_loss(logits_tm1, ATOMS, r, d, logits_t, ATOMS, evenly_spaced=True)
+    torch.testing.assert_close(even, general, atol=1e-6, rtol=0.0)
+
+
+def test_even_projection_propagates_nan():
+    """A NaN source makes the projection NaN (so the learner's divergence check fires) rather
+    than an out-of-range index."""
+    out = categorical_l2_project_even(torch.tensor([[float("nan"), 1.0]]), torch.tensor([[0.5, 0.5]]), ATOMS)
+    assert torch.isnan(out).any()

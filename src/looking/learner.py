@@ -58,7 +58,8 @@ class TrainingDiverged(FloatingPointError):
 
 @dataclass(frozen=True)
 class Supports:
-    """The fixed supports and discounts every loss uses."""
+    """The fixed supports and discounts every loss uses (both supports evenly spaced,
+    which the O(K) projection relies on)."""
 
     gamma_pred: float
     sensor_atoms: torch.Tensor  # [S, K]
@@ -126,7 +127,7 @@ def prediction_errors(predictor: nn.Module, x: torch.Tensor, sensors_next: torch
         logits = predictor(x).float()
         atoms = sup.sensor_atoms.to(logits.device)
         discount = torch.full_like(sensors_next, sup.gamma_pred)
-        target = categorical_td_target(sensors_next, discount, logits[1:], atoms, atoms)
+        target = categorical_td_target(sensors_next, discount, logits[1:], atoms, atoms, evenly_spaced=True)
         return PredictionErrors.of(-(target * torch.log_softmax(logits[:-1], dim=-1)).sum(dim=-1), target)
 
 
@@ -151,7 +152,9 @@ class D4PG:
         critic_atoms: [Kc] support of the critic.
         lr_policy, lr_critic, tau, grad_clip, preact_penalty: see AgentConfig.
         fused: one torso forward per batch for online and for target networks; False
-            recomputes the torso for every head (the plain version).
+            recomputes the torso for every head and projects the critic's target
+            through the general [K, K] form (the plain version).
+        even_projection: the critic's O(K) projection (None: as ``fused``).
     """
 
     def __init__(
@@ -165,8 +168,10 @@ class D4PG:
         preact_penalty: float = 0.0,
         fused: bool = True,
         bf16: bool = False,
+        even_projection: bool | None = None,
     ) -> None:
         self.agent = agent
+        self.even_projection = fused if even_projection is None else even_projection
         self.preact_penalty = preact_penalty
         self.bf16 = bf16
         self.agent_target = copy.deepcopy(agent).requires_grad_(False)
@@ -220,7 +225,9 @@ class D4PG:
             logits_q_pi = agent.critic(policy_features, onehot, action_pi)
         atoms = self.critic_atoms
         logits_q = logits_q.float()
-        critic_loss = categorical_td_loss(logits_q, atoms, n_step_return, bootstrap_discount, logits_q_tn.float(), atoms).mean()
+        critic_loss = categorical_td_loss(
+            logits_q, atoms, n_step_return, bootstrap_discount, logits_q_tn.float(), atoms, evenly_spaced=self.even_projection
+        ).mean()
         q_pi = categorical_mean(logits_q_pi.float(), atoms)
         policy_loss = dpg_loss(q_pi).mean() + self.preact_penalty * preact.square().mean()
         return critic_loss, policy_loss, logits_q
@@ -251,15 +258,27 @@ class Learner:
         sensor_bounds: [S, 2] bounds of the configured sensors.
         device: torch device.
         fused: compute each torso once per batch (all predictor positions in one
-            forward, one online agent torso for critic and policy, one target torso)
-            and feed convolutions channels-last. False gives the plain version that
+            forward, one online agent torso for critic and policy, one target torso),
+            feed convolutions channels-last and project distributions in O(K)
+            (the supports are evenly spaced). False gives the plain version that
             ``looking bench learner`` compares against.
+        even_projection: the O(K) projection (None: as ``fused``); the general [K, K]
+            form gives the same targets to float rounding (``looking bench learner``
+            times the two).
     """
 
-    def __init__(self, cfg: RunConfig, sensor_bounds: np.ndarray, device: torch.device | str = "cpu", fused: bool = True) -> None:
+    def __init__(
+        self,
+        cfg: RunConfig,
+        sensor_bounds: np.ndarray,
+        device: torch.device | str = "cpu",
+        fused: bool = True,
+        even_projection: bool | None = None,
+    ) -> None:
         self.cfg = cfg
         self.device = torch.device(device)
         self.fused = fused
+        self.even_projection = fused if even_projection is None else even_projection
         self.sup = make_supports(cfg, sensor_bounds)
         self.sensor_atoms = self.sup.sensor_atoms.to(self.device)
         self.critic_atoms = self.sup.critic_atoms.to(self.device)
@@ -279,6 +298,7 @@ class Learner:
             a.preact_penalty,
             fused=fused,
             bf16=self.bf16,
+            even_projection=self.even_projection,
         )
         self.agent_target = self.d4pg.agent_target
         self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=cfg.predictor.learning_rate)
@@ -324,7 +344,9 @@ class Learner:
         #    (categorical_td_loss, with the projected target computed once and reused below)
         s_next = sensors[:, 1:]  # s_{t+1} .. s_{t+n+1}: [B, P-1, S]
         discount = torch.full_like(s_next, sup.gamma_pred)
-        target_dist = categorical_td_target(s_next, discount, logits[:, 1:], self.sensor_atoms, self.sensor_atoms)
+        target_dist = categorical_td_target(
+            s_next, discount, logits[:, 1:], self.sensor_atoms, self.sensor_atoms, evenly_spaced=self.even_projection
+        )
         td = -(target_dist * torch.log_softmax(logits[:, :-1], dim=-1)).sum(dim=-1)  # [B, P-1, S]
         predictor_loss = td.mean(dim=(0, 1)).sum()
         # 2. Learned reward r_{t+i} = -L^{target}_{t+i+1}, i = 0 .. n-1, no gradient. L is the

@@ -43,8 +43,46 @@ def categorical_l2_project(z_p: torch.Tensor, probs: torch.Tensor, z_q: torch.Te
     return (weight * probs[..., None, :]).sum(dim=-1)
 
 
+def categorical_l2_project_even(z_p: torch.Tensor, probs: torch.Tensor, z_q: torch.Tensor) -> torch.Tensor:
+    """:func:`categorical_l2_project` for a target support evenly spaced along its last axis.
+
+    The same projection (each source atom's mass split between its two neighbouring target
+    atoms), computed as C51's algorithm 1 does: each source atom finds its neighbours by
+    arithmetic and adds its two shares with ``scatter_add``. That takes O(Kp) memory and
+    time per distribution where the general form builds a [Kq, Kp] weight matrix, which
+    at the predictor's 255 atoms was about a third of an update's time on a CPU. Equal to
+    the general form up to float rounding (tests/test_losses.py). The caller vouches for
+    the even spacing (``uniform_support`` and ``sensor_supports`` build such supports);
+    it is not checked here, since a check would cost a device-to-host sync per call.
+
+    Args and returns as :func:`categorical_l2_project`.
+    """
+    z_q = z_q.to(z_p.dtype)
+    kq = z_q.shape[-1]
+    lo, hi = z_q[..., :1], z_q[..., -1:]
+    if kq == 1:
+        return probs.sum(dim=-1, keepdim=True) * torch.ones_like(lo)
+    # b: the source atom's position in units of the target spacing, in [0, Kq - 1].
+    b = ((torch.minimum(torch.maximum(z_p, lo), hi) - lo) * ((kq - 1) / (hi - lo))).clamp_(0.0, kq - 1)
+    lower = b.floor().clamp_(max=kq - 2)  # the pair (lower, lower + 1) brackets b, also at the top end
+    share_upper = b - lower
+    probs = probs.expand_as(b)
+    out = torch.zeros((*b.shape[:-1], kq), dtype=probs.dtype, device=probs.device)
+    # A NaN source (a diverged network or reading) indexes atom 0 and carries its NaN into
+    # the shares, so the loss turns NaN as in the general form and the learner stops.
+    index = torch.nan_to_num(lower, nan=0.0).long()
+    out.scatter_add_(-1, index, probs * (1.0 - share_upper))
+    out.scatter_add_(-1, index + 1, probs * share_upper)
+    return out
+
+
 def categorical_td_target(
-    r_t: torch.Tensor, discount_t: torch.Tensor, logits_t: torch.Tensor, atoms_t: torch.Tensor, atoms_tm1: torch.Tensor
+    r_t: torch.Tensor,
+    discount_t: torch.Tensor,
+    logits_t: torch.Tensor,
+    atoms_t: torch.Tensor,
+    atoms_tm1: torch.Tensor,
+    evenly_spaced: bool = False,
 ) -> torch.Tensor:
     """The projected target distribution of r_t + discount_t * Z_t on atoms_tm1 (no gradient).
 
@@ -54,10 +92,13 @@ def categorical_td_target(
         logits_t: [..., K] logits of the bootstrap distribution.
         atoms_t: [..., K] or [K] its support.
         atoms_tm1: [..., K] or [K] the support to project onto.
+        evenly_spaced: atoms_tm1 is evenly spaced along its last axis, so the projection
+            can take the O(K) form (:func:`categorical_l2_project_even`).
     """
+    project = categorical_l2_project_even if evenly_spaced else categorical_l2_project
     with torch.no_grad():
         z = r_t[..., None] + discount_t[..., None] * atoms_t
-        return categorical_l2_project(z, torch.softmax(logits_t, dim=-1), atoms_tm1)
+        return project(z, torch.softmax(logits_t, dim=-1), atoms_tm1)
 
 
 def categorical_td_loss(
@@ -67,13 +108,15 @@ def categorical_td_loss(
     discount_t: torch.Tensor,
     logits_t: torch.Tensor,
     atoms_t: torch.Tensor,
+    evenly_spaced: bool = False,
 ) -> torch.Tensor:
     """Distributional TD loss: cross-entropy of softmax(logits_tm1) against the projected target.
 
     The target (r_t + discount_t * atoms_t with the probabilities of logits_t, projected
-    onto atoms_tm1) carries no gradient. Returns the per-element loss, shape [...].
+    onto atoms_tm1) carries no gradient. ``evenly_spaced``: as :func:`categorical_td_target`.
+    Returns the per-element loss, shape [...].
     """
-    target = categorical_td_target(r_t, discount_t, logits_t, atoms_t, atoms_tm1)
+    target = categorical_td_target(r_t, discount_t, logits_t, atoms_t, atoms_tm1, evenly_spaced)
     return -(target * F.log_softmax(logits_tm1, dim=-1)).sum(dim=-1)
 
 

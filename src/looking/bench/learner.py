@@ -2,11 +2,17 @@
 
 "Plain" is the same update written as one first would: every network computes its own
 torso (the policy loss recomputes the online torso, policy and critic targets each run
-the target torso, the predictor runs once per window position) in contiguous NCHW.
-"Fused" computes each torso once per batch and runs convolutions channels-last; "fused_bf16"
+the target torso, the predictor runs once per window position) in contiguous NCHW, and
+every categorical projection takes the general [K, K] form.
+"Fused" computes each torso once per batch, runs convolutions channels-last and projects
+in O(K) (evenly spaced supports); "fused_bf16"
 adds bf16 autocast of the networks (``RunConfig.precision``), which pays where the hardware has
 bf16 units (AMX or AVX512-BF16 CPUs, any recent GPU); "fused_relabel" is the fused update with
-``AgentConfig.relabel_targets`` (its ``relabel_cost`` is the time ratio against "fused"). All
+``AgentConfig.relabel_targets`` (its ``relabel_cost`` is the time ratio against "fused");
+"fused_general_projection" is "fused" with the general [K, K] projection
+(``projection_speedup``), "predictor_only" the update of an agent that cannot learn (the
+Random and Geometric baselines), with and without the O(K) projection; ``shift_*_ms`` time
+the random shift's two ways to the crops. All
 see the same batches (random frames: speed does not depend on content) and are timed in
 alternating blocks so machine noise hits them alike.
 """
@@ -47,6 +53,27 @@ def _bounds(num: int) -> np.ndarray:
     return np.tile(np.array([[0.0, 1.0]]), (num, 1))
 
 
+def _shift_ms(cfg: RunConfig, batch: Any, dev: torch.device, repeats: int = 5) -> dict[str, float]:
+    """Milliseconds per batch of the predictor's random shift, each way to the crops."""
+    from looking.augment import crop_by_gather, crop_by_slices
+
+    pad = max(cfg.predictor.augment_shift, 1)
+    frames = torch.as_tensor(batch.frames).to(dev)
+    offsets = torch.randint(0, 2 * pad + 1, (frames.shape[0], 2))
+    out = {}
+    for name, crop, off in (("shift_slices_ms", crop_by_slices, offsets), ("shift_gather_ms", crop_by_gather, offsets.to(dev))):
+        crop(frames, off, pad)
+        if dev.type == "cuda":
+            torch.cuda.synchronize()
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            crop(frames, off, pad)
+        if dev.type == "cuda":
+            torch.cuda.synchronize()
+        out[name] = 1e3 * (time.perf_counter() - t0) / repeats
+    return out
+
+
 def run(
     batch_size: int = 256,
     updates: int = 6,
@@ -74,6 +101,11 @@ def run(
         learners["fused_bf16"] = Learner(dataclasses.replace(cfg, precision="bf16"), bounds, dev, fused=True)
         relabel_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, relabel_targets=True))
         learners["fused_relabel"] = Learner(relabel_cfg, bounds, dev, fused=True)
+        learners["fused_general_projection"] = Learner(cfg, bounds, dev, fused=True, even_projection=False)
+        # the update of the Random and Geometric baselines (agent rates 0: the predictor's alone)
+        still_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, policy_lr=0.0, critic_lr=0.0))
+        learners["predictor_only"] = Learner(still_cfg, bounds, dev, fused=True)
+        learners["predictor_only_general_projection"] = Learner(still_cfg, bounds, dev, fused=True, even_projection=False)
         if compile:
             learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev, fused=True)
         batches = [replay.sample(batch_size) for _ in range(block)]
@@ -108,6 +140,13 @@ def run(
             # target relabelling's cost: the heads on S copies of each transition
             "relabel_updates_per_s": relabel,
             "relabel_cost": fused / relabel,
+            # the O(K) projection against the general [K, K] form, in the whole update and in
+            # the predictor's alone (the baselines')
+            "general_projection_updates_per_s": done / elapsed["fused_general_projection"],
+            "projection_speedup": elapsed["fused_general_projection"] / elapsed["fused"],
+            "predictor_only_updates_per_s": done / elapsed["predictor_only"],
+            "predictor_only_projection_speedup": elapsed["predictor_only_general_projection"] / elapsed["predictor_only"],
+            **_shift_ms(cfg, batches[0], dev),
         }
         if compile:
             compiled = done / elapsed["compiled"]
