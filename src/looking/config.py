@@ -470,7 +470,8 @@ class RunConfig:
     """torch.compile the networks (pays on GPU; on CPU its minutes of compiling rarely do)."""
     precision: Literal["fp32", "bf16"] = "fp32"
     """Network arithmetic of the learner: bf16 autocast (weights, optimizer and losses stay
-    fp32) doubles throughput on GPUs and on CPUs with AMX or AVX512-BF16; fp32 is exact."""
+    fp32) doubles throughput on GPUs and on CPUs with AMX or AVX512-BF16, and on a CPU without
+    them is emulated, about 3x slower (the learner warns); fp32 is exact."""
     actors: int = 0
     """Acting processes run as Ray actors, each stepping ``num_envs`` environments
     (0: act in this process, no Ray)."""

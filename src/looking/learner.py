@@ -27,6 +27,7 @@ policy sees its features detached, and the policy loss moves only the policy hea
 from __future__ import annotations
 
 import copy
+import logging
 import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -50,6 +51,8 @@ from looking.losses import (
 from looking.nets.heads import Agent, Predictor
 from looking.nets.impala import frames_to_input
 from looking.replay import Batch
+
+log = logging.getLogger(__name__)
 
 
 class TrainingDiverged(FloatingPointError):
@@ -288,6 +291,14 @@ class Learner:
             self.agent.to(memory_format=torch.channels_last)
         a = cfg.agent
         self.bf16 = cfg.precision == "bf16"
+        if self.bf16 and self.device.type == "cpu":
+            from looking.bench import machine
+
+            if not machine()["cpu_bf16"]:
+                log.warning(
+                    "precision=bf16 on a CPU without bf16 units (no AVX512-BF16 or AMX in /proc/cpuinfo): torch "
+                    "emulates it, about 3x slower than fp32 here (docs/benchmarks.md); use --precision fp32"
+                )
         self.d4pg = D4PG(
             self.agent,
             self.critic_atoms,
