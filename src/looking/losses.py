@@ -50,7 +50,8 @@ def categorical_l2_project_even(z_p: torch.Tensor, probs: torch.Tensor, z_q: tor
     atoms), computed as C51's algorithm 1 does: each source atom finds its neighbours by
     arithmetic and adds its two shares with ``scatter_add``. That takes O(Kp) memory and
     time per distribution where the general form builds a [Kq, Kp] weight matrix, which
-    at the predictor's 255 atoms was about a third of an update's time on a CPU. Equal to
+    for the predictor (51 atoms, 640 distributions a cpu-paper batch) was about a third of its
+    update's time on a CPU. Equal to
     the general form up to float rounding (tests/test_losses.py). The caller vouches for
     the even spacing (``uniform_support`` and ``sensor_supports`` build such supports);
     it is not checked here, since a check would cost a device-to-host sync per call.
