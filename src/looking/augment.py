@@ -43,8 +43,8 @@ def random_shift(frames: torch.Tensor, pad: int, generator: torch.Generator | No
         out[:, :, :1] = random_shift(frames[:, :, :1], pad, generator)
         return out
     offsets = torch.randint(0, 2 * pad + 1, (frames.shape[0], 2), generator=generator, device="cpu")
-    # Two exact ways to the same crops: on a CPU, slices of one padded copy (2.7x faster than
-    # the gathers at cpu-paper sizes: 5.3 against 14.4 ms a batch); elsewhere the gathers,
+    # Two exact ways to the same crops: on a CPU, slices of one padded copy (2.3x to 3.5x
+    # faster than the gathers at cpu-paper sizes; docs/benchmarks.md); elsewhere the gathers,
     # which take a fixed number of kernels where the slices take one per window.
     if frames.device.type == "cpu":
         return crop_by_slices(frames, offsets, pad)
