@@ -12,7 +12,17 @@ import numpy as np
 import pytest
 
 from looking.analysis.paper_figures import binned_band
-from looking.analysis.table import build_table, find_results, mean_ci, neighbour_steps, steps_markdown, to_csv, to_markdown, welch_p
+from looking.analysis.table import (
+    build_table,
+    find_results,
+    mean_ci,
+    neighbour_steps,
+    same_episodes,
+    steps_markdown,
+    to_csv,
+    to_markdown,
+    welch_p,
+)
 from looking.config import PRESETS
 from looking.evaluation.baselines import predictor_updates
 from looking.evaluation.methods import method_config, method_of
@@ -96,9 +106,25 @@ def test_neighbour_steps_pair_rows_episode_by_episode_and_pool_seeds():
     digest = list(blind_a["hand_digest"])
     blind_a["hand_digest"] = [d * 1.003 for d in digest]
     assert len(neighbour_steps(results)) == len(steps)
+    # contact-rich episodes drift further now and then (Geometric on cpu-paper: up to 6 %
+    # on 1 of 24 episodes with a median of 0.1 %): two of six drifting 5 % still pair
+    blind_a["hand_digest"] = [d * (1.05 if i < 2 else 1.0) for i, d in enumerate(digest)]
+    assert len(neighbour_steps(results)) == len(steps)
     blind_a["hand_digest"] = [d * 1.1 for d in digest]
     with pytest.raises(ValueError, match="not the same evaluation episodes"):
         neighbour_steps(results)
+    # the same episodes in another order are other episodes, episode by episode
+    blind_a["hand_digest"] = digest[1:] + digest[:1]
+    with pytest.raises(ValueError, match="not the same evaluation episodes"):
+        neighbour_steps(results)
+
+
+def test_same_episodes_checks_the_median_drift():
+    a = np.array([100.0, 200.0, 50.0, 80.0, 120.0])
+    assert same_episodes(a, a) and same_episodes(a, a * 1.019)
+    assert same_episodes(a, a * np.array([1.3, 0.7, 1.0, 1.0, 1.0]))  # two of five drifted
+    assert not same_episodes(a, a * np.array([1.3, 0.7, 1.1, 1.0, 1.0]))  # three did
+    assert not same_episodes(a, a[:4]) and same_episodes(np.array([]), np.array([]))
 
 
 def test_table_rejects_mismatched_or_foreign_results(tmp_path):

@@ -164,12 +164,29 @@ class Step:
         return bool(self.test["mean_diff"] > 0 and self.test["p"] < self.alpha)
 
 
-#: How closely two methods' hand digests (sum of |sensors| over an episode) must agree for
-#: their episodes to count as the same: MuJoCo's constraint solver is solved for the whole
-#: scene at once, so a camera that moves otherwise (Geometric's servoed yaw) perturbs the
-#: hand's trajectory slightly (measured: 0.02 % and 0.3 % on two episodes of the smoke
-#: preset), where different episodes differ by tens of per cent.
+#: How closely two methods' hand digests (sum of |sensors| over an episode) must agree, in
+#: the median over the episodes, for their episodes to count as the same. MuJoCo's
+#: constraint solver is solved for the whole scene at once, so a camera that moves otherwise
+#: (Geometric's servoed yaw) perturbs the hand's trajectory slightly, and the contact-rich
+#: hand amplifies it over an episode: measured on cpu-paper seed 4 (24 episodes per target),
+#: Geometric against Random had a median drift of 0.04 to 0.09 % per target but a largest of
+#: 2.3 to 6 %, where evaluations of different episodes differ by tens of per cent in the
+#: median. So the median is checked, not every episode: a few drifting episodes are still
+#: the same episode, and a wrong ``--seed`` still fails.
 DIGEST_RTOL = 0.02
+
+
+def same_episodes(digest_a: np.ndarray, digest_b: np.ndarray, rtol: float = DIGEST_RTOL) -> bool:
+    """Whether two evaluations' hand digests (one per episode, in order) show the same
+    episodes: equal counts and a median relative difference of at most ``rtol``."""
+    a, b = np.asarray(digest_a, dtype=float), np.asarray(digest_b, dtype=float)
+    if a.shape != b.shape:
+        return False
+    if a.size == 0:
+        return True
+    rel = np.abs(a - b) / np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-12)
+    return bool(np.median(rel) <= rtol)
+
 
 #: The order of Table 1's claim, worst first (Ours < Geometric < Random < Blind), then Oracle.
 STEP_ORDER = ("blind", "random", "geometric", "ours", "oracle")
@@ -209,7 +226,7 @@ def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[
                 a_all, b_all = [], []
                 for seed in seeds:
                     (a, da), (b, db) = _episodes(by_key[(upper, camera, seed)], sensor), _episodes(by_key[(lower, camera, seed)], sensor)
-                    if a.shape != b.shape or (da is not None and db is not None and not np.allclose(da, db, rtol=DIGEST_RTOL)):
+                    if a.shape != b.shape or (da is not None and db is not None and not same_episodes(da, db)):
                         raise ValueError(
                             f"{upper} and {lower} ({camera}), seed {seed}, {sensor}: not the same evaluation episodes "
                             "(evaluate every method of a seed with the same --seed and --episodes-per-target)"
