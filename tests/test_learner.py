@@ -281,9 +281,9 @@ def test_an_agent_that_cannot_learn_costs_only_the_predictor_update():
 @pytest.mark.parametrize("has_bf16", [False, True])
 def test_bf16_on_a_cpu_without_bf16_units_warns(monkeypatch, caplog, has_bf16):
     """bf16 autocast is emulated (slower than fp32) where the CPU lacks bf16 units: say so."""
-    import looking.bench
+    import looking.machine
 
-    monkeypatch.setattr(looking.bench, "machine", lambda: {"cpu_bf16": has_bf16})
+    monkeypatch.setattr(looking.machine, "machine", lambda: {"cpu_bf16": has_bf16})
     with caplog.at_level("WARNING", logger="looking.learner"):
         Learner(dataclasses.replace(tiny_config(), precision="bf16"), BOUNDS)
     assert ("without bf16 units" in caplog.text) is not has_bf16

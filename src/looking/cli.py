@@ -223,7 +223,7 @@ def bench(
             "runs": runs,
             "mean_final_error": {n: float(np.mean([r["final_error"] for r in runs if r["n_step"] == n])) for n in (1, 3, 5)},
         }
-    from looking.bench import machine
+    from looking.machine import machine
 
     result = {**result, "machine": machine()}
     print(json.dumps(result, indent=2, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))

@@ -292,7 +292,7 @@ class Learner:
         a = cfg.agent
         self.bf16 = cfg.precision == "bf16"
         if self.bf16 and self.device.type == "cpu":
-            from looking.bench import machine
+            from looking.machine import machine
 
             if not machine()["cpu_bf16"]:
                 log.warning(

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -63,15 +64,25 @@ def _shift_ms(cfg: RunConfig, batch: Any, dev: torch.device, repeats: int = 5) -
     out = {}
     for name, crop, off in (("shift_slices_ms", crop_by_slices, offsets), ("shift_gather_ms", crop_by_gather, offsets.to(dev))):
         crop(frames, off, pad)
-        if dev.type == "cuda":
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            crop(frames, off, pad)
-        if dev.type == "cuda":
-            torch.cuda.synchronize()
-        out[name] = 1e3 * (time.perf_counter() - t0) / repeats
+
+        def crops(crop: Any = crop, off: torch.Tensor = off) -> None:
+            for _ in range(repeats):
+                crop(frames, off, pad)
+
+        out[name] = 1e3 * _seconds(crops, dev) / repeats
     return out
+
+
+def _seconds(work: Callable[[], None], dev: torch.device) -> float:
+    """Wall seconds of ``work()``, with the device's queue drained before and after (CUDA
+    runs asynchronously: without it the clock would time the launches, not the work)."""
+    if dev.type == "cuda":
+        torch.cuda.synchronize()
+    t0 = time.perf_counter()
+    work()
+    if dev.type == "cuda":
+        torch.cuda.synchronize()
+    return time.perf_counter() - t0
 
 
 def run(
@@ -119,14 +130,12 @@ def run(
         done = 0
         while done < updates:
             for name, learner in learners.items():
-                if dev.type == "cuda":
-                    torch.cuda.synchronize()
-                t0 = time.perf_counter()
-                for b in batches:
-                    learner.step(b)
-                if dev.type == "cuda":
-                    torch.cuda.synchronize()
-                elapsed[name] += time.perf_counter() - t0
+
+                def block_of_updates(learner: Learner = learner, batches: list[Any] = batches) -> None:
+                    for b in batches:
+                        learner.step(b)
+
+                elapsed[name] += _seconds(block_of_updates, dev)
             done += block
         fused, plain = done / elapsed["fused"], done / elapsed["plain"]
         bf16 = done / elapsed["fused_bf16"]

@@ -1,0 +1,33 @@
+"""What this process runs on: CPU model, usable cores, bf16 units, torch build.
+
+A module of its own because both the runtime (the learner warns when bf16 autocast would
+be emulated) and the benchmarks (every ``looking bench`` JSON records it) need it, and the
+runtime must not import the benchmark package.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+from pathlib import Path
+
+
+def machine() -> dict[str, object]:
+    """The CPU model, the cores this process may use and the torch build.
+
+    Rates differ several-fold between CPUs (bf16 autocast pays only where the CPU has bf16
+    units, AMX or AVX512-BF16, and costs where it must emulate them), so every benchmark's
+    JSON records the machine it ran on.
+    """
+    import torch
+
+    cpuinfo = Path("/proc/cpuinfo")
+    lines = cpuinfo.read_text(errors="replace").splitlines() if cpuinfo.exists() else []
+    model = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")), platform.processor())
+    flags = next((ln.split(":", 1)[1].split() for ln in lines if ln.startswith("flags")), [])
+    return {
+        "cpu_model": model or platform.machine(),
+        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "cpu_bf16": any(f in flags for f in ("avx512_bf16", "amx_bf16")),
+        "torch": torch.__version__,
+    }
