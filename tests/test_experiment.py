@@ -140,6 +140,14 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     video = next(report.glob("episode_*.mp4"))
     assert len(imageio.mimread(video, memtest=False)) == 21  # f_0 .. f_20 of a 4 s episode
 
+    # A figure sweep reported alone (looking experiment fovea with offsets -0.5 and 0.5, say)
+    # has no result under Table 1's conditions: its figures, and the table said absent.
+    alone = tmp_path / "figures-alone"
+    main(["report", str(tmp_path / "fovea"), str(tmp_path / "noise"), "--out", str(alone), "--no-video"])
+    text = (alone / "report.md").read_text()
+    assert not (alone / "table1.md").exists() and "- table1: no result under Table 1's conditions" in text
+    assert (alone / "fig8_camera_positions.png").exists() is False and (alone / "fig1_view.png").stat().st_size > 5_000
+
     # A GIF of one episode of a trained run.
     gif = tmp_path / "ep.gif"
     main(["video", str(exp / "ours-foveal-s0"), "--target", "wrist_flexion", "--out", str(gif)])

@@ -365,7 +365,8 @@ def report(
 
     _setup_logging()
     result = make_report(runs, out, video=not no_video, seed=seed)
-    print((out / "table1.md").read_text())
+    if (out / "table1.md").exists():  # absent for a figure sweep alone (fovea offsets, say)
+        print((out / "table1.md").read_text())
     print(json.dumps(result, indent=2))
 
 

@@ -104,38 +104,18 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
     files: list[Path] = []
     skipped: dict[str, str] = {}
     # Table 1 compares methods under the paper's main conditions only: runs with sensor
-    # noise, an off-centre fovea or the occluder belong to figures 5, 7 and 9.
+    # noise, an off-centre fovea or the occluder belong to figures 5, 7 and 9, so a sweep of
+    # those alone (looking experiment fovea) gets its figures without a table.
     in_table = [r for r in results if _is_plain(r)]
-    if not in_table:
-        raise ValueError("no result under Table 1's conditions (no sensor noise, centred fovea, no occluder)")
-    table = build_table(in_table)
-    scale_lines = sorted(
-        {
-            f"- {r['method']} ({r['camera']}), seed {r.get('seed')}: {r.get('env_steps', '?')} env steps, {r.get('updates', '?')} updates, preset {r.get('preset', '?')}"
-            for r in results
-        }
-    )
-    note = "Scale of each result:\n" + "\n".join(scale_lines)
-    try:
-        steps = neighbour_steps(in_table)
-        steps_md = steps_markdown(steps)
-        files.append(
-            _write(out / "table1_steps.json", json.dumps([dataclasses.asdict(st) | {"holds": st.holds} for st in steps], indent=2))
-        )
-    except ValueError as error:  # results of one seed on different episodes: no paired steps
-        steps_md = f"(no paired steps: {error})\n"
-    files.append(
-        _write(
-            out / "table1.md",
-            to_markdown(table, note)
-            + "\nPaired steps between neighbouring rows:\n\n"
-            + steps_md
-            + "\nThe paper's Table 1 (10 seeds, ~72 h on 512 actors and a TPU):\n\n"
-            + paper_markdown(table.sensors),
-        )
-    )
-    files.append(_write(out / "table1.csv", to_csv(table)))
-    sensors = table.sensors
+    if in_table:
+        table_md, sensors, rows = _write_table1(in_table, results, out, files)
+    else:
+        sensors = tuple(results[0]["per_target"])
+        if any(tuple(r["per_target"]) != sensors for r in results):
+            raise ValueError("results disagree on target sensors: report them separately")
+        why = "no result under Table 1's conditions (no sensor noise, centred fovea, no occluder)"
+        skipped["table1"] = why
+        table_md, rows = f"({why})\n", []
     tests: list[str] = []  # markdown lines of the behaviours' tests
     ours = _ours(results)
     plain = [r for r in ours if _is_plain(r)]
@@ -258,7 +238,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
         "",
         "## Table 1",
         "",
-        (out / "table1.md").read_text(),
+        table_md,
         "",
         "## Figures",
         "",
@@ -269,7 +249,39 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
     if skipped:
         lines += ["", "## Not drawn", ""] + [f"- {k}: {v}" for k, v in skipped.items()]
     files.append(_write(out / "report.md", "\n".join(lines) + "\n"))
-    return {"files": [str(f) for f in files], "skipped": skipped, "rows": [table.row_name(k) for k in table.rows()]}
+    return {"files": [str(f) for f in files], "skipped": skipped, "rows": rows}
+
+
+def _write_table1(in_table: list[dict[str, Any]], results: list[dict[str, Any]], out: Path, files: list[Path]) -> tuple[str, tuple[str, ...], list[str]]:
+    """Write ``table1.md`` (Table 1, its paired steps, the paper's rows), ``table1.csv`` and
+    ``table1_steps.json`` into ``out``, appending them to ``files``; returns the Markdown,
+    the target sensors and the table's row names."""
+    table = build_table(in_table)
+    scale_lines = sorted(
+        {
+            f"- {r['method']} ({r['camera']}), seed {r.get('seed')}: {r.get('env_steps', '?')} env steps, {r.get('updates', '?')} updates, preset {r.get('preset', '?')}"
+            for r in results
+        }
+    )
+    note = "Scale of each result:\n" + "\n".join(scale_lines)
+    try:
+        steps = neighbour_steps(in_table)
+        steps_md = steps_markdown(steps)
+        files.append(
+            _write(out / "table1_steps.json", json.dumps([dataclasses.asdict(st) | {"holds": st.holds} for st in steps], indent=2))
+        )
+    except ValueError as error:  # results of one seed on different episodes: no paired steps
+        steps_md = f"(no paired steps: {error})\n"
+    table_md = (
+        to_markdown(table, note)
+        + "\nPaired steps between neighbouring rows:\n\n"
+        + steps_md
+        + "\nThe paper's Table 1 (10 seeds, ~72 h on 512 actors and a TPU):\n\n"
+        + paper_markdown(table.sensors)
+    )
+    files.append(_write(out / "table1.md", table_md))
+    files.append(_write(out / "table1.csv", to_csv(table)))
+    return table_md, table.sensors, [table.row_name(k) for k in table.rows()]
 
 
 def fovea_pull_lines(by_offset: dict[float, list[dict[str, Any]]], sensors: tuple[str, ...]) -> list[str]:
