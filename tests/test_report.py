@@ -246,7 +246,7 @@ def test_paper_table_shows_only_the_columns_asked_for():
     assert "none of these" in paper_markdown(("joint:LFJ0",))
 
 
-def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_path):
+def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_path, capsys):
     import dataclasses
 
     from looking.analysis.effect import effect_at, time_to_effect
@@ -276,6 +276,18 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert named["points"][0]["per_target"] == late["points"][0]["per_target"]
     with pytest.raises(ValueError, match="not the run's"):
         time_to_effect(run, episodes_per_target=2, seed=5, progress=False, targets=("nose",))
+    # looking evaluate --milestone: the first milestone at or after the steps asked for
+    from looking.cli import main
+
+    main(["evaluate", str(run), "--milestone", "30", "--episodes-per-target", "1", "--seed", "5"])
+    kept = json.loads((run / "eval" / "agent-step_0000000040.json").read_text())
+    assert kept["checkpoint"] == "step_0000000040" and kept["env_steps"] == 40
+    # the same policy as time_to_effect's at that milestone: its first episode of the same seed
+    cached = json.loads((run / "eval" / "effect" / "milestones-step_0000000040-agent-e2-s5.json").read_text())
+    assert kept["per_target"]["wrist_flexion"]["end_L"] == cached["per_target"]["wrist_flexion"]["end_L"][:1]
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", str(run), "--milestone", "90"])
+    assert exc.value.code == 2 and "no milestone at or after 90 env steps; its milestones: 40, 80" in capsys.readouterr().err
     # A run still training: its latest checkpoint is not a milestone; milestones_only leaves it out.
     shutil.rmtree(run / "milestones" / "step_0000000080")
     following = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, milestones_only=True)

@@ -235,8 +235,9 @@ def evaluate(
     policy: Literal["agent", "swapped", "random", "zero"] = "agent",
     out: Path | None = None,
     seed: int = 10_000,
+    milestone: int | None = None,
 ) -> None:
-    """Evaluate a run's latest checkpoint without exploration noise; write JSON.
+    """Evaluate a run's latest checkpoint (or a milestone) without exploration noise; write JSON.
 
     Per target sensor: the prediction error L at the episode's end (Table 1), its
     improvement over the episode (figure 4a) and its episode mean (figure 4b), the target's
@@ -249,14 +250,19 @@ def evaluate(
             next target's one-hot, scored on the episode's own target: the swapped-target
             test), ``random`` (uniform actions) or ``zero`` (the camera holds still), each
             with the run's predictor.
-        out: JSON file (default: RUN_DIR/eval/POLICY.json).
+        out: JSON file (default: RUN_DIR/eval/POLICY.json; with --milestone
+            RUN_DIR/eval/POLICY-step_N.json).
         seed: seed of the evaluation episodes.
+        milestone: evaluate the run's first milestone at or after this many env steps
+            (train with --milestone-every-steps) instead of its latest checkpoint; a run
+            still training can be evaluated this way.
     """
-    from looking.evaluation.rollouts import write_evaluation
+    from looking.evaluation.rollouts import milestone_at, write_evaluation
 
     _setup_logging()
     _at_least("--episodes-per-target", episodes_per_target, 1)
-    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out)
+    checkpoint = milestone_at(run_dir, milestone) if milestone is not None else None
+    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint)
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 

@@ -171,14 +171,35 @@ def evaluate_run(
     return result
 
 
+def milestone_at(run_dir: str | Path, env_steps: int) -> Path:
+    """The run's first milestone at or after ``env_steps`` env steps (milestones land on the
+    first episode end past each multiple of ``milestone_every_steps``, so 20,000 finds
+    ``step_0000020040``). Raises ``ValueError`` naming the milestones there are."""
+    from looking.training.checkpoint import milestones
+
+    kept = milestones(Path(run_dir))
+    later = [p for p in kept if int(p.name.removeprefix("step_")) >= env_steps]
+    if not later:
+        have = ", ".join(str(int(p.name.removeprefix("step_"))) for p in kept) or "none (train with --milestone-every-steps N)"
+        raise ValueError(f"{run_dir} has no milestone at or after {env_steps} env steps; its milestones: {have}")
+    return later[0]
+
+
 def write_evaluation(
-    run_dir: str | Path, episodes_per_target: int, policy: str, seed: int, out: Path | None = None
+    run_dir: str | Path,
+    episodes_per_target: int,
+    policy: str,
+    seed: int,
+    out: Path | None = None,
+    checkpoint: Path | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``,
-    where ``looking report`` and ``looking experiment demo`` look); returns (path, result)."""
+    where ``looking report`` and ``looking experiment demo`` look; for a ``checkpoint`` other
+    than the latest, ``RUN_DIR/eval/POLICY-CHECKPOINT.json``); returns (path, result)."""
     from looking.training.checkpoint import write_atomic_text
 
-    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed)
-    path = Path(out) if out is not None else Path(run_dir) / "eval" / f"{policy}.json"
+    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint)
+    name = f"{policy}.json" if checkpoint is None else f"{policy}-{Path(checkpoint).name}.json"
+    path = Path(out) if out is not None else Path(run_dir) / "eval" / name
     write_atomic_text(path, json.dumps(result))
     return path, result
