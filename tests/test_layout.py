@@ -67,3 +67,12 @@ def test_environment_imports_no_training_or_analysis_code():
         if module.startswith("looking.env"):
             bad = {d for d in deps if not d.startswith(("looking.env", "looking.config"))}
             assert not bad, (module, bad)
+
+
+def test_only_the_cli_and_the_benchmarks_import_the_benchmarks():
+    """Benchmarks sit above the runtime: a run never needs the bench package (what both need,
+    such as ``looking.machine``, lives below both)."""
+    for module, deps in _graph().items():
+        if not module.startswith(("looking.bench", "looking.cli")):
+            bad = {d for d in deps if d.startswith("looking.bench")}
+            assert not bad, (module, bad)
