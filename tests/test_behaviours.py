@@ -81,6 +81,8 @@ def test_fovea_pull_needs_the_offsets_direction():
     left, right = _ends(rng.normal([-0.4, 0], 0.1, (20, 2))), _ends(rng.normal([0.4, 0], 0.1, (20, 2)))
     res = bh.fovea_pull(left, right, -0.5, 0.5)
     assert res["holds"] and res["diff"] == pytest.approx(0.8, abs=0.1) and res["p"] < 1e-6
+    # each run frames about 0.1 from its own fovea ((+-0.4, 0) against (+-0.5, 0), spread 0.1)
+    assert res["from_fovea"][0] == pytest.approx(res["from_fovea"][1], abs=0.05) and 0.08 < res["from_fovea"][0] < 0.25
     assert not bh.fovea_pull(right, left, -0.5, 0.5)["holds"]
     with pytest.raises(ValueError, match="must be below"):
         bh.fovea_pull(left, right, 0.5, -0.5)

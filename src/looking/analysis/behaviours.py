@@ -133,19 +133,29 @@ def framing(agent: dict[str, Any], random: dict[str, Any], fovea_u: float | None
 def fovea_pull(left: dict[str, Any], right: dict[str, Any], left_offset: float, right_offset: float, alpha: float = 0.05) -> dict[str, Any]:
     """Figure 7's claim for one target: two runs whose fovea sits at ``left_offset`` <
     ``right_offset`` frame the target at a larger mean end u in the second (Welch's t-test,
-    two-sided, on the episodes ending with the target in view)."""
+    two-sided, on the episodes ending with the target in view). Also each run's mean distance
+    of the end position from its own physical fovea (``from_fovea``, descriptive)."""
     from scipy import stats
 
     if not left_offset < right_offset:
         raise ValueError(f"left_offset {left_offset} must be below right_offset {right_offset}")
-    ul, ur = _end_uv_in_view(left)[:, 0], _end_uv_in_view(right)[:, 0]
+    uv_l, uv_r = _end_uv_in_view(left), _end_uv_in_view(right)
+    ul, ur = uv_l[:, 0], uv_r[:, 0]
     out: dict[str, Any] = {"offsets": [left_offset, right_offset], "in_view": [int(len(ul)), int(len(ur))]}
     if len(ul) < 2 or len(ur) < 2:
         return {**out, "holds": False, "reason": "fewer than 2 episodes end with the target in view"}
     t = stats.ttest_ind(ur, ul, equal_var=False)
     diff = float(ur.mean() - ul.mean())
     p = float(t.pvalue) if math.isfinite(t.pvalue) else (0.0 if diff != 0 else 1.0)
-    return {**out, "mean_u": [float(ul.mean()), float(ur.mean())], "diff": diff, "p": p, "holds": bool(diff > 0 and p < alpha)}
+    from_fovea = [float(np.linalg.norm(uv - [offset, 0.0], axis=1).mean()) for uv, offset in ((uv_l, left_offset), (uv_r, right_offset))]
+    return {
+        **out,
+        "mean_u": [float(ul.mean()), float(ur.mean())],
+        "diff": diff,
+        "p": p,
+        "from_fovea": from_fovea,
+        "holds": bool(diff > 0 and p < alpha),
+    }
 
 
 def viewpoints(a: dict[str, Any], b: dict[str, Any], alpha: float = 0.05, permutations: int = 2000) -> dict[str, Any]:

@@ -299,15 +299,19 @@ def fovea_pull_lines(by_offset: dict[float, list[dict[str, Any]]], sensors: tupl
         f"Figure 7, the fovea pulls the framing: mean end u (widest scale, episodes ending in view) with the fovea at "
         f"{lo:+g} and at {hi:+g}; the claim holds when the second is larger (Welch's t-test, p < 0.05).",
         "",
-        "| target | mean end u at " + f"{lo:+g} | at {hi:+g} | difference | p | holds |",
-        "|---|---|---|---|---|---|",
+        "| target | mean end u at " + f"{lo:+g} | at {hi:+g} | difference | p | holds | distance from the fovea at {lo:+g} / {hi:+g} |",
+        "|---|---|---|---|---|---|---|",
     ]
     for s in sensors:
         t = fovea_pull(pooled(by_offset[lo], s), pooled(by_offset[hi], s), lo, hi)
         if "mean_u" in t:
-            lines.append(f"| {s} | {t['mean_u'][0]:+.3f} | {t['mean_u'][1]:+.3f} | {t['diff']:+.3f} | {t['p']:.2g} | {'yes' if t['holds'] else 'no'} |")
+            held = "yes" if t["holds"] else "no"
+            lines.append(
+                f"| {s} | {t['mean_u'][0]:+.3f} | {t['mean_u'][1]:+.3f} | {t['diff']:+.3f} | {t['p']:.2g} | {held} "
+                f"| {t['from_fovea'][0]:.3f} / {t['from_fovea'][1]:.3f} |"
+            )
         else:
-            lines.append(f"| {s} | - | - | - | - | no: {t['reason']} |")
+            lines.append(f"| {s} | - | - | - | - | no: {t['reason']} | - |")
     return lines + [""]
 
 
