@@ -317,3 +317,44 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert not effect_at(mixed)["passes"] and effect_at(mixed, targets=("t",))["passes"]
     with pytest.raises(ValueError, match="not the run's"):
         effect_at(mixed, targets=("v",))
+
+
+def test_an_oracle_sweep_splits_over_processes(tmp_path, monkeypatch, capsys):
+    """--poses computes a share of the sweep; the share that completes it writes the result,
+    from every pose's file, and no pose is computed twice."""
+    from looking.cli import main
+    from looking.evaluation import baselines
+
+    computed = []
+
+    def fake_pose(cfg, episodes_per_target, seed, progress, desc=""):
+        k = len(computed)
+        computed.append(cfg.env.camera_pose)
+        end_l = {"a": 3.0 - k, "b": 1.0 + k}  # pose 2 is best for a, pose 0 for b
+        return {
+            "per_target": {s: {"end_L": [v]} for s, v in end_l.items()},
+            "summary": {s: {"end_L": v} for s, v in end_l.items()},
+            "env_steps": 10,
+            "updates": 2,
+        }
+
+    monkeypatch.setattr(baselines, "evaluate_fixed_pose", fake_pose)
+    poses = baselines.ORACLE_POSES[:3]
+    out = tmp_path / "oracle"
+    base = PRESETS["smoke"]
+    assert baselines.run_baseline("oracle", base, "foveal", 0, out, 1, progress=False, poses=poses, pose_indices=(0, 1)) is None
+    assert sorted(p.name for p in (out / "poses").iterdir()) == ["0.json", "1.json"] and not (out / "eval").exists()
+    path = baselines.run_baseline("oracle", base, "foveal", 0, out, 1, progress=False, poses=poses, pose_indices=(2,))
+    result = json.loads(path.read_text())
+    assert len(computed) == 3 and result["env_steps"] == 30
+    assert {s: b["pose_index"] for s, b in result["best_pose"].items()} == {"a": 2, "b": 0}
+    with pytest.raises(ValueError, match="pose indices \\[7\\] are out of range"):
+        baselines.run_baseline("oracle", base, "foveal", 0, tmp_path / "o2", 1, progress=False, poses=poses, pose_indices=(7,))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["baseline", "blind", "--poses", "1", "--out", str(tmp_path / "b")])
+    assert exc.value.code == 2 and "--poses is the oracle's" in capsys.readouterr().err
+    # the CLI says what is left
+    monkeypatch.setattr(baselines, "ORACLE_POSES", poses)
+    main(["baseline", "oracle", "--poses", "1", "--out", str(tmp_path / "o3"), "--no-progress"])
+    assert json.loads(capsys.readouterr().out) == {"out": str(tmp_path / "o3"), "method": "oracle", "poses_done": [1], "poses_left": [0, 2]}

@@ -318,6 +318,7 @@ def baseline(
     episodes_per_target: int = 5,
     actors: int = 0,
     total_env_steps: int | None = None,
+    poses: tuple[int, ...] = (),
     no_progress: bool = False,
 ) -> None:
     """Train and evaluate one Table 1 method; writes OUT/eval/agent.json like looking evaluate.
@@ -336,18 +337,27 @@ def baseline(
         episodes_per_target: evaluation episodes per target sensor.
         actors: Ray actors for the training-run methods (0: in process).
         total_env_steps: override the preset's step budget.
+        poses: oracle only: compute just these of its poses (0-based), e.g. ``--poses 0 1 2``
+            here and ``--poses 3 4 5`` in a second process or on a second machine with the
+            same OUT; the one that finds every pose done writes the result (default: all).
         no_progress: no progress bars.
     """
     from looking.config import PRESETS, preset_config
-    from looking.evaluation.baselines import run_baseline
+    from looking.evaluation.baselines import ORACLE_POSES, run_baseline
 
     _setup_logging()
     if preset not in PRESETS:
         raise UserError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     budget = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
     base = preset_config(preset, actors=actors, **budget)
+    if poses and name != "oracle":
+        raise UserError(f"--poses is the oracle's; {name} has no pose sweep")
     path = out or Path("runs") / "baselines" / f"{name}-{camera}-s{seed}"
-    result = run_baseline(name, base, camera, seed, path, episodes_per_target, progress=not no_progress)
+    result = run_baseline(name, base, camera, seed, path, episodes_per_target, progress=not no_progress, pose_indices=poses or None)
+    if result is None:  # the oracle's share done, others' poses still to come
+        left = [k for k in range(len(ORACLE_POSES)) if not (path / "poses" / f"{k}.json").exists()]
+        print(json.dumps({"out": str(path), "method": name, "poses_done": sorted(set(range(len(ORACLE_POSES))) - set(left)), "poses_left": left}, indent=2))
+        return
     data = json.loads(result.read_text())
     print(json.dumps({"out": str(result), "method": name, "camera": camera, "summary": data["summary"]}, indent=2))
 

@@ -86,12 +86,16 @@ def run_baseline(
     episodes_per_target: int = 5,
     progress: bool = True,
     poses: tuple[tuple[float, float, float, float], ...] | None = None,
-) -> Path:
+    pose_indices: tuple[int, ...] | None = None,
+) -> Path | None:
     """Train and evaluate one method into ``out``; returns ``out/eval/agent.json``.
 
     Resumable: a training run continues from its checkpoint, an Oracle sweep from the poses
     already done (``out/poses/K.json``); a finished job returns at once. ``poses``: the
-    Oracle's sweep (default :data:`ORACLE_POSES`).
+    Oracle's sweep (default :data:`ORACLE_POSES`). ``pose_indices``: the Oracle computes
+    only these of its poses, so that several processes (or machines sharing ``out``) can
+    split one sweep; whichever finds every pose done writes the result, and until then
+    this returns None.
     """
     if method not in METHODS:
         raise ValueError(f"method={method!r} is unknown; allowed {', '.join(METHODS)}")
@@ -120,7 +124,9 @@ def run_baseline(
         result = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc="blind")
         result["config"] = config_to_dict(cfg)
     else:
-        result = _oracle(base, camera, seed, out, episodes_per_target, poses or ORACLE_POSES, progress)
+        result = _oracle(base, camera, seed, out, episodes_per_target, poses or ORACLE_POSES, progress, pose_indices)
+        if result is None:
+            return None
     result.update(meta)
     write_atomic_text(result_path, json.dumps(result))
     return result_path
@@ -134,19 +140,31 @@ def _oracle(
     episodes_per_target: int,
     poses: tuple[tuple[float, ...], ...],
     progress: bool = False,
-) -> dict[str, Any]:
-    """The Oracle sweep: per sensor, the pose with the lowest mean end-of-episode error."""
+    only: tuple[int, ...] | None = None,
+) -> dict[str, Any] | None:
+    """The Oracle sweep: per sensor, the pose with the lowest mean end-of-episode error.
+    ``only``: compute just these poses; None is returned while others are not done."""
+    if only is not None and not set(only) <= set(range(len(poses))):
+        raise ValueError(f"pose indices {sorted(set(only) - set(range(len(poses))))} are out of range; the sweep has poses 0 to {len(poses) - 1}")
     per_pose = []
     for k, pose in enumerate(poses):
         path = out / "poses" / f"{k}.json"
         if path.exists():
             per_pose.append(json.loads(path.read_text()))
             continue
+        if only is not None and k not in only:
+            continue
         log.info("oracle pose %d/%d: %s", k + 1, len(poses), pose)
         cfg = _fixed_pose(base, camera, seed, pose)
         res = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc=f"oracle pose {k + 1}/{len(poses)}")
         write_atomic_text(path, json.dumps(res))
         per_pose.append(res)
+    # (another process may have finished its share meanwhile)
+    left = [k for k in range(len(poses)) if not (out / "poses" / f"{k}.json").exists()]
+    if left:
+        log.info("oracle poses %s of %d not done yet", ", ".join(map(str, left)), len(poses))
+        return None
+    per_pose = [json.loads((out / "poses" / f"{k}.json").read_text()) for k in range(len(poses))]
     names = list(per_pose[0]["per_target"])
     per_target, summary, best = {}, {}, {}
     for name in names:
