@@ -156,3 +156,19 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["video", str(exp / "ours-foveal-s0"), "--target", "nose"])
     assert exc.value.code == 2 and "not one of the run's targets" in capsys.readouterr().err
+
+
+def test_a_parallel_sweep_shows_where_its_running_jobs_are(tmp_path):
+    """The line a parallel sweep shows: each job's last recorded env steps of its budget, read
+    from its metrics even while a record is half written; a job without metrics is running."""
+    from looking.config import PRESETS
+    from looking.experiment import Job, jobs_progress, last_env_steps
+
+    run = tmp_path / "a-s0"
+    run.mkdir()
+    metrics = run / "metrics.jsonl"
+    metrics.write_text("".join(json.dumps({"kind": "episode", "env_steps": n}) + "\n" for n in (60, 120)) + '{"kind": "epis')
+    assert last_env_steps(metrics) == 120 and last_env_steps(tmp_path / "none.jsonl") is None
+    base = PRESETS["smoke"]
+    jobs = [Job("a-s0", "ours", "foveal", 0, base), Job("blind-s0", "blind", "foveal", 0, base)]
+    assert jobs_progress(tmp_path, jobs) == f"a-s0 120/{base.total_env_steps:,} steps, blind-s0 running"

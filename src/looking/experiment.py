@@ -215,7 +215,7 @@ def run_experiment(
                 bar.set_postfix_str(job.name)
                 finished(job, _run_job(job, out / job.name, episodes_per_target, progress))
         elif todo:  # (nothing left to do needs no Ray)
-            _run_parallel(todo, out, episodes_per_target, parallel_jobs, cpus_per_job, ray_address, finished)
+            _run_parallel(todo, out, episodes_per_target, parallel_jobs, cpus_per_job, ray_address, finished, bar.set_postfix_str)
     finally:
         bar.close()
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
@@ -268,6 +268,36 @@ def _demo_time_to_effect(out: Path, seeds: list[int], episodes_per_target: int, 
             time_to_effect(run, episodes_per_target=episodes_per_target, seed=20_000 + seed, progress=progress, targets=targets)
 
 
+#: Seconds between updates of a parallel sweep's line of running jobs.
+PROGRESS_EVERY_S = 10.0
+
+
+def last_env_steps(metrics: Path) -> int | None:
+    """The env steps of a run's last complete ``metrics.jsonl`` record, or None (no file yet,
+    or a job that keeps no metrics, such as a predictor-only baseline)."""
+    try:
+        with open(metrics, "rb") as f:
+            f.seek(max(0, f.seek(0, os.SEEK_END) - 16_384))
+            tail = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(tail):
+        try:
+            return int(json.loads(line)["env_steps"])
+        except (ValueError, KeyError, TypeError):
+            continue  # a line cut by the seek or still being written
+    return None
+
+
+def jobs_progress(out: Path, jobs: list[Job]) -> str:
+    """One line: each running job's env steps out of its budget, read from its metrics."""
+    parts = []
+    for job in jobs:
+        steps = last_env_steps(out / job.name / "metrics.jsonl")
+        parts.append(f"{job.name} {steps:,}/{job.base.total_env_steps:,} steps" if steps is not None else f"{job.name} running")
+    return ", ".join(parts)
+
+
 def _run_parallel(
     todo: list[Job],
     out: Path,
@@ -276,10 +306,12 @@ def _run_parallel(
     cpus_per_job: float,
     ray_address: str | None,
     finished: Callable[[Job, dict[str, Any]], None],
+    show: Callable[[str], None] = lambda line: None,
 ) -> None:
     """Run ``todo`` (not empty) as Ray tasks, at most ``parallel_jobs`` at once, calling ``finished``
     as each ends; the first failure stops new submissions and is raised once the running
-    tasks are done."""
+    tasks are done. ``show`` gets, every few seconds, where the running jobs are (the tasks
+    run without progress bars of their own: their output would interleave)."""
     import ray
 
     from looking.training.distributed import init_ray
@@ -304,6 +336,7 @@ def _run_parallel(
         pending = list(todo)
         running: dict[Any, Job] = {}
         error: BaseException | None = None
+        shown_at = 0.0
         try:
             while pending or running:
                 while pending and error is None and len(running) < parallel_jobs:
@@ -313,6 +346,9 @@ def _run_parallel(
                     break
                 # A timeout, so that Ctrl-C reaches this loop while the jobs run.
                 ready, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
+                if time.monotonic() - shown_at > PROGRESS_EVERY_S:
+                    show(jobs_progress(out, list(running.values())))
+                    shown_at = time.monotonic()
                 for ref in ready:
                     job = running.pop(ref)
                     try:
