@@ -22,8 +22,13 @@ def test_plan_lists_every_run_the_table_and_figures_need():
     from looking.config import PRESETS
 
     base = PRESETS["smoke"]
-    names = [j.name for j in plan("table1", base, seeds=2)]
-    assert len(names) == 2 * 2 * 5 and "oracle-foveal-s1" in names and "blind-conventional-s0" in names
+    jobs = plan("table1", base, seeds=2)
+    names = [j.name for j in jobs]
+    poses = len(baselines.ORACLE_POSES)
+    assert len(names) == 2 * 2 * (4 + poses) and "blind-conventional-s0" in names
+    # the Oracle is one job per pose (a parallel sweep spreads them), all in the Oracle's directory
+    oracle = [j for j in jobs if j.method == "oracle" and j.camera == "foveal" and j.seed == 1]
+    assert [j.pose for j in oracle] == list(range(poses)) and {j.directory for j in oracle} == {"oracle-foveal-s1"}
     noise = plan("noise", base, seeds=1, alphas=(0.0, 0.4))
     assert [j.base.env.sensor_noise_alpha for j in noise] == [0.0, 0.4]
     assert all(j.base.env.camera.kind == "conventional" and j.base.env.camera.resolution == 47 for j in noise)
@@ -69,6 +74,8 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     assert all(results[k].stat().st_mtime_ns == t for k, t in done.items()), "finished jobs were run again"
     oracle = json.loads(results["oracle-foveal-s0"].read_text())
     assert len(oracle["poses"]) == 2 and set(oracle["best_pose"]) == set(oracle["per_target"])
+    status = json.loads((exp / "experiment.json").read_text())["jobs"]
+    assert status["oracle-foveal-s0@pose0"] == status["oracle-foveal-s0@pose1"] == "done"
     for name, path in results.items():
         data = json.loads(path.read_text())
         assert data["method"] == name.split("-")[0] and data["camera"] == "foveal"
@@ -172,3 +179,26 @@ def test_a_parallel_sweep_shows_where_its_running_jobs_are(tmp_path):
     base = PRESETS["smoke"]
     jobs = [Job("a-s0", "ours", "foveal", 0, base), Job("blind-s0", "blind", "foveal", 0, base)]
     assert jobs_progress(tmp_path, jobs) == f"a-s0 120/{base.total_env_steps:,} steps, blind-s0 running"
+
+
+def test_an_oracle_sweep_stopped_before_its_result_gets_one(tmp_path, monkeypatch):
+    """Every pose file written but no result (stopped in between): rerunning the experiment
+    writes the result from the pose files without computing a pose again."""
+    from looking.config import PRESETS
+
+    computed = []
+
+    def fake_pose(cfg, episodes_per_target, seed, progress, desc=""):
+        computed.append(desc)
+        return {"per_target": {"a": {"end_L": [1.0]}}, "summary": {"a": {"end_L": 1.0}}, "env_steps": 1, "updates": 1}
+
+    monkeypatch.setattr(baselines, "ORACLE_POSES", baselines.ORACLE_POSES[:2])
+    monkeypatch.setattr(baselines, "evaluate_fixed_pose", fake_pose)
+    jobs = [j for j in plan("table1", PRESETS["smoke"], seeds=1, cameras=("foveal",)) if j.method == "oracle"]
+    for job in jobs:
+        experiment_module._run_job(job, tmp_path / job.directory, 1, False)
+    assert len(computed) == 2 and all(job.done(tmp_path) for job in jobs)
+    (tmp_path / "oracle-foveal-s0" / "eval" / "agent.json").unlink()
+    assert not any(job.done(tmp_path) for job in jobs)
+    experiment_module._run_job(jobs[0], tmp_path / jobs[0].directory, 1, False)
+    assert len(computed) == 2 and jobs[1].done(tmp_path)

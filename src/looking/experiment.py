@@ -3,7 +3,8 @@
 Experiments (each job is one directory under ``OUT``; a job is done when it holds
 ``eval/agent.json``, so an interrupted sweep continues where it stopped):
 
-* ``table1``: Blind, Random, Geometric, Ours and Oracle for each camera and seed.
+* ``table1``: Blind, Random, Geometric, Ours and Oracle for each camera and seed (the Oracle
+  as one job per pose, in one directory, so that parallel jobs spread its sweep).
 * ``noise``: Ours at sensor noise alpha in ``alphas`` (figure 5; the paper used a
   conventional 47 x 47 camera).
 * ``fovea``: Ours with the fovea at horizontal offsets ``offsets`` (figure 7).
@@ -42,6 +43,7 @@ from typing import Any
 from tqdm import tqdm
 
 from looking.config import RunConfig, preset_config
+from looking.evaluation import baselines
 from looking.evaluation.baselines import run_baseline
 from looking.evaluation.methods import TRAINED_METHODS
 from looking.training.checkpoint import latest_checkpoint, write_atomic_text
@@ -69,13 +71,27 @@ CANCEL_WAIT_S = 120.0
 
 @dataclass(frozen=True)
 class Job:
-    """One run of an experiment."""
+    """One run of an experiment. An Oracle's sweep is one job per pose (``pose``), so that a
+    parallel sweep spreads its predictor-only runs; they share the Oracle's directory."""
 
     name: str
     method: str
     camera: str
     seed: int
     base: RunConfig
+    pose: int | None = None
+
+    @property
+    def directory(self) -> str:
+        """The job's directory under the experiment's (an Oracle pose's: the Oracle's)."""
+        return self.name.split("@")[0]
+
+    def done(self, out: Path) -> bool:
+        """Whether the job's result is on disk. For an Oracle pose that is the sweep's
+        result: a pose whose file exists but whose sweep has no result yet runs again, which
+        only reads the pose files and writes the result once all are there (so a sweep
+        stopped between its last pose and its result still gets one)."""
+        return (Path(out) / self.directory / "eval" / "agent.json").exists()
 
 
 def plan(
@@ -100,8 +116,10 @@ def plan(
     for seed in seed_range(first_seed, seeds):
         if experiment == "table1":
             for camera in cameras:
-                for method in ("blind", "random", "geometric", "ours", "oracle"):
+                for method in ("blind", "random", "geometric", "ours"):
                     jobs.append(Job(f"{method}-{camera}-s{seed}", method, camera, seed, base))
+                for k in range(len(baselines.ORACLE_POSES)):
+                    jobs.append(Job(f"oracle-{camera}-s{seed}@pose{k}", "oracle", camera, seed, base, pose=k))
         elif experiment == "noise":
             camera = dataclasses.replace(env.camera, kind="conventional", resolution=noise_resolution)
             for alpha in alphas:
@@ -139,7 +157,8 @@ def _run_job(job: Job, path: Path, episodes_per_target: int, progress: bool) -> 
     start = time.time()
     if job.method in TRAINED_METHODS:
         _clear_unstarted(path)
-    run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress)
+    poses = (job.pose,) if job.pose is not None else None
+    run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress, pose_indices=poses)
     return {"start": start, "end": time.time(), "host": socket.gethostname(), "pid": os.getpid()}
 
 
@@ -196,7 +215,7 @@ def run_experiment(
     }
     todo = []
     for job in jobs:
-        if (out / job.name / "eval" / "agent.json").exists():
+        if job.done(out):
             status["jobs"][job.name] = "done"
         else:
             todo.append(job)
@@ -213,7 +232,7 @@ def run_experiment(
         if parallel_jobs == 1:
             for job in todo:
                 bar.set_postfix_str(job.name)
-                finished(job, _run_job(job, out / job.name, episodes_per_target, progress))
+                finished(job, _run_job(job, out / job.directory, episodes_per_target, progress))
         elif todo:  # (nothing left to do needs no Ray)
             _run_parallel(todo, out, episodes_per_target, parallel_jobs, cpus_per_job, ray_address, finished, bar.set_postfix_str)
     finally:
@@ -293,7 +312,7 @@ def jobs_progress(out: Path, jobs: list[Job]) -> str:
     """One line: each running job's env steps out of its budget, read from its metrics."""
     parts = []
     for job in jobs:
-        steps = last_env_steps(out / job.name / "metrics.jsonl")
+        steps = last_env_steps(out / job.directory / "metrics.jsonl")
         parts.append(f"{job.name} {steps:,}/{job.base.total_env_steps:,} steps" if steps is not None else f"{job.name} running")
     return ", ".join(parts)
 
@@ -341,7 +360,7 @@ def _run_parallel(
             while pending or running:
                 while pending and error is None and len(running) < parallel_jobs:
                     job = pending.pop(0)
-                    running[remote_job.remote(job, out / job.name, episodes_per_target, False)] = job
+                    running[remote_job.remote(job, out / job.directory, episodes_per_target, False)] = job
                 if not running:
                     break
                 # A timeout, so that Ctrl-C reaches this loop while the jobs run.
