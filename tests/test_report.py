@@ -348,6 +348,13 @@ def test_an_oracle_sweep_splits_over_processes(tmp_path, monkeypatch, capsys):
     result = json.loads(path.read_text())
     assert len(computed) == 3 and result["env_steps"] == 30
     assert {s: b["pose_index"] for s, b in result["best_pose"].items()} == {"a": 2, "b": 0}
+    # a share run with other settings (here: 2 episodes per target) is refused, not mixed in
+    (out / "eval" / "agent.json").unlink()
+    odd = json.loads((out / "poses" / "1.json").read_text())
+    odd["per_target"]["a"]["end_L"] *= 2
+    (out / "poses" / "1.json").write_text(json.dumps(odd))
+    with pytest.raises(ValueError, match="disagree on budget, targets or episodes"):
+        baselines.run_baseline("oracle", base, "foveal", 0, out, 1, progress=False, poses=poses, pose_indices=(2,))
     with pytest.raises(ValueError, match="pose indices \\[7\\] are out of range"):
         baselines.run_baseline("oracle", base, "foveal", 0, tmp_path / "o2", 1, progress=False, poses=poses, pose_indices=(7,))
     capsys.readouterr()

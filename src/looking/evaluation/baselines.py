@@ -165,6 +165,13 @@ def _oracle(
         log.info("oracle poses %s of %d not done yet", ", ".join(map(str, left)), len(poses))
         return None
     per_pose = [json.loads((out / "poses" / f"{k}.json").read_text()) for k in range(len(poses))]
+    # Shares computed by other processes must be the same experiment: budget and episodes.
+    shapes = {(p["env_steps"], p["updates"], tuple((n, len(r["end_L"])) for n, r in p["per_target"].items())) for p in per_pose}
+    if len(shapes) > 1:
+        raise ValueError(
+            f"the pose files in {out / 'poses'} disagree on budget, targets or episodes per target "
+            "(shares run with other settings?); remove the odd ones and run them again"
+        )
     names = list(per_pose[0]["per_target"])
     per_target, summary, best = {}, {}, {}
     for name in names:
