@@ -343,7 +343,7 @@ def baseline(
         no_progress: no progress bars.
     """
     from looking.config import PRESETS, preset_config
-    from looking.evaluation.baselines import ORACLE_POSES, run_baseline
+    from looking.evaluation.baselines import ORACLE_POSES, oracle_poses_left, run_baseline
 
     _setup_logging()
     if preset not in PRESETS:
@@ -355,7 +355,7 @@ def baseline(
     path = out or Path("runs") / "baselines" / f"{name}-{camera}-s{seed}"
     result = run_baseline(name, base, camera, seed, path, episodes_per_target, progress=not no_progress, pose_indices=poses or None)
     if result is None:  # the oracle's share done, others' poses still to come
-        left = [k for k in range(len(ORACLE_POSES)) if not (path / "poses" / f"{k}.json").exists()]
+        left = oracle_poses_left(path, len(ORACLE_POSES))
         print(json.dumps({"out": str(path), "method": name, "poses_done": sorted(set(range(len(ORACLE_POSES))) - set(left)), "poses_left": left}, indent=2))
         return
     data = json.loads(result.read_text())

@@ -132,6 +132,11 @@ def run_baseline(
     return result_path
 
 
+def oracle_poses_left(out: Path, num_poses: int) -> list[int]:
+    """The poses of an Oracle sweep in ``out`` whose result file (``out/poses/K.json``) is not written yet."""
+    return [k for k in range(num_poses) if not (Path(out) / "poses" / f"{k}.json").exists()]
+
+
 def _oracle(
     base: RunConfig,
     camera: str,
@@ -146,21 +151,15 @@ def _oracle(
     ``only``: compute just these poses; None is returned while others are not done."""
     if only is not None and not set(only) <= set(range(len(poses))):
         raise ValueError(f"pose indices {sorted(set(only) - set(range(len(poses))))} are out of range; the sweep has poses 0 to {len(poses) - 1}")
-    per_pose = []
-    for k, pose in enumerate(poses):
-        path = out / "poses" / f"{k}.json"
-        if path.exists():
-            per_pose.append(json.loads(path.read_text()))
-            continue
+    for k in oracle_poses_left(out, len(poses)):
         if only is not None and k not in only:
             continue
-        log.info("oracle pose %d/%d: %s", k + 1, len(poses), pose)
-        cfg = _fixed_pose(base, camera, seed, pose)
+        log.info("oracle pose %d/%d: %s", k + 1, len(poses), poses[k])
+        cfg = _fixed_pose(base, camera, seed, poses[k])
         res = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc=f"oracle pose {k + 1}/{len(poses)}")
-        write_atomic_text(path, json.dumps(res))
-        per_pose.append(res)
+        write_atomic_text(out / "poses" / f"{k}.json", json.dumps(res))
     # (another process may have finished its share meanwhile)
-    left = [k for k in range(len(poses)) if not (out / "poses" / f"{k}.json").exists()]
+    left = oracle_poses_left(out, len(poses))
     if left:
         log.info("oracle poses %s of %d not done yet", ", ".join(map(str, left)), len(poses))
         return None
