@@ -576,7 +576,9 @@ def _cpu_demo() -> RunConfig:
       (128, 128)), batch 32, a 100k replay, predictor and policy learning rates 3e-4;
     - 150,000 agent steps (2,500 episodes, about 37,000 updates): the slowest of the three
       report seeds measured (12) first passed the demo's tests at 120,000, seed 7 at 110,000,
-      seed 11 at 90,000 (docs/results-cpu-demo.md); 1.25x the slowest.
+      seed 11 at 90,000 (docs/results-cpu-demo.md); 1.25x the slowest. Two fresh seeds
+      measured later: 16 passes from 130,000, 17 at no point by 150,000, so this budget is
+      not yet one with margin for every seed.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
