@@ -5,7 +5,8 @@ machine with as many workers as cores, each worker gets one torch thread, and so
 commands the tests start as subprocesses: two workers' OpenMP pools spinning on each other's
 cores would run both at a fraction of their speed. Tests that start Ray share the group
 ``ray`` (one worker, one at a time), because they check that a run leaves no Ray process
-behind by counting the machine's Ray processes before and after.
+behind by counting the machine's Ray processes before and after. The warp tests share the group
+``warp``, so that warp's kernels are compiled once per suite, by one worker.
 
 The longest units go first (:func:`pytest_collection_modifyitems`): the ``ray`` group (about
 six minutes of one worker) and then the slow learning tests, so that the short tests fill the

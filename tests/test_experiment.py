@@ -46,7 +46,6 @@ def test_plan_lists_every_run_the_table_and_figures_need():
 
 
 @pytest.mark.timeout(900)
-@pytest.mark.xdist_group("ray")  # its parallel sweep starts Ray (conftest.py)
 def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     exp = tmp_path / "table1"
     # An interrupted sweep: the third job fails; the rerun continues without redoing the first two.
@@ -90,24 +89,10 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     # offset 0), then a report over everything.
     for name, extra in (("noise", ["--alphas", "0.4"]), ("fovea", ["--offsets", "0.5"])):
         main(["experiment", name, "--out", str(tmp_path / name), "--no-report", *extra, *TINY])
-    # The occluder sweep's two seeds as parallel Ray tasks; the first attempt's s1 cannot
-    # write its directory, so the sweep raises after s0 finishes; the rerun does only s1.
+    # The occluder sweep in process (its parallel form, as Ray tasks, is the next test's).
     occ = tmp_path / "occluder"
-    occ.mkdir()
-    (occ / "occluder-s1").write_text("in the way")
-    parallel = ["experiment", "occluder", "--out", str(occ), "--seeds", "2", "--parallel-jobs", "2", "--no-report", *TINY]
-    with pytest.raises(RuntimeError, match="rerun the same command"):
-        main(parallel)
-    first = json.loads((occ / "experiment.json").read_text())
-    assert first["jobs"] == {"occluder-s0": "done", "occluder-s1": "pending"}
-    s0_done = (occ / "occluder-s0" / "eval" / "agent.json").stat().st_mtime_ns
-    (occ / "occluder-s1").unlink()
-    main(parallel)
-    status = json.loads((occ / "experiment.json").read_text())
-    assert status["jobs"] == {"occluder-s0": "done", "occluder-s1": "done"}
-    assert (occ / "occluder-s0" / "eval" / "agent.json").stat().st_mtime_ns == s0_done, "a finished job was run again"
-    assert set(status["runs"]) == {"occluder-s0", "occluder-s1"}  # kept across the rerun
-    assert all(run["pid"] != os.getpid() for run in status["runs"].values())  # Ray workers ran them
+    main(["experiment", "occluder", "--out", str(occ), "--no-report", *TINY])
+    assert json.loads((occ / "experiment.json").read_text())["jobs"] == {"occluder-s0": "done"}
     report = tmp_path / "report"
     main(
         [
@@ -163,6 +148,29 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["video", str(exp / "ours-foveal-s0"), "--target", "nose"])
     assert exc.value.code == 2 and "not one of the run's targets" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(900)  # Ray's workers run at low priority: on a loaded machine this takes minutes
+@pytest.mark.xdist_group("ray")  # it starts Ray (conftest.py)
+def test_a_parallel_sweep_that_fails_reruns_only_its_unfinished_jobs(tmp_path):
+    """The occluder sweep's two seeds as parallel Ray tasks: the first attempt's s1 cannot
+    write its directory, so the sweep raises after s0 finishes; the rerun does only s1."""
+    occ = tmp_path / "occluder"
+    occ.mkdir()
+    (occ / "occluder-s1").write_text("in the way")
+    parallel = ["experiment", "occluder", "--out", str(occ), "--seeds", "2", "--parallel-jobs", "2", "--no-report", *TINY]
+    with pytest.raises(RuntimeError, match="rerun the same command"):
+        main(parallel)
+    first = json.loads((occ / "experiment.json").read_text())
+    assert first["jobs"] == {"occluder-s0": "done", "occluder-s1": "pending"}
+    s0_done = (occ / "occluder-s0" / "eval" / "agent.json").stat().st_mtime_ns
+    (occ / "occluder-s1").unlink()
+    main(parallel)
+    status = json.loads((occ / "experiment.json").read_text())
+    assert status["jobs"] == {"occluder-s0": "done", "occluder-s1": "done"}
+    assert (occ / "occluder-s0" / "eval" / "agent.json").stat().st_mtime_ns == s0_done, "a finished job was run again"
+    assert set(status["runs"]) == {"occluder-s0", "occluder-s1"}  # kept across the rerun
+    assert all(run["pid"] != os.getpid() for run in status["runs"].values())  # Ray workers ran them
 
 
 def test_a_parallel_sweep_shows_where_its_running_jobs_are(tmp_path):

@@ -22,6 +22,10 @@ from looking.env.task import LookAtTask
 FRONTAL = dict(reset_azimuth=(-0.6, 0.6), reset_elevation=(0.3, 1.2), reset_distance=(0.3, 0.6), reset_yaw=(-0.2, 0.2))
 CFG = EnvConfig(camera=CameraConfig(kind="foveal", fovea_offset=0.5), episode_seconds=0.6, occluder=True, **FRONTAL)
 W = 4
+# One pytest-xdist worker runs every test here, in file order (conftest.py): warp compiles its
+# kernels on first use, about 100 s on a machine with a cold ~/.cache/warp, and two workers
+# reaching them at once each compile them (measured: two calls of 114 and 117 s in one suite).
+pytestmark = pytest.mark.xdist_group("warp")
 #: Where the warp tests run: warp's CPU device here and in CI; scripts/gpu_check.sh sets cuda.
 DEVICE = os.environ.get("LOOKING_TEST_WARP_DEVICE", "cpu")
 
