@@ -132,9 +132,14 @@ def run_baseline(
     return result_path
 
 
+def _pose_path(out: Path, k: int) -> Path:
+    """Where an Oracle sweep in ``out`` keeps pose ``k``'s result (each share writes its own)."""
+    return Path(out) / "poses" / f"{k}.json"
+
+
 def oracle_poses_left(out: Path, num_poses: int) -> list[int]:
     """The poses of an Oracle sweep in ``out`` whose result file (``out/poses/K.json``) is not written yet."""
-    return [k for k in range(num_poses) if not (Path(out) / "poses" / f"{k}.json").exists()]
+    return [k for k in range(num_poses) if not _pose_path(out, k).exists()]
 
 
 def _oracle(
@@ -157,13 +162,13 @@ def _oracle(
         log.info("oracle pose %d/%d: %s", k + 1, len(poses), poses[k])
         cfg = _fixed_pose(base, camera, seed, poses[k])
         res = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc=f"oracle pose {k + 1}/{len(poses)}")
-        write_atomic_text(out / "poses" / f"{k}.json", json.dumps(res))
+        write_atomic_text(_pose_path(out, k), json.dumps(res))
     # (another process may have finished its share meanwhile)
     left = oracle_poses_left(out, len(poses))
     if left:
         log.info("oracle poses %s of %d not done yet", ", ".join(map(str, left)), len(poses))
         return None
-    per_pose = [json.loads((out / "poses" / f"{k}.json").read_text()) for k in range(len(poses))]
+    per_pose = [json.loads(_pose_path(out, k).read_text()) for k in range(len(poses))]
     # Shares computed by other processes must be the same experiment: budget and episodes.
     shapes = {(p["env_steps"], p["updates"], tuple((n, len(r["end_L"])) for n, r in p["per_target"].items())) for p in per_pose}
     if len(shapes) > 1:
