@@ -4,6 +4,8 @@ hand, scored on the same held-out hand motions (one JSON line per pose):
 
     # predictors trained alone at each pose (the Oracle's way), cpu-paper's networks
     python scripts/probe_views.py alone --poses top,front --episodes 200 --updates 3000
+    # a learning curve (scored at each count) of cpu-demo's predictor at a larger batch
+    python scripts/probe_views.py alone --preset cpu-demo --poses corner --updates 1000,2000,4000 --batch-size 128
     # a trained run's predictor, and its critic's value of holding still there
     python scripts/probe_views.py run runs/paper/p2 --checkpoint runs/paper/p2/milestones/step_0000120000
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import time
@@ -40,23 +43,45 @@ def _end_l(result: dict, targets: tuple[str, ...]) -> dict[str, float]:
     return {t: float(np.mean(result["per_target"][t]["end_L"])) for t in targets}
 
 
+def _score_at(points: set[int], args: argparse.Namespace, cfg: object, info: dict, start: float, done: int, learner: object) -> None:
+    """Score a predictor trained alone at its pose after ``done`` updates, if asked for (a
+    learning curve from one collection and one fit)."""
+    from looking.evaluation.rollouts import evaluate_learner
+
+    if done not in points:
+        return
+    result = evaluate_learner(cfg, learner, "zero", args.eval_episodes, args.eval_seed, targets=WRISTS)
+    row = {**info, "updates": done, "end_L": _end_l(result, WRISTS)}
+    row["per_episode_end_L"] = {t: result["per_target"][t]["end_L"] for t in WRISTS}
+    row["wall_s"] = round(time.time() - start, 1)
+    print(json.dumps(row), flush=True)
+
+
 def alone(args: argparse.Namespace) -> None:
     from looking.config import preset_config
     from looking.evaluation.baselines import BLIND_POSE, _fixed_pose
     from looking.evaluation.predictor_only import train_predictor_only
-    from looking.evaluation.rollouts import evaluate_learner
 
     poses = {**POSES, "blind": BLIND_POSE}
     base = preset_config(args.preset)
+    camera = dataclasses.replace(
+        base.env.camera, **{k: v for k, v in (("resolution", args.resolution), ("fov_deg", args.fov_deg)) if v is not None}
+    )
+    predictor = dataclasses.replace(base.predictor, **({"learning_rate": args.predictor_lr} if args.predictor_lr else {}))
+    replay = dataclasses.replace(base.replay, **({"batch_size": args.batch_size} if args.batch_size else {}))
+    base = dataclasses.replace(base, env=base.env.replace(camera=camera), predictor=predictor, replay=replay)
+    variant = {
+        "predictor_lr": predictor.learning_rate,
+        "batch_size": replay.batch_size,
+        "resolution": camera.resolution,
+        "fov_deg": camera.fov_deg,
+    }
+    points = sorted(int(u) for u in str(args.updates).split(","))
     for name in args.poses.split(","):
-        start = time.time()
         cfg = _fixed_pose(base, base.env.camera.kind, args.seed, poses[name])
-        learner = train_predictor_only(cfg, args.episodes, args.updates, seed=args.seed)
-        result = evaluate_learner(cfg, learner, "zero", args.eval_episodes, args.eval_seed, targets=WRISTS)
-        row = {"probe": "alone", "pose": name, "episodes": args.episodes, "updates": args.updates, "end_L": _end_l(result, WRISTS)}
-        row["per_episode_end_L"] = {t: result["per_target"][t]["end_L"] for t in WRISTS}
-        row["wall_s"] = round(time.time() - start, 1)
-        print(json.dumps(row), flush=True)
+        info = {"probe": "alone", "pose": name, "episodes": args.episodes, **variant}
+        score = functools.partial(_score_at, set(points), args, cfg, info, time.time())
+        train_predictor_only(cfg, args.episodes, points[-1], seed=args.seed, after_update=score)
 
 
 def run(args: argparse.Namespace) -> None:
@@ -91,7 +116,10 @@ def run(args: argparse.Namespace) -> None:
                 one_hot = torch.zeros(len(features), len(names))
                 one_hot[:, names.index(t)] = 1.0
                 a_pi = agent.policy(features, one_hot)
-                q = [categorical_mean(agent.critic(features, one_hot, a), learner.critic_atoms).mean().item() for a in (a_pi, torch.zeros_like(a_pi))]
+                q = [
+                    categorical_mean(agent.critic(features, one_hot, a), learner.critic_atoms).mean().item()
+                    for a in (a_pi, torch.zeros_like(a_pi))
+                ]
                 critic[t] = {"Q_policy": q[0], "Q_still": q[1], "mean_action": a_pi.mean(0).tolist()}
         row = {"probe": "run", "run": str(args.run_dir), "checkpoint": checkpoint.name, "env_steps": int(state["env_steps"]), "pose": name}
         row.update(end_L=_end_l(result, WRISTS), critic=critic)
@@ -105,8 +133,12 @@ def main() -> None:
     a.add_argument("--preset", default="cpu-paper")
     a.add_argument("--poses", default="top,front,side,blind")
     a.add_argument("--episodes", type=int, default=200)
-    a.add_argument("--updates", type=int, default=3000)
+    a.add_argument("--updates", default="3000", help="comma-separated update counts to score at (one collection, one fit)")
     a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--predictor-lr", type=float, default=None, help="default: the preset's")
+    a.add_argument("--batch-size", type=int, default=None, help="default: the preset's")
+    a.add_argument("--resolution", type=int, default=None, help="default: the preset's")
+    a.add_argument("--fov-deg", type=float, default=None, help="default: the preset's")
     r = sub.add_parser("run", help="a run's predictor and critic at fixed poses")
     r.add_argument("run_dir")
     r.add_argument("--checkpoint", default=None, help="a milestone directory (default: the latest checkpoint)")

@@ -8,6 +8,7 @@ with a non-learning camera policy, then fit the predictor on them.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -23,14 +24,23 @@ from looking.training.loop import episode_metrics, resolve_device
 
 
 def train_predictor_only(
-    cfg: RunConfig, episodes: int, updates: int, seed: int = 0, camera_policy: str = "zero", progress: bool = False, desc: str = "predictor"
+    cfg: RunConfig,
+    episodes: int,
+    updates: int,
+    seed: int = 0,
+    camera_policy: str = "zero",
+    progress: bool = False,
+    desc: str = "predictor",
+    after_update: Callable[[int, Learner], None] | None = None,
 ) -> Learner:
     """Fit a predictor on ``episodes`` episodes of ``camera_policy`` (zero: hold still).
 
     Uses ``cfg.replay.batch_size``, ``cfg.predictor`` and the learner device ``cfg.device``
     (so on a GPU machine the Blind and Oracle predictors train where Ours does); the agent
     is never trained. ``progress``: bars for the collection and the fit (at a preset's full
-    budget each takes most of an hour on a CPU core), labelled ``desc``.
+    budget each takes most of an hour on a CPU core), labelled ``desc``. ``after_update``:
+    called with the number of updates done and the learner after each update (a learning
+    curve from one collection: evaluate at chosen counts).
     """
     torch.manual_seed(seed)
     device = resolve_device(cfg.device)  # before building anything: a bad device fails at once
@@ -64,6 +74,8 @@ def train_predictor_only(
         metrics = learner.predictor_step(replay.sample(cfg.replay.batch_size))
         if progress and i % 200 == 0:
             bar.set_postfix(pred=f"{metrics['predictor_loss']:.3g}")
+        if after_update is not None:
+            after_update(i + 1, learner)
     return learner
 
 
