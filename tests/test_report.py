@@ -230,10 +230,14 @@ def test_predictor_only_training_shows_its_progress(capsys):
 
     cfg = dataclasses.replace(PRESETS["smoke"], seed=0)
     cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=(0.0, 0.35, 0.3, 0.0)))
-    learner = train_predictor_only(cfg, episodes=2, updates=1, progress=True, desc="oracle pose 1/6")
+    calls = []  # after_update: a learning curve from one fit (scripts/probe_views.py alone)
+    learner = train_predictor_only(
+        cfg, episodes=2, updates=3, progress=True, desc="oracle pose 1/6", after_update=lambda done, lr: calls.append((done, lr.updates))
+    )
     err = capsys.readouterr().err
     assert "oracle pose 1/6: collect" in err and "oracle pose 1/6: fit" in err
-    assert learner.updates == 1
+    assert learner.updates == 3
+    assert calls == [(1, 1), (2, 2), (3, 3)]  # after each update, with the count done
 
 
 def test_paper_table_shows_only_the_columns_asked_for():
