@@ -573,12 +573,17 @@ def _cpu_demo() -> RunConfig:
       this budget generalizes across these views but not across the whole sphere: measured
       with ``compare_views``, docs/evaluation.md);
     - smaller networks (torsos (8, 16, 16), predictor MLP (128,), policy (64, 64), critic
-      (128, 128)), batch 32, a 100k replay, predictor and policy learning rates 3e-4;
-    - 150,000 agent steps (2,500 episodes, about 37,000 updates): the slowest of the three
-      report seeds measured (12) first passed the demo's tests at 120,000, seed 7 at 110,000,
-      seed 11 at 90,000 (docs/results-cpu-demo.md); 1.25x the slowest. Two fresh seeds
-      measured later: 16 passes from 130,000, 17 at no point by 150,000, so this budget is
-      not yet one with margin for every seed.
+      (128, 128)), batch 32, predictor and critic learning rates 1e-3 and 3e-4 (3x the
+      earlier preset's) and policy 3e-4;
+    - a replay of the last 20,000 transitions: from one view the predictor learns wrist
+      deviation within 2,000 updates, but trained on every view since the start it sat 1.2
+      nats worse at the policy's views; the small replay keeps its data on the views the
+      policy now visits (docs/results-cpu-demo.md, "A smaller replay");
+    - 100,000 agent steps (about 24,500 updates): the five report seeds (7, 11, 12, 13, 14,
+      none tuned on) passed the demo's tests from 60,000 to 80,000 steps and at every later
+      point evaluated (seeds 11 and 12 first at 80,000, their last point; 7 and 13 also at
+      90,000 and 100,000); 1.25x the slowest. The earlier preset (150,000 steps, a 100k
+      replay, 3e-4 / 1e-4) passed four of five seeds, and seed 17 at no stable point by 200,000.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
@@ -598,10 +603,10 @@ def _cpu_demo() -> RunConfig:
             reset_distance=(0.3, 0.6),
             reset_yaw=(-math.pi / 8, math.pi / 8),
         ),
-        predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=3e-4, augment_shift=2),
-        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, n_step=3),
-        replay=ReplayConfig(capacity=100_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
-        total_env_steps=150_000,
+        predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=1e-3, augment_shift=2),
+        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, critic_lr=3e-4, n_step=3),
+        replay=ReplayConfig(capacity=20_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
+        total_env_steps=100_000,
         milestone_every_steps=10_000,
         checkpoint_every_s=300.0,
         log_every_updates=100,
@@ -642,6 +647,8 @@ def _cpu_paper() -> RunConfig:
         env=EnvConfig(camera=CameraConfig(kind="foveal")),
         predictor=dataclasses.replace(base.predictor, learning_rate=1e-3),
         agent=dataclasses.replace(base.agent, critic_lr=3e-4, augment_shift=2, relabel_targets=True),
+        # Measured with a 100k replay; cpu-demo's 20k replay is not yet measured in this world.
+        replay=dataclasses.replace(base.replay, capacity=100_000),
         curriculum=CurriculumConfig(widen_from_updates=2_500, widen_until_updates=20_000),
         total_env_steps=200_000,
         milestone_every_steps=20_000,
