@@ -43,6 +43,11 @@ def _end_l(result: dict, targets: tuple[str, ...]) -> dict[str, float]:
     return {t: float(np.mean(result["per_target"][t]["end_L"])) for t in targets}
 
 
+def _given(config: object, **fields: object) -> object:
+    """``config`` with the fields given on the command line (None: the preset's) replaced."""
+    return dataclasses.replace(config, **{k: v for k, v in fields.items() if v is not None})
+
+
 def _score_at(points: set[int], args: argparse.Namespace, cfg: object, info: dict, start: float, done: int, learner: object) -> None:
     """Score a predictor trained alone at its pose after ``done`` updates, if asked for (a
     learning curve from one collection and one fit)."""
@@ -64,11 +69,9 @@ def alone(args: argparse.Namespace) -> None:
 
     poses = {**POSES, "blind": BLIND_POSE}
     base = preset_config(args.preset)
-    camera = dataclasses.replace(
-        base.env.camera, **{k: v for k, v in (("resolution", args.resolution), ("fov_deg", args.fov_deg)) if v is not None}
-    )
-    predictor = dataclasses.replace(base.predictor, **({"learning_rate": args.predictor_lr} if args.predictor_lr else {}))
-    replay = dataclasses.replace(base.replay, **({"batch_size": args.batch_size} if args.batch_size else {}))
+    camera = _given(base.env.camera, resolution=args.resolution, fov_deg=args.fov_deg)
+    predictor = _given(base.predictor, learning_rate=args.predictor_lr)
+    replay = _given(base.replay, batch_size=args.batch_size)
     base = dataclasses.replace(base, env=base.env.replace(camera=camera), predictor=predictor, replay=replay)
     variant = {
         "predictor_lr": predictor.learning_rate,
