@@ -1,6 +1,7 @@
 """Figure of time-to-effect scans: per target, the paired improvement differences (agent minus
 random-action policy, agent minus still camera) at every milestone of every run, with the
-points that pass marked; and a Markdown table of the first passing point per run.
+points that pass marked; and a Markdown table of the first passing point per run and of the
+first from which every later point passes (``stable_from``).
 
     python scripts/plot_time_to_effect.py OUT.png RUN_DIR_OR_JSON [...]
 """
@@ -15,6 +16,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from looking.analysis.effect import stable_of  # noqa: E402
 
 
 def _load(path: str) -> dict:
@@ -47,16 +50,14 @@ def main() -> None:
     fig.suptitle("Paired improvement differences at each milestone (± 1.96 s.e.); dotted: the first point passing on every target")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
-    print("| run | first passing: env steps | its training wall s | passes at the end |")
-    print("|---|---|---|---|")
+    print("| run | first passing: env steps | its training wall s | passing from then on: env steps | last point | passes at the end |")
+    print("|---|---|---|---|---|---|")
     for name, scan in scans.items():
-        first = scan["first_passing"]
-        print(
-            f"| {name} | {first['env_steps'] if first else 'not reached'} | {first['wall_s']:.0f} |"
-            if first
-            else f"| {name} | not reached | |",
-            f"{'yes' if scan['passes_at_end'] else 'no'} |",
-        )
+        first, stable = scan["first_passing"], stable_of(scan)
+        cells = [f"{first['env_steps']} | {first['wall_s']:.0f}" if first else "not reached | "]
+        cells.append(str(stable["env_steps"]) if stable else "not reached")
+        cells.append(str(scan["points"][-1]["env_steps"]))
+        print(f"| {name} | {' | '.join(cells)} | {'yes' if scan['passes_at_end'] else 'no'} |")
 
 
 if __name__ == "__main__":

@@ -240,6 +240,29 @@ def test_predictor_only_training_shows_its_progress(capsys):
     assert calls == [(1, 1), (2, 2), (3, 3)]  # after each update, with the count done
 
 
+def test_stable_from_is_the_first_point_that_passes_at_every_later_one():
+    from looking.analysis.effect import effect_markdown, stable_from
+
+    def points(*passes):
+        return [{"env_steps": 10 * (i + 1), "passes": p, "per_target": {}} for i, p in enumerate(passes)]
+
+    assert stable_from(points(True, False, True, True))["env_steps"] == 30  # not the first pass, at 10
+    assert stable_from(points(True, True, True))["env_steps"] == 10
+    assert stable_from(points(True, True, False)) is None  # the last point fails: nothing has lasted
+    assert stable_from(points()) is None
+    scan = {
+        "points": [{"checkpoint": f"step_{i}", "env_steps": s, "wall_s": s / 2, "updates": s, "passes": p, "per_target": {}} for i, (s, p) in enumerate(((10, True), (20, False), (30, True)))],
+        "first_passing": {"env_steps": 10, "wall_s": 5.0},
+        "stable_from": {"env_steps": 30, "wall_s": 15.0},
+    }
+    md = effect_markdown(scan)
+    assert "first passing: 10 env steps, 5 s" in md and "passing from then on: 30 env steps, 15 s" in md
+    del scan["stable_from"]  # a scan written before the field: found from its points
+    assert "passing from then on: 30 env steps, 15 s" in effect_markdown(scan)
+    scan["points"][-1]["passes"] = False
+    assert "passing from then on: none" in effect_markdown(scan)
+
+
 def test_paper_table_shows_only_the_columns_asked_for():
     from looking.analysis.table import paper_markdown
 
@@ -269,6 +292,8 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert [p.name for p in milestones(run)] == ["step_0000000040", "step_0000000080"]
     summary = time_to_effect(run, episodes_per_target=2, seed=5, progress=False)
     assert [p["env_steps"] for p in summary["points"]] == [40, 80]
+    # (stable_from's cases are in the test below)
+    assert "stable_from" in summary and (summary["points"][-1]["passes"] or summary["stable_from"] is None)
     assert (run / "eval" / "time_to_effect.json").exists() and len(list((run / "eval" / "effect").glob("*.json"))) == 6
     again = time_to_effect(run, episodes_per_target=2, seed=5, progress=False)  # from the cache
     assert again["points"] == summary["points"]

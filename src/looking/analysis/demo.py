@@ -124,13 +124,23 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05, target
 
 
 def _load_effect(run: Path) -> dict[str, Any] | None:
-    """A run's time to effect (``looking time-to-effect``), as env steps and wall seconds."""
+    """A run's time to effect (``looking time-to-effect``), as env steps and wall seconds: the
+    first passing point, and the first from which every later point passes (``stable_*``)."""
+    from looking.analysis.effect import stable_of
+
     path = run / "eval" / "time_to_effect.json"
     if not path.exists():
         return None
     data = json.loads(path.read_text())
-    first = data["first_passing"]
-    return {"env_steps": first and first["env_steps"], "wall_s": first and first["wall_s"], "points": len(data["points"]), "seed": data["seed"]}
+    first, stable = data["first_passing"], stable_of(data)
+    return {
+        "env_steps": first and first["env_steps"],
+        "wall_s": first and first["wall_s"],
+        "stable_env_steps": stable and stable["env_steps"],
+        "stable_wall_s": stable and stable["wall_s"],
+        "points": len(data["points"]),
+        "seed": data["seed"],
+    }
 
 
 def _fmt_test(t: dict[str, float]) -> str:
@@ -233,15 +243,17 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
             "## Time to effect",
             "",
             "The earliest milestone whose policy passes the improvement tests on every target (the same episodes per "
-            "target, on an evaluation seed of its own: `looking time-to-effect`).",
+            "target, on an evaluation seed of its own: `looking time-to-effect`), and the earliest from which it passes "
+            "at every later milestone too (a policy that has not settled can pass once and then fail).",
             "",
-            "| seed | env steps | training wall s | milestones scanned |",
-            "|---|---|---|---|",
+            "| seed | first passing: env steps | training wall s | passing from then on: env steps | training wall s | milestones scanned |",
+            "|---|---|---|---|---|---|",
         ]
         for seed, e in analysis["time_to_effect"].items():
-            steps = "not reached" if e["env_steps"] is None else str(e["env_steps"])
-            wall = "" if e["wall_s"] is None else f"{e['wall_s']:.0f}"
-            lines.append(f"| {seed} | {steps} | {wall} | {e['points']} |")
+            cells = []
+            for steps, wall in ((e["env_steps"], e["wall_s"]), (e.get("stable_env_steps"), e.get("stable_wall_s"))):
+                cells += ["not reached" if steps is None else str(steps), "" if wall is None else f"{wall:.0f}"]
+            lines.append(f"| {seed} | {' | '.join(cells)} | {e['points']} |")
         lines.append("")
     lines += ["## Figures", ""] + [f"![{Path(f).stem}]({Path(f).name})" for f in analysis.get("figures", [])]
     return "\n".join(lines) + "\n"

@@ -7,6 +7,10 @@ episodes (same evaluation seed) and with the same predictor, the one saved at th
 The points are the run's milestones (``RunConfig.milestone_every_steps``) and its latest
 checkpoint; each point's three evaluations are kept in ``RUN_DIR/eval/effect/`` so that an
 interrupted scan continues where it stopped.
+
+A policy can pass at one point and fail at the next (it has not yet settled on a view), so a
+scan reports two points: the first that passes, and the first from which every later point
+evaluated passes too (``stable_from``), the one a step budget should be set from.
 """
 
 from __future__ import annotations
@@ -55,6 +59,26 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
     }
 
 
+def stable_from(points: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The earliest of ``points`` (oldest first) at which the test passes and keeps passing at
+    every later point; None when the last point fails (no point has been shown to last)."""
+    stable = None
+    for point in reversed(points):
+        if not point["passes"]:
+            break
+        stable = point
+    return stable
+
+
+def _when(point: dict[str, Any] | None) -> dict[str, Any] | None:
+    return None if point is None else {k: point[k] for k in ("checkpoint", "env_steps", "wall_s", "updates")}
+
+
+def stable_of(summary: dict[str, Any]) -> dict[str, Any] | None:
+    """A scan's ``stable_from`` (for a scan written before the field: from its points)."""
+    return summary["stable_from"] if "stable_from" in summary else _when(stable_from(summary["points"]))
+
+
 def time_to_effect(
     run_dir: str | Path,
     episodes_per_target: int = 24,
@@ -66,8 +90,10 @@ def time_to_effect(
     milestones_only: bool = False,
 ) -> dict[str, Any]:
     """Evaluate every milestone (from ``from_steps`` env steps on) and the latest checkpoint
-    of a run, oldest first; return each point's tests and the earliest point that passes
-    (None when none does), with its env steps and training wall time. Written to
+    of a run, oldest first; return each point's tests, the earliest point that passes
+    (``first_passing``, None when none does) and the earliest from which every later point
+    passes too (``stable_from``, :func:`stable_from`), with their env steps and training
+    wall time. Written to
     ``RUN_DIR/eval/time_to_effect.json``. With ``from_steps`` the earliest passing point is
     the earliest at or after it (``from_steps`` is recorded). ``targets``: evaluate only
     these targets, and require them to pass (default: all of the run's). ``milestones_only``:
@@ -102,7 +128,8 @@ def time_to_effect(
         "from_steps": from_steps,
         "targets": list(targets) if targets else None,
         "points": scanned,
-        "first_passing": None if first is None else {k: first[k] for k in ("checkpoint", "env_steps", "wall_s", "updates")},
+        "first_passing": _when(first),
+        "stable_from": _when(stable_from(scanned)),
         "passes_at_end": scanned[-1]["passes"],
     }
     write_atomic_text(run / "eval" / "time_to_effect.json", json.dumps(summary, indent=2))
@@ -119,9 +146,7 @@ def effect_markdown(summary: dict[str, Any]) -> str:
                 f"| {point['env_steps']} | {point['wall_s']:.0f} | {name} | {r['mean_diff']:+.3f} (p = {r['p']:.2g}) "
                 f"| {z['mean_diff']:+.3f} (p = {z['p']:.2g}) | {'yes' if rec['passes'] else 'no'} |"
             )
-    first = summary["first_passing"]
     lines.append("")
-    lines.append(
-        "first passing: none" if first is None else f"first passing: {first['env_steps']} env steps, {first['wall_s']:.0f} s of training"
-    )
+    for label, point in (("first passing", summary["first_passing"]), ("passing from then on", stable_of(summary))):
+        lines.append(f"{label}: none" if point is None else f"{label}: {point['env_steps']} env steps, {point['wall_s']:.0f} s of training")
     return "\n".join(lines)
