@@ -10,7 +10,8 @@ hand, scored on the same held-out hand motions (one JSON line per pose):
     python scripts/probe_views.py run runs/paper/p2 --checkpoint runs/paper/p2/milestones/step_0000120000
 
 Poses are (azimuth, elevation, distance, yaw) about the hand (``EnvConfig.camera_pose``):
-elevation pi/2 is straight above; yaw 0 faces the hand. ``alone`` trains on the preset's five
+elevation pi/2 is straight above; yaw 0 faces the hand. A pose is a name below or four numbers
+joined by "/" (``0/0.35/0.3/0``); each row gives the camera's world position there. ``alone`` trains on the preset's five
 targets (so the predictor's capacity is shared as in the run) and scores the wrists.
 """
 
@@ -37,6 +38,16 @@ POSES: dict[str, tuple[float, float, float, float]] = {
     "corner": (0.0, 0.0, 0.2, 0.0),
 }
 WRISTS = ("wrist_flexion", "wrist_deviation")
+
+
+def _pose(name: str, named: dict[str, tuple[float, float, float, float]]) -> tuple[float, float, float, float]:
+    """A named pose, or one spelled ``azimuth/elevation/distance/yaw``."""
+    if name in named:
+        return named[name]
+    parts = name.split("/")
+    if len(parts) != 4:
+        raise SystemExit(f"pose {name!r}: use one of {', '.join(named)} or azimuth/elevation/distance/yaw")
+    return tuple(float(x) for x in parts)  # type: ignore[return-value]
 
 
 def _end_l(result: dict, targets: tuple[str, ...]) -> dict[str, float]:
@@ -81,7 +92,7 @@ def alone(args: argparse.Namespace) -> None:
     }
     points = sorted(int(u) for u in str(args.updates).split(","))
     for name in args.poses.split(","):
-        cfg = _fixed_pose(base, base.env.camera.kind, args.seed, poses[name])
+        cfg = _fixed_pose(base, base.env.camera.kind, args.seed, _pose(name, poses))
         info = {"probe": "alone", "pose": name, "episodes": args.episodes, **variant}
         score = functools.partial(_score_at, set(points), args, cfg, info, time.time())
         train_predictor_only(cfg, args.episodes, points[-1], seed=args.seed, after_update=score)
@@ -100,12 +111,12 @@ def run(args: argparse.Namespace) -> None:
     env.close()
     names, agent = cfg.env.target_sensors, learner.agent
     for name in args.poses.split(","):
-        pose_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=POSES[name]))
+        pose_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=_pose(name, POSES)))
         result = evaluate_learner(pose_cfg, learner, "zero", args.eval_episodes, args.eval_seed, targets=WRISTS)
         # The critic's value of this view: frame pairs of a still camera here, with the policy's
         # action and with no action, per wrist target's one-hot (mean over the critic's atoms).
         pose_env = LookAtEnv(pose_cfg.env)
-        pose_env.reset(seed=args.eval_seed)
+        _, reset_info = pose_env.reset(seed=args.eval_seed)
         actor = Actor(agent, len(names), 0.0, np.random.default_rng(0), policy="zero")
         pairs = []
         for _ in range(args.critic_episodes):
@@ -125,6 +136,7 @@ def run(args: argparse.Namespace) -> None:
                 ]
                 critic[t] = {"Q_policy": q[0], "Q_still": q[1], "mean_action": a_pi.mean(0).tolist()}
         row = {"probe": "run", "run": str(args.run_dir), "checkpoint": checkpoint.name, "env_steps": int(state["env_steps"]), "pose": name}
+        row["camera_pos"] = [round(float(x), 3) for x in reset_info["camera_pos"]]
         row.update(end_L=_end_l(result, WRISTS), critic=critic)
         print(json.dumps(row), flush=True)
 
