@@ -579,11 +579,12 @@ def _cpu_demo() -> RunConfig:
       deviation within 2,000 updates, but trained on every view since the start it sat 1.2
       nats worse at the policy's views; the small replay keeps its data on the views the
       policy now visits (docs/results-cpu-demo.md, "A smaller replay");
-    - 100,000 agent steps (about 24,500 updates): the five report seeds (7, 11, 12, 13, 14,
-      none tuned on) passed the demo's tests from 60,000 to 80,000 steps and at every later
-      point evaluated (seeds 11 and 12 first at 80,000, their last point; 7 and 13 also at
-      90,000 and 100,000); 1.25x the slowest. The earlier preset (150,000 steps, a 100k
-      replay, 3e-4 / 1e-4) passed four of five seeds, and seed 17 at no stable point by 200,000.
+    - 100,000 agent steps (about 24,500 updates), 1.25x the 80,000 by which the five report
+      seeds (7, 11, 12, 13, 14, none tuned on) had all passed the demo's tests; run on to the
+      budget, seeds 7, 13 and 14 pass there and seeds 11 and 12 fail wrist deviation again
+      (its policy has not settled on a view), so the budget is not yet one that holds on every
+      seed. The earlier preset (150,000 steps, a 100k replay, 3e-4 / 1e-4) passed four of
+      five seeds, and seed 17 at no stable point by 200,000.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
