@@ -276,7 +276,7 @@ def test_paper_table_shows_only_the_columns_asked_for():
 def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_path, capsys):
     import dataclasses
 
-    from looking.analysis.effect import effect_at, time_to_effect
+    from looking.analysis.effect import effect_at, effect_markdown, time_to_effect
     from looking.config import PRESETS
     from looking.training import train
     from looking.training.checkpoint import milestones
@@ -292,6 +292,9 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert [p.name for p in milestones(run)] == ["step_0000000040", "step_0000000080"]
     summary = time_to_effect(run, episodes_per_target=2, seed=5, progress=False)
     assert [p["env_steps"] for p in summary["points"]] == [40, 80]
+    ends = summary["points"][0]["per_target"]["wrist_flexion"]
+    assert len(ends["ends_at"]) == 3 and ends["end_spread_m"] >= 0.0  # where the policy ends
+    assert "| wrist_flexion |" in effect_markdown(summary) and f"{ends['ends_at'][0]:.2f}" in effect_markdown(summary)
     # (stable_from's cases are in the test below)
     assert "stable_from" in summary and (summary["points"][-1]["passes"] or summary["stable_from"] is None)
     assert (run / "eval" / "time_to_effect.json").exists() and len(list((run / "eval" / "effect").glob("*.json"))) == 6
@@ -323,18 +326,21 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert [p["env_steps"] for p in following["points"]] == [40] and following["points"][0] == summary["points"][0]
 
     # the test itself on known numbers: both comparisons must be larger and significant
+    ends = [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [2.0, 0.0, 0.0]]  # mean (1, 0, 0), each 1 m from it
+
     def result(imps):
-        return {"per_target": {"t": {"improvement": imps}}, "checkpoint": "c", "env_steps": 1, "wall_s": 2.0, "updates": 3}
+        return {"per_target": {"t": {"improvement": imps, "end_camera_pos": ends}}, "checkpoint": "c", "env_steps": 1, "wall_s": 2.0, "updates": 3}
 
     good = {"agent": result([1.0, 1.1, 0.9, 1.2]), "random": result([0.0, 0.1, -0.1, 0.05]), "zero": result([0.0, 0.02, 0.01, 0.0])}
     assert effect_at(good)["passes"]
+    assert effect_at(good)["per_target"]["t"]["ends_at"] == [1.0, 0.0, 0.0] and effect_at(good)["per_target"]["t"]["end_spread_m"] == 1.0
     worse = dict(good, zero=result([1.5, 1.6, 1.4, 1.7]))
     assert not effect_at(worse)["passes"]
 
     # with targets given, only those must pass (a paper-world run judged on its wrist targets)
     def two(imps_t, imps_u):
         return {
-            "per_target": {"t": {"improvement": imps_t}, "u": {"improvement": imps_u}},
+            "per_target": {"t": {"improvement": imps_t, "end_camera_pos": ends}, "u": {"improvement": imps_u, "end_camera_pos": ends}},
             "checkpoint": "c",
             "env_steps": 1,
             "wall_s": 2.0,

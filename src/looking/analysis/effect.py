@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 from looking.analysis.stats import paired_t
@@ -33,8 +34,12 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
     """The improvement tests of one point from its three evaluations (by policy).
 
     Returns ``{"per_target": {name: {"vs_random_policy": test, "vs_still_camera": test,
-    "passes": bool}}, "passes": bool, "env_steps", "wall_s", "updates", "checkpoint"}``;
-    the point passes when every target in ``targets`` does (default: every target).
+    "passes": bool, "ends_at": [x, y, z], "end_spread_m": float}}, "passes": bool,
+    "env_steps", "wall_s", "updates", "checkpoint"}``; the point passes when every target in
+    ``targets`` does (default: every target). ``ends_at`` is the mean end camera position of
+    the policy's episodes (world frame, m) and ``end_spread_m`` their root-mean-square
+    distance from it: a policy that has settled on a view ends at one point, and one that
+    passes and then fails has usually moved (docs/results-cpu-demo.md).
     """
     agent = results["agent"]
     unknown = set(targets or ()) - set(agent["per_target"])
@@ -48,7 +53,12 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
             "vs_still_camera": paired_t(imp, results["zero"]["per_target"][name]["improvement"]),
         }
         passes = all(t["mean_diff"] > 0 and t["p"] < alpha for t in tests.values())
-        per_target[name] = {**tests, "passes": passes}
+        ends = np.asarray(rec["end_camera_pos"], dtype=float)
+        where = {
+            "ends_at": [round(float(x), 3) for x in ends.mean(0)],
+            "end_spread_m": round(float(np.sqrt(((ends - ends.mean(0)) ** 2).sum(1).mean())), 3),
+        }
+        per_target[name] = {**tests, "passes": passes, **where}
     return {
         "checkpoint": agent["checkpoint"],
         "env_steps": agent["env_steps"],
@@ -138,13 +148,18 @@ def time_to_effect(
 
 def effect_markdown(summary: dict[str, Any]) -> str:
     """A table of a time-to-effect scan: per point, each target's two improvement tests."""
-    lines = ["| env steps | wall s | target | agent - random policy | agent - still | passes |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| env steps | wall s | target | agent - random policy | agent - still | passes | policy ends at (spread), m |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for point in summary["points"]:
         for name, rec in point["per_target"].items():
             r, z = rec["vs_random_policy"], rec["vs_still_camera"]
+            # (scans written before the end positions were kept have none)
+            ends = f"({', '.join(f'{x:.2f}' for x in rec['ends_at'])}) ({rec['end_spread_m']:.2f})" if "ends_at" in rec else ""
             lines.append(
                 f"| {point['env_steps']} | {point['wall_s']:.0f} | {name} | {r['mean_diff']:+.3f} (p = {r['p']:.2g}) "
-                f"| {z['mean_diff']:+.3f} (p = {z['p']:.2g}) | {'yes' if rec['passes'] else 'no'} |"
+                f"| {z['mean_diff']:+.3f} (p = {z['p']:.2g}) | {'yes' if rec['passes'] else 'no'} | {ends} |"
             )
     lines.append("")
     for label, point in (("first passing", summary["first_passing"]), ("passing from then on", stable_of(summary))):
