@@ -263,6 +263,21 @@ def test_stable_from_is_the_first_point_that_passes_at_every_later_one():
     assert "passing from then on: none" in effect_markdown(scan)
 
 
+def test_runs_table_gives_the_median_and_worst_lasting_pass():
+    from looking.analysis.effect import runs_markdown
+
+    def scan(*passes):
+        points = [{"checkpoint": f"c{i}", "env_steps": 10 * (i + 1), "wall_s": 1.0 * i, "updates": i, "passes": p} for i, p in enumerate(passes)]
+        first = next((p for p in points if p["passes"]), None)
+        return {"points": points, "first_passing": first}  # (stable_from found from the points)
+
+    md = runs_markdown({"a": scan(True, False, True), "b": scan(False, True, True), "c": scan(True, True, True)})
+    assert "| a | 10 | 30 | 2 | 30 |" in md and "| b | 20 | 20 | 1 | 30 |" in md
+    assert md.endswith("over 3 runs: median 20 env steps, worst 30 env steps")
+    md = runs_markdown({"a": scan(True, False), "b": scan(False, True), "c": scan(True, True)})
+    assert "| a | 10 | not reached |  | 20 |" in md and md.endswith("median 20 env steps, worst not reached")
+
+
 def test_paper_table_shows_only_the_columns_asked_for():
     from looking.analysis.table import paper_markdown
 
@@ -320,6 +335,12 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     with pytest.raises(SystemExit) as exc:
         main(["evaluate", str(run), "--milestone", "90"])
     assert exc.value.code == 2 and "no milestone at or after 90 env steps; its milestones: 40, 80" in capsys.readouterr().err
+    # several runs (here a copy of the same, from its cache): each one's table, then the median and worst
+    shutil.copytree(run, tmp_path / "copy")
+    capsys.readouterr()
+    main(["time-to-effect", str(run), str(tmp_path / "copy"), "--episodes-per-target", "2", "--seed", "5", "--no-progress"])
+    out = capsys.readouterr().out
+    assert f"## {run}\n" in out and f"## {tmp_path / 'copy'}\n" in out and "passing from then on, over 2 runs: median" in out
     # A run still training: its latest checkpoint is not a milestone; milestones_only leaves it out.
     shutil.rmtree(run / "milestones" / "step_0000000080")
     following = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, milestones_only=True)
@@ -327,20 +348,23 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
 
     # the test itself on known numbers: both comparisons must be larger and significant
     ends = [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [2.0, 0.0, 0.0]]  # mean (1, 0, 0), each 1 m from it
+    seen = [[True, True], [False, True], [True, True], [True, False]]  # in view of the widest scale (the first): 3 of 4
 
     def result(imps):
-        return {"per_target": {"t": {"improvement": imps, "end_camera_pos": ends}}, "checkpoint": "c", "env_steps": 1, "wall_s": 2.0, "updates": 3}
+        rec = {"improvement": imps, "end_camera_pos": ends, "end_visible": seen}
+        return {"per_target": {"t": rec}, "checkpoint": "c", "env_steps": 1, "wall_s": 2.0, "updates": 3}
 
     good = {"agent": result([1.0, 1.1, 0.9, 1.2]), "random": result([0.0, 0.1, -0.1, 0.05]), "zero": result([0.0, 0.02, 0.01, 0.0])}
     assert effect_at(good)["passes"]
-    assert effect_at(good)["per_target"]["t"]["ends_at"] == [1.0, 0.0, 0.0] and effect_at(good)["per_target"]["t"]["end_spread_m"] == 1.0
+    where = effect_at(good)["per_target"]["t"]
+    assert where["ends_at"] == [1.0, 0.0, 0.0] and where["end_spread_m"] == 1.0 and where["end_in_view"] == 0.75
     worse = dict(good, zero=result([1.5, 1.6, 1.4, 1.7]))
     assert not effect_at(worse)["passes"]
 
     # with targets given, only those must pass (a paper-world run judged on its wrist targets)
     def two(imps_t, imps_u):
         return {
-            "per_target": {"t": {"improvement": imps_t, "end_camera_pos": ends}, "u": {"improvement": imps_u, "end_camera_pos": ends}},
+            "per_target": {t: {"improvement": imps, "end_camera_pos": ends, "end_visible": seen} for t, imps in (("t", imps_t), ("u", imps_u))},
             "checkpoint": "c",
             "env_steps": 1,
             "wall_s": 2.0,

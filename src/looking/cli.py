@@ -267,7 +267,7 @@ def evaluate(
 
 
 def time_to_effect(
-    run_dir: Annotated[Path, tyro.conf.Positional],
+    run_dirs: Annotated[tuple[Path, ...], tyro.conf.Positional],
     episodes_per_target: int = 24,
     seed: int = 31_337,
     alpha: float = 0.05,
@@ -280,10 +280,12 @@ def time_to_effect(
     on every target (or every one of TARGETS), the improvement over a noise-free episode beats the random-action
     policy's and the still camera's (two-sided paired t-tests at ALPHA, same episodes).
     Evaluates every milestone (train with --milestone-every-steps N) and the latest
-    checkpoint; writes RUN_DIR/eval/time_to_effect.json and prints a table.
+    checkpoint; writes RUN_DIR/eval/time_to_effect.json and prints a table. Given several
+    runs (training seeds), scans each on the same evaluation episodes, then prints their
+    first and lasting passing points with the median and the worst.
 
     Args:
-        run_dir: the run directory.
+        run_dirs: the run directories (one or more).
         episodes_per_target: evaluation episodes per target at every point.
         seed: seed of the evaluation episodes (use one you did not tune on).
         alpha: significance level of each test.
@@ -295,18 +297,27 @@ def time_to_effect(
             training: each call evaluates only the milestones that are new since the last).
         no_progress: no progress bar.
     """
-    from looking.analysis.effect import effect_markdown
+    from looking.analysis.effect import effect_markdown, runs_markdown
     from looking.analysis.effect import time_to_effect as scan
 
     _setup_logging()
     _at_least("--episodes-per-target", episodes_per_target, 2)  # a paired t-test needs two episodes
     if not 0.0 < alpha < 1.0:
         raise UserError(f"--alpha {alpha} is out of range; allowed (0, 1)")
-    try:
-        summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None, milestones_only=milestones_only)
-    except ValueError as error:
-        raise UserError(str(error)) from None
-    print(effect_markdown(summary))
+    if not run_dirs:
+        raise UserError("time-to-effect needs at least one run directory")
+    summaries = {}
+    for run_dir in run_dirs:
+        try:
+            summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None, milestones_only=milestones_only)
+        except ValueError as error:
+            raise UserError(str(error)) from None
+        if len(run_dirs) > 1:
+            print(f"## {run_dir}\n")
+        print(effect_markdown(summary) + "\n")
+        summaries[str(run_dir)] = summary
+    if len(run_dirs) > 1:
+        print(runs_markdown(summaries))
 
 
 def baseline(

@@ -16,6 +16,7 @@ evaluated passes too (``stable_from``), the one a step budget should be set from
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -34,12 +35,14 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
     """The improvement tests of one point from its three evaluations (by policy).
 
     Returns ``{"per_target": {name: {"vs_random_policy": test, "vs_still_camera": test,
-    "passes": bool, "ends_at": [x, y, z], "end_spread_m": float}}, "passes": bool,
+    "passes": bool, "ends_at": [x, y, z], "end_spread_m": float, "end_in_view": float}},
+    "passes": bool,
     "env_steps", "wall_s", "updates", "checkpoint"}``; the point passes when every target in
     ``targets`` does (default: every target). ``ends_at`` is the mean end camera position of
-    the policy's episodes (world frame, m) and ``end_spread_m`` their root-mean-square
-    distance from it: a policy that has settled on a view ends at one point, and one that
-    passes and then fails has usually moved (docs/results-cpu-demo.md).
+    the policy's episodes (world frame, m), ``end_spread_m`` their root-mean-square distance
+    from it and ``end_in_view`` the fraction that end with the target in the image: a policy
+    that has settled on a view ends at one point, and one that passes and then fails has
+    usually moved, spread out or turned away (docs/results-cpu-demo.md).
     """
     agent = results["agent"]
     unknown = set(targets or ()) - set(agent["per_target"])
@@ -57,6 +60,8 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
         where = {
             "ends_at": [round(float(x), 3) for x in ends.mean(0)],
             "end_spread_m": round(float(np.sqrt(((ends - ends.mean(0)) ** 2).sum(1).mean())), 3),
+            # the widest scale's; a camera can end at the same place turned away from the target
+            "end_in_view": round(float(np.asarray(rec["end_visible"], bool)[:, 0].mean()), 3),
         }
         per_target[name] = {**tests, "passes": passes, **where}
     return {
@@ -149,14 +154,14 @@ def time_to_effect(
 def effect_markdown(summary: dict[str, Any]) -> str:
     """A table of a time-to-effect scan: per point, each target's two improvement tests."""
     lines = [
-        "| env steps | wall s | target | agent - random policy | agent - still | passes | policy ends at (spread), m |",
-        "|---|---|---|---|---|---|---|",
+        "| env steps | wall s | target | agent - random policy | agent - still | passes | policy ends at (spread), m | in view at the end |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for point in summary["points"]:
         for name, rec in point["per_target"].items():
             r, z = rec["vs_random_policy"], rec["vs_still_camera"]
             # (scans written before the end positions were kept have none)
-            ends = f"({', '.join(f'{x:.2f}' for x in rec['ends_at'])}) ({rec['end_spread_m']:.2f})" if "ends_at" in rec else ""
+            ends = f"({', '.join(f'{x:.2f}' for x in rec['ends_at'])}) ({rec['end_spread_m']:.2f}) | {rec['end_in_view']:.0%}" if "ends_at" in rec else " |"
             lines.append(
                 f"| {point['env_steps']} | {point['wall_s']:.0f} | {name} | {r['mean_diff']:+.3f} (p = {r['p']:.2g}) "
                 f"| {z['mean_diff']:+.3f} (p = {z['p']:.2g}) | {'yes' if rec['passes'] else 'no'} | {ends} |"
@@ -164,4 +169,29 @@ def effect_markdown(summary: dict[str, Any]) -> str:
     lines.append("")
     for label, point in (("first passing", summary["first_passing"]), ("passing from then on", stable_of(summary))):
         lines.append(f"{label}: none" if point is None else f"{label}: {point['env_steps']} env steps, {point['wall_s']:.0f} s of training")
+    return "\n".join(lines)
+
+
+def runs_markdown(summaries: dict[str, dict[str, Any]]) -> str:
+    """A table of several runs' scans (by name): each run's first passing point, the point
+    from which it passes at every later one, and its last point; then the median and the worst
+    of the lasting points over the runs (a run with none counts as the worst: not reached)."""
+    lines = ["| run | first passing: env steps | passing from then on: env steps | its training wall s | last point |", "|---|---|---|---|---|"]
+    lasting = []
+    for name, summary in summaries.items():
+        first, stable = summary["first_passing"], stable_of(summary)
+        lasting.append(math.inf if stable is None else stable["env_steps"])
+        cells = [
+            "not reached" if first is None else str(first["env_steps"]),
+            "not reached" if stable is None else str(stable["env_steps"]),
+            "" if stable is None or stable["wall_s"] is None else f"{stable['wall_s']:.0f}",
+            str(summary["points"][-1]["env_steps"]) if summary["points"] else "",
+        ]
+        lines.append(f"| {name} | {' | '.join(cells)} |")
+    median, worst = float(np.median(lasting)), max(lasting)
+
+    def steps(x: float) -> str:
+        return "not reached" if math.isinf(x) else f"{x:,.0f} env steps"
+
+    lines += ["", f"passing from then on, over {len(lasting)} runs: median {steps(median)}, worst {steps(worst)}"]
     return "\n".join(lines)
