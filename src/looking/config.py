@@ -582,8 +582,8 @@ def _cpu_demo() -> RunConfig:
     - 100,000 agent steps (about 24,500 updates), 1.25x the 80,000 by which the five report
       seeds (7, 11, 12, 13, 14, none tuned on) had all passed the demo's tests; run on to the
       budget, seeds 7, 13 and 14 pass there and seeds 11 and 12 fail wrist deviation again
-      (its policy has not settled on a view), so the budget is not yet one that holds on every
-      seed. The earlier preset (150,000 steps, a 100k replay, 3e-4 / 1e-4) passed four of
+      (its policy has not settled on a view); fresh seeds 15, 16 and 17 pass there. So the
+      budget holds on six of eight seeds, not yet on every one. The earlier preset (150,000 steps, a 100k replay, 3e-4 / 1e-4) passed four of
       five seeds, and seed 17 at no stable point by 200,000.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
