@@ -30,29 +30,30 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=31_337)
     args = parser.parse_args()
 
-    from looking.analysis.effect import effect_at
+    from looking.analysis.effect import effect_at, effect_cache_path
     from looking.analysis.episodes import load_run
     from looking.evaluation.rollouts import evaluate_learner, milestone_at
     from looking.training.checkpoint import load_state, milestones, step_of
 
     last = milestone_at(args.run_dir, args.at)
     kept = [p for p in milestones(args.run_dir) if step_of(p) <= step_of(last)]
-    cache = args.run_dir / "eval" / "effect"
-    stem = f"{last.parent.name}-{last.name}"
+    windows = [int(w) for w in args.windows.split(",")]
+    if max(windows) > len(kept):
+        raise SystemExit(f"window {max(windows)}: only {len(kept)} milestones up to {last.name}")
     baselines = {}
     for policy in ("random", "zero"):
-        path = cache / f"{stem}-{policy}-e{args.episodes_per_target}-s{args.seed}.json"
+        path = effect_cache_path(last, policy, args.episodes_per_target, args.seed)
         if not path.exists():
             raise SystemExit(f"{path} is missing: run looking time-to-effect {args.run_dir} --seed {args.seed} first")
         baselines[policy] = json.loads(path.read_text())
-    for window in (int(w) for w in args.windows.split(",")):
-        if window > len(kept):
-            raise SystemExit(f"window {window}: only {len(kept)} milestones up to {last.name}")
-        cfg, learner, state, _, env = load_run(args.run_dir, checkpoint=last)
-        states = [load_state(p)["learner"]["agent"] for p in kept[-window:]]
+    cfg, learner, state, _, env = load_run(args.run_dir, checkpoint=last)
+    env.close()  # (each evaluation builds its own and closes it)
+    agents = [load_state(p)["learner"]["agent"] for p in kept[-max(windows) :]]  # each milestone read once
+    for window in windows:
+        states = agents[-window:]
         averaged = {k: torch.stack([s[k].float() for s in states]).mean(0).to(states[-1][k].dtype) for k in states[-1]}
         learner.agent.load_state_dict(averaged)
-        result = evaluate_learner(cfg, learner, "agent", args.episodes_per_target, args.seed, env=env)
+        result = evaluate_learner(cfg, learner, "agent", args.episodes_per_target, args.seed)
         result.update(checkpoint=last.name, env_steps=int(state["env_steps"]), wall_s=float(state["wall_s"]), updates=int(state["learner"]["updates"]))
         point = effect_at({"agent": result, **baselines})
         row = {
@@ -63,7 +64,6 @@ def main() -> None:
             "per_target": point["per_target"],
         }
         print(json.dumps(row), flush=True)
-
 
 if __name__ == "__main__":
     main()

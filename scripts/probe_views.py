@@ -11,8 +11,9 @@ hand, scored on the same held-out hand motions (one JSON line per pose):
 
 Poses are (azimuth, elevation, distance, yaw) about the hand (``EnvConfig.camera_pose``):
 elevation pi/2 is straight above; yaw 0 faces the hand. A pose is a name below or four numbers
-joined by "/" (``0/0.35/0.3/0``); each row gives the camera's world position there. ``alone`` trains on the preset's five
-targets (so the predictor's capacity is shared as in the run) and scores the wrists.
+joined by "/" (``0/0.35/0.3/0``); each row gives the camera's world position there. ``alone``
+trains on the preset's five targets (so the predictor's capacity is shared as in the run) and
+scores the wrists.
 """
 
 from __future__ import annotations

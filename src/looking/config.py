@@ -583,8 +583,9 @@ def _cpu_demo() -> RunConfig:
       seeds (7, 11, 12, 13, 14, none tuned on) had all passed the demo's tests; run on to the
       budget, seeds 7, 13 and 14 pass there and seeds 11 and 12 fail wrist deviation again
       (its policy has not settled on a view); fresh seeds 15, 16 and 17 pass there. So the
-      budget holds on six of eight seeds, not yet on every one. The earlier preset (150,000 steps, a 100k replay, 3e-4 / 1e-4) passed four of
-      five seeds, and seed 17 at no stable point by 200,000.
+      budget holds on six of eight seeds, not yet on every one. The earlier preset (150,000
+      steps, a 100k replay, 3e-4 / 1e-4) passed four of five seeds, and seed 17 at no stable
+      point by 200,000.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's

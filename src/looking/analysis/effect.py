@@ -94,6 +94,14 @@ def stable_of(summary: dict[str, Any]) -> dict[str, Any] | None:
     return summary["stable_from"] if "stable_from" in summary else _when(stable_from(summary["points"]))
 
 
+def effect_cache_path(point: Path, policy: str, episodes_per_target: int, seed: int, targets: tuple[str, ...] | None = None) -> Path:
+    """Where a scan keeps one evaluation of ``point`` (a milestone or checkpoint directory of a
+    run) with ``policy``: ``RUN_DIR/eval/effect/``, named by everything that picks its episodes."""
+    subset = "" if targets is None else "-" + "+".join(targets)  # a subset's evaluations are other episodes: their own files
+    run = point.parent.parent
+    return run / "eval" / "effect" / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}{subset}.json"
+
+
 def time_to_effect(
     run_dir: str | Path,
     episodes_per_target: int = 24,
@@ -121,13 +129,11 @@ def time_to_effect(
         points.append(latest)
     if not points:
         raise FileNotFoundError(f"{run} has no milestones or checkpoints to evaluate")
-    cache = run / "eval" / "effect"
-    subset = "" if targets is None else "-" + "+".join(targets)  # a subset's evaluations are other episodes: their own files
     scanned = []
     for point in tqdm(points, desc="time to effect", unit="point", disable=not progress):
         results = {}
         for policy in EFFECT_POLICIES:
-            path = cache / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}{subset}.json"
+            path = effect_cache_path(point, policy, episodes_per_target, seed, targets)
             if path.exists():
                 results[policy] = json.loads(path.read_text())
             else:
