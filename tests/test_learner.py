@@ -287,3 +287,53 @@ def test_bf16_on_a_cpu_without_bf16_units_warns(monkeypatch, caplog, has_bf16):
     with caplog.at_level("WARNING", logger="looking.learner"):
         Learner(dataclasses.replace(tiny_config(), precision="bf16"), BOUNDS)
     assert ("without bf16 units" in caplog.text) is not has_bf16
+
+
+def test_weight_average_is_polyak_of_the_agent_and_changes_nothing_learned():
+    """AgentConfig.eval_ema_rate: the average after each update is (1 - r) avg + r agent, and
+    the networks learn the same bit for bit as without it (it only evaluates)."""
+    rate = 0.25
+    plain_cfg = tiny_config()
+    ema_cfg = dataclasses.replace(plain_cfg, agent=dataclasses.replace(plain_cfg.agent, eval_ema_rate=rate))
+    replay = filled_replay(plain_cfg)
+    batches = [replay.sample(8) for _ in range(3)]
+    torch.manual_seed(0)
+    plain = Learner(plain_cfg, BOUNDS)
+    torch.manual_seed(0)
+    kept = Learner(ema_cfg, BOUNDS)
+    assert plain.agent_ema is None and "agent_ema" not in plain.state_dict()
+    expected = _snapshot(kept.agent)  # the average starts at the initial weights
+    for batch in batches:
+        torch.manual_seed(1)
+        plain.step(batch)
+        torch.manual_seed(1)
+        kept.step(batch)
+        expected = [(1 - rate) * e + rate * p.detach() for e, p in zip(expected, kept.agent.parameters())]
+    for a, b in zip(plain.state_dict()["agent"].values(), kept.state_dict()["agent"].values()):
+        assert torch.equal(a, b)
+    assert all(torch.equal(a, b) for a, b in zip(plain.predictor.parameters(), kept.predictor.parameters()))
+    for e, p in zip(expected, kept.agent_ema.parameters()):
+        torch.testing.assert_close(p, e)
+        assert not p.requires_grad
+    assert _changed([p.detach() for p in kept.agent.parameters()], kept.agent_ema)  # it lags the agent
+
+    # it survives a checkpoint; a checkpoint without one starts it from the agent's weights
+    state = copy.deepcopy(kept.state_dict())
+    restored = Learner(ema_cfg, BOUNDS)
+    restored.load_state_dict(state)
+    assert all(torch.equal(a, b) for a, b in zip(restored.agent_ema.parameters(), kept.agent_ema.parameters()))
+    restored.load_state_dict(plain.state_dict())
+    assert all(torch.equal(a, b) for a, b in zip(restored.agent_ema.parameters(), plain.agent.parameters()))
+
+
+def test_evaluating_the_average_of_a_run_that_keeps_none_is_a_clear_error():
+    from looking.evaluation.rollouts import acting_net
+
+    learner = Learner(tiny_config(), BOUNDS)
+    assert acting_net(learner, "random") == (learner.agent, "random")
+    with pytest.raises(ValueError, match="eval-ema-rate"):
+        acting_net(learner, "ema")
+    kept = Learner(tiny_config(eval_ema_rate=1e-3), BOUNDS)
+    assert acting_net(kept, "ema") == (kept.agent_ema, "agent")
+    with pytest.raises(ValueError, match="eval_ema_rate"):
+        AgentConfig(eval_ema_rate=0.0)

@@ -297,11 +297,14 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     from looking.training.checkpoint import milestones
 
     run = tmp_path / "run"
+    smoke = PRESETS["smoke"]
     cfg = dataclasses.replace(
-        PRESETS["smoke"],
+        smoke,
         total_env_steps=80,
         milestone_every_steps=40,
-        env=dataclasses.replace(PRESETS["smoke"].env, target_sensors=("wrist_flexion",)),
+        env=dataclasses.replace(smoke.env, target_sensors=("wrist_flexion",)),
+        replay=dataclasses.replace(smoke.replay, min_size=40),  # a few updates before the second milestone
+        agent=dataclasses.replace(smoke.agent, eval_ema_rate=1.0),  # (changes nothing learned: test_learner.py)
     )
     train(cfg, run, progress=False)
     assert [p.name for p in milestones(run)] == ["step_0000000040", "step_0000000080"]
@@ -341,6 +344,26 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     main(["time-to-effect", str(run), str(tmp_path / "copy"), "--episodes-per-target", "2", "--seed", "5", "--no-progress"])
     out = capsys.readouterr().out
     assert f"## {run}\n" in out and f"## {tmp_path / 'copy'}\n" in out and "passing from then on, over 2 runs: median" in out
+    # --policy ema: the weight average stands in for the policy against the same cached
+    # baselines; at rate 1 it is the agent itself, so its scan repeats the agent's.
+    averaged = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, policy="ema")
+    assert summary["points"][-1]["updates"] > 0  # the average has followed some updates
+    assert averaged["policy"] == "ema" and [p["per_target"] for p in averaged["points"]] == [p["per_target"] for p in summary["points"]]
+    assert len(list((run / "eval" / "effect").glob("*-ema-e2-s5.json"))) == 2
+    assert json.loads((run / "eval" / "time_to_effect-ema.json").read_text())["policy"] == "ema"
+    assert json.loads((run / "eval" / "time_to_effect.json").read_text())["policy"] == "agent"
+    assert "| ema - random policy |" in effect_markdown(averaged)
+    with pytest.raises(ValueError, match="invalid"):
+        time_to_effect(run, episodes_per_target=2, seed=5, progress=False, policy="random")
+    # a run trained without the average (its config says so): a clear error, nothing written
+    saved = json.loads((tmp_path / "copy" / "config.json").read_text())
+    saved["agent"]["eval_ema_rate"] = None
+    (tmp_path / "copy" / "config.json").write_text(json.dumps(saved))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", str(tmp_path / "copy"), "--policy", "ema", "--episodes-per-target", "1"])
+    assert exc.value.code == 2 and "keeps no average" in capsys.readouterr().err
+    assert not (tmp_path / "copy" / "eval" / "ema.json").exists()
     # A run still training: its latest checkpoint is not a milestone; milestones_only leaves it out.
     shutil.rmtree(run / "milestones" / "step_0000000080")
     following = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, milestones_only=True)

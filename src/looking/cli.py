@@ -232,7 +232,7 @@ def bench(
 def evaluate(
     run_dir: Annotated[Path, tyro.conf.Positional],
     episodes_per_target: int = 5,
-    policy: Literal["agent", "swapped", "random", "zero"] = "agent",
+    policy: Literal["agent", "ema", "swapped", "random", "zero"] = "agent",
     out: Path | None = None,
     seed: int = 10_000,
     milestone: int | None = None,
@@ -246,7 +246,8 @@ def evaluate(
     Args:
         run_dir: the run directory.
         episodes_per_target: episodes for each target sensor.
-        policy: ``agent`` (the trained policy), ``swapped`` (the trained policy told the
+        policy: ``agent`` (the trained policy), ``ema`` (the average of its weights, kept
+            by runs trained with --agent.eval-ema-rate), ``swapped`` (the trained policy told the
             next target's one-hot, scored on the episode's own target: the swapped-target
             test), ``random`` (uniform actions) or ``zero`` (the camera holds still), each
             with the run's predictor.
@@ -262,7 +263,10 @@ def evaluate(
     _setup_logging()
     _at_least("--episodes-per-target", episodes_per_target, 1)
     checkpoint = milestone_at(run_dir, milestone) if milestone is not None else None
-    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint)
+    try:
+        path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint)
+    except ValueError as error:  # e.g. --policy ema on a run that keeps no average
+        raise UserError(str(error)) from None
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 
@@ -274,6 +278,7 @@ def time_to_effect(
     from_steps: int = 0,
     targets: tuple[str, ...] = (),
     milestones_only: bool = False,
+    policy: Literal["agent", "ema"] = "agent",
     no_progress: bool = False,
 ) -> None:
     """The earliest point of a run at which its policy passes the demo's improvement test:
@@ -295,6 +300,8 @@ def time_to_effect(
             the run's).
         milestones_only: leave out the latest checkpoint (follow a run that is still
             training: each call evaluates only the milestones that are new since the last).
+        policy: ``agent`` (the run's policy) or ``ema`` (its weight average, kept by runs
+            trained with --agent.eval-ema-rate; written to RUN_DIR/eval/time_to_effect-ema.json).
         no_progress: no progress bar.
     """
     from looking.analysis.effect import effect_markdown, runs_markdown
@@ -309,7 +316,7 @@ def time_to_effect(
     summaries = {}
     for run_dir in run_dirs:
         try:
-            summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None, milestones_only=milestones_only)
+            summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None, milestones_only=milestones_only, policy=policy)
         except ValueError as error:
             raise UserError(str(error)) from None
         if len(run_dirs) > 1:

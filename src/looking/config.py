@@ -317,6 +317,15 @@ class AgentConfig:
     """Weight of a penalty on the policy's squared pre-tanh outputs. Not in the paper: without
     it DPG drives the tanh into saturation, where its gradient vanishes and the policy
     freezes at the corners of the action box (seen in a cpu-small run)."""
+    eval_ema_rate: float | None = None
+    """Keep, beside training, an exponential moving average of the agent's weights (torso,
+    policy and critic): after every agent update ``ema <- ema + eval_ema_rate * (agent - ema)``,
+    so it averages about the last 1 / eval_ema_rate updates. It only evaluates (``looking
+    evaluate --policy ema``, ``looking time-to-effect --policy ema``): it never acts while
+    training and trains nothing, so what is learned is the same bit for bit with or without it.
+    Why: a policy that flickers between views from one milestone to the next can average to
+    one that settles (docs/results-cpu-demo.md, "An averaged policy"). Not in the paper.
+    None: none is kept."""
 
     def __post_init__(self) -> None:
         _check_range(self, "gamma", 0.0, 1.0)
@@ -331,6 +340,8 @@ class AgentConfig:
         _check_range(self, "critic_lr", 0.0, 1.0)
         _check_range(self, "target_tau", 0.0, 1.0, lo_open=True)
         _check_range(self, "preact_penalty", 0.0, 1e3)
+        if self.eval_ema_rate is not None:
+            _check_range(self, "eval_ema_rate", 0.0, 1.0, lo_open=True)
         _check_shift(self)
         if self.reward not in ("ce", "kl"):
             raise ValueError(f"AgentConfig.reward={self.reward!r} is invalid; allowed 'ce' or 'kl'")

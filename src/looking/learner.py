@@ -144,6 +144,15 @@ def clip_grads(params: object, max_norm: float | None) -> float:
     return float(torch.nn.utils.clip_grad_norm_(params, max_norm))
 
 
+@torch.no_grad()
+def polyak_(average: nn.Module, online: nn.Module, rate: float) -> None:
+    """Move every parameter of ``average`` toward ``online``'s by ``rate`` (in place):
+    ``average <- average + rate * (online - average)``, Polyak averaging. The D4PG targets
+    and the evaluation-only weight average (``AgentConfig.eval_ema_rate``) both move so."""
+    for p_avg, p in zip(average.parameters(), online.parameters()):
+        p_avg.lerp_(p, rate)
+
+
 class D4PG:
     """The camera agent's learner: distributional critic, DPG policy, Polyak targets.
 
@@ -247,9 +256,7 @@ class D4PG:
         policy_norm = clip_grads(self.policy_params, self.grad_clip)
         self.critic_opt.step()
         self.policy_opt.step()
-        with torch.no_grad():
-            for p_t, p in zip(self.agent_target.parameters(), self.agent.parameters()):
-                p_t.lerp_(p, self.tau)
+        polyak_(self.agent_target, self.agent, self.tau)
         return critic_norm, policy_norm
 
 
@@ -312,6 +319,8 @@ class Learner:
             even_projection=self.even_projection,
         )
         self.agent_target = self.d4pg.agent_target
+        # Evaluation only: never acts while training, trains nothing (AgentConfig.eval_ema_rate).
+        self.agent_ema = None if a.eval_ema_rate is None else copy.deepcopy(self.agent).requires_grad_(False)
         self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=cfg.predictor.learning_rate)
         self.updates = 0
         self.sensor_names = cfg.env.target_sensors
@@ -451,6 +460,8 @@ class Learner:
         pred_norm = clip_grads(self.predictor.parameters(), self.cfg.agent.grad_clip)
         self.predictor_opt.step()
         critic_norm, policy_norm = self.d4pg.apply(critic_loss, policy_loss)
+        if self.agent_ema is not None:
+            polyak_(self.agent_ema, self.agent, self.cfg.agent.eval_ema_rate)
         self.updates += 1
 
         metrics = {k: float(v.detach()) for k, v in losses.items()}
@@ -501,6 +512,7 @@ class Learner:
             "critic_opt": self.d4pg.critic_opt.state_dict(),
             "policy_opt": self.d4pg.policy_opt.state_dict(),
             "updates": self.updates,
+            **({} if self.agent_ema is None else {"agent_ema": self.agent_ema.state_dict()}),
         }
 
     def load_state_dict(self, state: dict[str, object]) -> None:
@@ -510,3 +522,9 @@ class Learner:
         self.d4pg.critic_opt.load_state_dict(state["critic_opt"])
         self.d4pg.policy_opt.load_state_dict(state["policy_opt"])
         self.updates = int(state["updates"])
+        if self.agent_ema is not None:
+            if "agent_ema" in state:
+                self.agent_ema.load_state_dict(state["agent_ema"])
+            else:  # a run that kept none until now: the average starts from here
+                log.warning("the checkpoint keeps no weight average (eval_ema_rate); it starts from the agent's weights now")
+                self.agent_ema.load_state_dict(state["agent"])

@@ -29,6 +29,8 @@ from looking.training.checkpoint import latest_checkpoint, milestones, step_of, 
 
 #: The policies each point is evaluated with: the run's, a uniform random one, a still camera.
 EFFECT_POLICIES: tuple[str, ...] = ("agent", "random", "zero")
+#: What can stand as "the run's" policy: its own, or its weight average (``AgentConfig.eval_ema_rate``).
+AGENT_POLICIES: tuple[str, ...] = ("agent", "ema")
 
 
 def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: tuple[str, ...] | None = None) -> dict[str, Any]:
@@ -111,6 +113,7 @@ def time_to_effect(
     from_steps: int = 0,
     targets: tuple[str, ...] | None = None,
     milestones_only: bool = False,
+    policy: str = "agent",
 ) -> dict[str, Any]:
     """Evaluate every milestone (from ``from_steps`` env steps on) and the latest checkpoint
     of a run, oldest first; return each point's tests, the earliest point that passes
@@ -121,7 +124,11 @@ def time_to_effect(
     the earliest at or after it (``from_steps`` is recorded). ``targets``: evaluate only
     these targets, and require them to pass (default: all of the run's). ``milestones_only``:
     leave out the latest checkpoint (to follow a run that is still training, milestone by
-    milestone, without evaluating whichever periodic checkpoint it happens to hold)."""
+    milestone, without evaluating whichever periodic checkpoint it happens to hold).
+    ``policy``: ``agent``, the run's own policy, or ``ema``, its weight average, tested in
+    its place against the same baselines (written to ``RUN_DIR/eval/time_to_effect-ema.json``)."""
+    if policy not in AGENT_POLICIES:
+        raise ValueError(f"policy={policy!r} is invalid; allowed {', '.join(repr(p) for p in AGENT_POLICIES)}")
     run = Path(run_dir)
     points = [p for p in milestones(run) if step_of(p) >= from_steps]
     latest = None if milestones_only else latest_checkpoint(run)
@@ -132,17 +139,19 @@ def time_to_effect(
     scanned = []
     for point in tqdm(points, desc="time to effect", unit="point", disable=not progress):
         results = {}
-        for policy in EFFECT_POLICIES:
-            path = effect_cache_path(point, policy, episodes_per_target, seed, targets)
+        for role in EFFECT_POLICIES:
+            evaluated = policy if role == "agent" else role
+            path = effect_cache_path(point, evaluated, episodes_per_target, seed, targets)
             if path.exists():
-                results[policy] = json.loads(path.read_text())
+                results[role] = json.loads(path.read_text())
             else:
-                results[policy] = evaluate_run(str(run), episodes_per_target, policy, seed, checkpoint=point, targets=targets)
-                write_atomic_text(path, json.dumps(results[policy]))
+                results[role] = evaluate_run(str(run), episodes_per_target, evaluated, seed, checkpoint=point, targets=targets)
+                write_atomic_text(path, json.dumps(results[role]))
         scanned.append(effect_at(results, alpha, targets))
     first = next((p for p in scanned if p["passes"]), None)
     summary = {
         "run_dir": str(run),
+        "policy": policy,
         "episodes_per_target": episodes_per_target,
         "seed": seed,
         "alpha": alpha,
@@ -153,14 +162,16 @@ def time_to_effect(
         "stable_from": _when(stable_from(scanned)),
         "passes_at_end": scanned[-1]["passes"],
     }
-    write_atomic_text(run / "eval" / "time_to_effect.json", json.dumps(summary, indent=2))
+    name = "time_to_effect.json" if policy == "agent" else f"time_to_effect-{policy}.json"
+    write_atomic_text(run / "eval" / name, json.dumps(summary, indent=2))
     return summary
 
 
 def effect_markdown(summary: dict[str, Any]) -> str:
     """A table of a time-to-effect scan: per point, each target's two improvement tests."""
+    who = summary.get("policy", "agent")  # (scans written before ``policy`` was kept are the agent's)
     lines = [
-        "| env steps | wall s | target | agent - random policy | agent - still | passes | policy ends at (spread), m | in view at the end |",
+        f"| env steps | wall s | target | {who} - random policy | {who} - still | passes | policy ends at (spread), m | in view at the end |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for point in summary["points"]:

@@ -93,6 +93,20 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
     return {"per_target": per_target, "summary": summary}
 
 
+def acting_net(learner: Learner, policy: str) -> tuple[Any, str]:
+    """The network and the actor's policy that evaluating ``policy`` means: ``ema`` is the
+    run's weight average (``AgentConfig.eval_ema_rate``) acting as ``agent``; every other
+    policy acts with the learner's own agent. Raises ``ValueError`` for a run that keeps none."""
+    if policy != "ema":
+        return learner.agent, policy
+    if learner.agent_ema is None:
+        raise ValueError(
+            "policy 'ema': this run keeps no average of its agent's weights; train with --agent.eval-ema-rate RATE "
+            "(e.g. 4e-4) to keep one"
+        )
+    return learner.agent_ema, "agent"
+
+
 def evaluate_learner(
     cfg: Any,
     learner: Learner,
@@ -102,7 +116,8 @@ def evaluate_learner(
     env: LookAtEnv | None = None,
     targets: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
-    """:func:`evaluate_policy` of ``learner`` (its predictor, and its policy or ``random`` /
+    """:func:`evaluate_policy` of ``learner`` (its predictor, and its policy, its weight
+    average ``ema``, its policy told the wrong target ``swapped``, or ``random`` /
     ``zero``) on the backend ``cfg`` trained on: a warp run is evaluated on the warp
     backend (``episodes_per_target`` worlds at once on the learner's device, through
     :func:`evaluate_policy_vector`), so its predictor sees the images it learned from.
@@ -116,6 +131,7 @@ def evaluate_learner(
     if targets is not None and cfg.backend == "warp":
         raise ValueError("evaluating a subset of targets is not implemented for the warp backend")
 
+    net, acting = acting_net(learner, policy)
     with torch.no_grad():
         if cfg.backend == "warp":
             from looking.env.vector import make_vec_env
@@ -125,10 +141,10 @@ def evaluate_learner(
                 env.close()
             env = make_vec_env(cfg.env, episodes_per_target, backend="warp", device=str(learner.device))
             generator = torch.Generator(device=learner.device).manual_seed(seed)
-            result = evaluate_policy_vector(learner, env, BatchedActor(learner.agent, 0.0, generator, policy=policy), seed)
+            result = evaluate_policy_vector(learner, env, BatchedActor(net, 0.0, generator, policy=acting), seed)
         else:
             env = env or LookAtEnv(cfg.env)
-            actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=policy)
+            actor = Actor(net, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=acting)
             result = evaluate_policy(learner, env, actor, episodes_per_target, seed, targets)
     env.close()
     return result
