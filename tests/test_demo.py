@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -102,7 +103,8 @@ def test_demo_experiment_end_to_end(tmp_path):
     assert {j.camera for j in jobs} == {"conventional"}
     out = tmp_path / "demo"
     env = preset_config("cpu-demo").env.replace(episode_seconds=2.0)
-    overrides = {"total_env_steps": 240, "milestone_every_steps": 120, "env": env}
+    agent = dataclasses.replace(preset_config("smoke").agent, eval_ema_rate=1e-3)  # its time to effect gets a second row
+    overrides = {"total_env_steps": 240, "milestone_every_steps": 120, "env": env, "agent": agent}
     result = run_experiment("demo", out, preset="smoke", seeds=1, first_seed=1, episodes_per_target=3, progress=False, overrides=overrides)
     analysis = json.loads((out / "report" / "demo.json").read_text())
     assert result["observed"] == analysis["observed"]
@@ -122,6 +124,7 @@ def test_demo_experiment_end_to_end(tmp_path):
     assert not (out / "ours-s0").exists()
     assert effect["points"] == 2 and (out / "ours-s1" / "eval" / "time_to_effect.json").exists()
     assert "## Time to effect" in (out / "report" / "demo.md").read_text()
+    assert analysis["time_to_effect_ema"]["1"]["points"] == 2 and "| 1 | weight average |" in (out / "report" / "demo.md").read_text()
     for name in ("fig4a_improvement.png", "fig6a_first_last.png", "fig8_camera_positions.png", "demo.md"):
         assert (out / "report" / name).stat().st_size > 0
     behaviours = seed1["behaviours"]  # section 4's tests, from the agent's, random policy's and swapped evaluations

@@ -123,12 +123,13 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05, target
     }
 
 
-def _load_effect(run: Path) -> dict[str, Any] | None:
-    """A run's time to effect (``looking time-to-effect``), as env steps and wall seconds: the
-    first passing point, and the first from which every later point passes (``stable_*``)."""
+def _load_effect(run: Path, policy: str = "agent") -> dict[str, Any] | None:
+    """A run's time to effect (``looking time-to-effect``) with its own policy or (``ema``) its
+    weight average, as env steps and wall seconds: the first passing point, and the first from
+    which every later point passes (``stable_*``)."""
     from looking.analysis.effect import stable_of
 
-    path = run / "eval" / "time_to_effect.json"
+    path = run / "eval" / ("time_to_effect.json" if policy == "agent" else f"time_to_effect-{policy}.json")
     if not path.exists():
         return None
     data = json.loads(path.read_text())
@@ -244,16 +245,20 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
             "",
             "The earliest milestone whose policy passes the improvement tests on every target (the same episodes per "
             "target, on an evaluation seed of its own: `looking time-to-effect`), and the earliest from which it passes "
-            "at every later milestone too (a policy that has not settled can pass once and then fail).",
+            "at every later milestone too (a policy that has not settled can pass once and then fail). A run that "
+            "keeps an average of its agent's weights (`--agent.eval-ema-rate`) has a second row, the average tested "
+            "in its policy's place.",
             "",
-            "| seed | first passing: env steps | training wall s | passing from then on: env steps | training wall s | milestones scanned |",
-            "|---|---|---|---|---|---|",
+            "| seed | policy | first passing: env steps | training wall s | passing from then on: env steps | training wall s | milestones scanned |",
+            "|---|---|---|---|---|---|---|",
         ]
-        for seed, e in analysis["time_to_effect"].items():
+        rows = [(seed, "own", e) for seed, e in analysis["time_to_effect"].items()]
+        rows += [(seed, "weight average", e) for seed, e in analysis.get("time_to_effect_ema", {}).items()]
+        for seed, policy, e in sorted(rows, key=lambda r: (int(r[0]), r[1] != "own")):
             cells = []
             for steps, wall in ((e["env_steps"], e["wall_s"]), (e.get("stable_env_steps"), e.get("stable_wall_s"))):
                 cells += ["not reached" if steps is None else str(steps), "" if wall is None else f"{wall:.0f}"]
-            lines.append(f"| {seed} | {' | '.join(cells)} | {e['points']} |")
+            lines.append(f"| {seed} | {policy} | {' | '.join(cells)} | {e['points']} |")
         lines.append("")
     lines += ["## Figures", ""] + [f"![{Path(f).stem}]({Path(f).name})" for f in analysis.get("figures", [])]
     return "\n".join(lines) + "\n"
@@ -282,6 +287,9 @@ def make_demo_report(
     effects = {str(seed): _load_effect(out / f"ours-s{seed}") for seed in seeds}
     if any(effects.values()):
         analysis["time_to_effect"] = {seed: e for seed, e in effects.items() if e}
+    averaged = {str(seed): _load_effect(out / f"ours-s{seed}", "ema") for seed in seeds}
+    if any(averaged.values()):
+        analysis["time_to_effect_ema"] = {seed: e for seed, e in averaged.items() if e}
     first = loaded[seeds[0]]["agent"]
     sensors = tuple(first["per_target"])
     figures: list[str] = []
