@@ -263,10 +263,7 @@ def evaluate(
     _setup_logging()
     _at_least("--episodes-per-target", episodes_per_target, 1)
     checkpoint = milestone_at(run_dir, milestone) if milestone is not None else None
-    try:
-        path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint)
-    except ValueError as error:  # e.g. --policy ema on a run that keeps no average
-        raise UserError(str(error)) from None
+    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint)
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 

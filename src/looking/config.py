@@ -593,10 +593,16 @@ def _cpu_demo() -> RunConfig:
     - 100,000 agent steps (about 24,500 updates), 1.25x the 80,000 by which the five report
       seeds (7, 11, 12, 13, 14, none tuned on) had all passed the demo's tests; run on to the
       budget, seeds 7, 13 and 14 pass there and seeds 11 and 12 fail wrist deviation again
-      (its policy has not settled on a view); fresh seeds 15, 16 and 17 pass there. So the
-      budget holds on six of eight seeds, not yet on every one. The earlier preset (150,000
-      steps, a 100k replay, 3e-4 / 1e-4) passed four of five seeds, and seed 17 at no stable
-      point by 200,000.
+      (its policy has not settled on a view); fresh seeds 15 to 22 pass there. So the run's own
+      policy passes at the budget on 11 of 13 seeds. The earlier preset (150,000 steps, a 100k
+      replay, 3e-4 / 1e-4) passed four of five seeds, and seed 17 at no stable point by 200,000;
+    - an average of the agent's weights kept for evaluation (``eval_ema_rate`` 4e-4, about the
+      last 2,500 updates; it changes nothing learned), the policy this preset is judged by
+      (``looking time-to-effect RUN --policy ema``): registered before its runs, on five fresh
+      seeds (18 to 22) it passes from 60,000 steps on four and from 80,040 on the fifth and at
+      every later point to 100,020, never later than the run's own policy (60,000 to 90,000), so
+      the budget is 1.25x its slowest seed's 80,000-step milestone. Not yet run on seeds 11 and
+      12, where the own policy fails at the budget.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
@@ -617,7 +623,7 @@ def _cpu_demo() -> RunConfig:
             reset_yaw=(-math.pi / 8, math.pi / 8),
         ),
         predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=1e-3, augment_shift=2),
-        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, critic_lr=3e-4, n_step=3),
+        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, critic_lr=3e-4, n_step=3, eval_ema_rate=4e-4),
         replay=ReplayConfig(capacity=20_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
         total_env_steps=100_000,
         milestone_every_steps=10_000,

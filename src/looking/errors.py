@@ -13,6 +13,10 @@ class RunDirError(UserError, ValueError):
     """A run directory that is missing, is not a run, or holds a damaged ``config.json``."""
 
 
+class NoWeightAverage(UserError, ValueError):
+    """``--policy ema`` asked of a run that keeps no average of its agent's weights."""
+
+
 class CheckpointError(UserError):
     """A checkpoint that cannot be read (truncated, damaged, or holding code), or none left."""
 

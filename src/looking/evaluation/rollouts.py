@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from looking.env.gym import LookAtEnv
+from looking.errors import NoWeightAverage
 from looking.evaluation.methods import method_of
 from looking.learner import Learner
 from looking.training.actor import Actor, run_episode
@@ -96,11 +97,11 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
 def acting_net(learner: Learner, policy: str) -> tuple[Any, str]:
     """The network and the actor's policy that evaluating ``policy`` means: ``ema`` is the
     run's weight average (``AgentConfig.eval_ema_rate``) acting as ``agent``; every other
-    policy acts with the learner's own agent. Raises ``ValueError`` for a run that keeps none."""
+    policy acts with the learner's own agent. Raises ``NoWeightAverage`` (a ``ValueError``) for a run that keeps none."""
     if policy != "ema":
         return learner.agent, policy
     if learner.agent_ema is None:
-        raise ValueError(
+        raise NoWeightAverage(
             "policy 'ema': this run keeps no average of its agent's weights; train with --agent.eval-ema-rate RATE "
             "(e.g. 4e-4) to keep one"
         )
