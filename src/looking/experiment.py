@@ -278,7 +278,7 @@ def _demo_time_to_effect(out: Path, seeds: list[int], episodes_per_target: int, 
     default all), on ``episodes_per_target`` episodes per target of an evaluation seed of its
     own (20000 + K). A run that keeps a weight average (``AgentConfig.eval_ema_rate``) is
     scanned with it too, on the same episodes (``time_to_effect-ema.json``)."""
-    from looking.analysis.effect import time_to_effect
+    from looking.analysis.effect import effect_summary_path, time_to_effect
     from looking.training.checkpoint import load_run_config, milestones
 
     for seed in seeds:
@@ -287,8 +287,7 @@ def _demo_time_to_effect(out: Path, seeds: list[int], episodes_per_target: int, 
             continue
         policies = ("agent", "ema") if load_run_config(run).agent.eval_ema_rate is not None else ("agent",)
         for policy in policies:
-            name = "time_to_effect.json" if policy == "agent" else f"time_to_effect-{policy}.json"
-            if not (run / "eval" / name).exists():
+            if not effect_summary_path(run, policy).exists():
                 log.info("time to effect of %s (%s)", run, policy)
                 time_to_effect(
                     run, episodes_per_target=episodes_per_target, seed=20_000 + seed, progress=progress, targets=targets, policy=policy

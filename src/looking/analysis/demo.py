@@ -127,9 +127,9 @@ def _load_effect(run: Path, policy: str = "agent") -> dict[str, Any] | None:
     """A run's time to effect (``looking time-to-effect``) with its own policy or (``ema``) its
     weight average, as env steps and wall seconds: the first passing point, and the first from
     which every later point passes (``stable_*``)."""
-    from looking.analysis.effect import stable_of
+    from looking.analysis.effect import effect_summary_path, stable_of
 
-    path = run / "eval" / ("time_to_effect.json" if policy == "agent" else f"time_to_effect-{policy}.json")
+    path = effect_summary_path(run, policy)
     if not path.exists():
         return None
     data = json.loads(path.read_text())

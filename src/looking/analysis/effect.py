@@ -104,6 +104,12 @@ def effect_cache_path(point: Path, policy: str, episodes_per_target: int, seed: 
     return run / "eval" / "effect" / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}{subset}.json"
 
 
+def effect_summary_path(run_dir: str | Path, policy: str = "agent") -> Path:
+    """Where :func:`time_to_effect` writes a run's scan with ``policy``: ``RUN_DIR/eval/
+    time_to_effect.json`` for its own policy, ``time_to_effect-ema.json`` for its weight average."""
+    return Path(run_dir) / "eval" / ("time_to_effect.json" if policy == "agent" else f"time_to_effect-{policy}.json")
+
+
 def time_to_effect(
     run_dir: str | Path,
     episodes_per_target: int = 24,
@@ -162,8 +168,7 @@ def time_to_effect(
         "stable_from": _when(stable_from(scanned)),
         "passes_at_end": scanned[-1]["passes"],
     }
-    name = "time_to_effect.json" if policy == "agent" else f"time_to_effect-{policy}.json"
-    write_atomic_text(run / "eval" / name, json.dumps(summary, indent=2))
+    write_atomic_text(effect_summary_path(run, policy), json.dumps(summary, indent=2))
     return summary
 
 
