@@ -39,6 +39,9 @@ def test_cli_train_leaves_checkpoint_logs_and_plot(tmp_path):
     assert (run / "curves.png").stat().st_size > 10_000
     summary = json.loads((run / "summary.json").read_text())
     assert summary["env_steps"] == 240 and summary["updates"] > 0
+    import mujoco
+
+    assert summary["software"]["mujoco"] == mujoco.__version__ and summary["software"]["torch"] == torch.__version__
     records = read_metrics(run)
     kinds = {r["kind"] for r in records}
     assert kinds == {"update", "episode"}

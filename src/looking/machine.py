@@ -31,3 +31,23 @@ def machine() -> dict[str, object]:
         "cpu_bf16": any(f in flags for f in ("avx512_bf16", "amx_bf16")),
         "torch": torch.__version__,
     }
+
+
+#: The packages whose versions can change what a run learns under a seed (physics, rendering,
+#: kernels, random streams); :func:`software` records them.
+RESULT_PACKAGES = ("looking", "torch", "mujoco", "numpy", "gymnasium", "gymnasium-robotics")
+
+
+def software() -> dict[str, str | None]:
+    """The installed version of each of :data:`RESULT_PACKAGES` (None: not installed). A run
+    keeps them in its ``summary.json``: two runs under one seed repeat each other bit for bit
+    only on the same versions, and an install can change them."""
+    from importlib import metadata
+
+    versions: dict[str, str | None] = {}
+    for name in RESULT_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
