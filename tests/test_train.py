@@ -42,6 +42,9 @@ def test_cli_train_leaves_checkpoint_logs_and_plot(tmp_path):
     import mujoco
 
     assert summary["software"]["mujoco"] == mujoco.__version__ and summary["software"]["torch"] == torch.__version__
+    from looking.machine import VECTOR_FLAGS
+
+    assert summary["machine"]["cpus_usable"] >= 1 and set(summary["machine"]["cpu_isa"]) <= set(VECTOR_FLAGS)
     records = read_metrics(run)
     kinds = {r["kind"] for r in records}
     assert kinds == {"update", "episode"}

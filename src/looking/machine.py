@@ -11,13 +11,18 @@ import os
 import platform
 from pathlib import Path
 
+#: The CPU flags that :func:`machine` reports: the vector extensions kernels are chosen by.
+VECTOR_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile", "amx_bf16")
+
 
 def machine() -> dict[str, object]:
-    """The CPU model, the cores this process may use and the torch build.
+    """The CPU model, the cores this process may use, its vector units and the torch build.
 
     Rates differ several-fold between CPUs (bf16 autocast pays only where the CPU has bf16
     units, AMX or AVX512-BF16, and costs where it must emulate them), so every benchmark's
-    JSON records the machine it ran on.
+    JSON records the machine it ran on. ``cpu_isa`` lists the vector extensions that decide
+    which kernels oneDNN and llvmpipe pick: two CPUs that differ in them round differently,
+    so a seed repeats a training run bit for bit only on the same ones (docs/learning.md).
     """
     import torch
 
@@ -29,6 +34,7 @@ def machine() -> dict[str, object]:
         "cpu_model": model or platform.machine(),
         "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
         "cpu_bf16": any(f in flags for f in ("avx512_bf16", "amx_bf16")),
+        "cpu_isa": [f for f in VECTOR_FLAGS if f in flags],
         "torch": torch.__version__,
     }
 

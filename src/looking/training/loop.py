@@ -30,7 +30,7 @@ from looking.curriculum import reset_options, widening
 from looking.env.gym import LookAtEnv
 from looking.errors import CheckpointError
 from looking.learner import Learner, TrainingDiverged, prediction_errors
-from looking.machine import software
+from looking.machine import machine, software
 from looking.nets.impala import frames_to_input
 from looking.replay import Batch, Episode, RateLimiter, Replay
 from looking.training.actor import Actor, run_episode
@@ -288,7 +288,9 @@ class RunBase:
             "updates_per_s": self.learner.updates / max(self.learning_s, 1e-9) if self.learner.updates else 0.0,
             "device": str(self.device),
             "stopped_early": self._stop,
-            "software": software(),  # a seed repeats a run only on the same versions
+            # a seed repeats a run bit for bit only on the same versions and vector units
+            "software": software(),
+            "machine": machine(),
             **extra,
         }
 
