@@ -54,6 +54,7 @@ def test_bench_learner_and_replay_json(capsys):
     for camera in ("conventional", "foveal"):
         assert result[camera]["updates_per_s"] > 0 and result[camera]["plain_updates_per_s"] > 0
         assert result[camera]["relabel_updates_per_s"] > 0 and result[camera]["relabel_cost"] > 0
+        assert result[camera]["ema_updates_per_s"] > 0 and result[camera]["ema_cost"] > 0
         assert result[camera]["projection_speedup"] > 0 and result[camera]["predictor_only_updates_per_s"] > 0
         assert result[camera]["predictor_only_projection_speedup"] > 0
         assert result[camera]["shift_slices_ms"] > 0 and result[camera]["shift_gather_ms"] > 0
