@@ -337,3 +337,30 @@ def test_evaluating_the_average_of_a_run_that_keeps_none_is_a_clear_error():
     assert acting_net(kept, "ema") == (kept.agent_ema, "agent")
     with pytest.raises(ValueError, match="eval_ema_rate"):
         AgentConfig(eval_ema_rate=0.0)
+
+
+def test_policy_waits_its_start_update_while_predictor_and_critic_learn():
+    """AgentConfig.policy_start_updates: before it the policy head and its Adam state are
+    untouched while the predictor and the critic learn; from it on the policy learns; with
+    the default 0 it learns from the first update."""
+    cfg = tiny_config()
+    wait_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, policy_start_updates=2))
+    replay = filled_replay(cfg)
+    batches = [replay.sample(8) for _ in range(3)]
+    torch.manual_seed(0)
+    waiting = Learner(wait_cfg, BOUNDS)
+    policy0, critic0, predictor0 = _snapshot(waiting.agent.policy), _snapshot(waiting.agent.critic), _snapshot(waiting.predictor)
+    for batch in batches[:2]:
+        metrics = waiting.step(batch)
+        assert metrics["grad_norm_policy"] == 0.0
+    assert not _changed(policy0, waiting.agent.policy) and not waiting.d4pg.policy_opt.state
+    assert _changed(critic0, waiting.agent.critic) and _changed(predictor0, waiting.predictor)
+    assert waiting.step(batches[2])["grad_norm_policy"] > 0 and _changed(policy0, waiting.agent.policy)
+
+    torch.manual_seed(0)
+    at_once = Learner(cfg, BOUNDS)  # the default, 0: the policy learns from the first update
+    policy0 = _snapshot(at_once.agent.policy)
+    assert at_once.step(batches[0])["grad_norm_policy"] > 0 and _changed(policy0, at_once.agent.policy)
+
+    with pytest.raises(ValueError, match="policy_start_updates"):
+        AgentConfig(policy_start_updates=-1)

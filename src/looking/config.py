@@ -326,6 +326,14 @@ class AgentConfig:
     Why: a policy that flickers between views from one milestone to the next can average to
     one that settles (docs/results-cpu-demo.md, "An averaged policy"). Not in the paper.
     None: none is kept."""
+    policy_start_updates: int = 0
+    """Learner updates before the policy's first gradient step; the predictor and the critic
+    train from the first update, and until then the camera plays the untrained policy (which
+    holds it almost still) plus exploration noise. Why: on a critic that has no contrast to
+    learn yet, the first policy updates saturate its tanh and sweep the camera to a joint limit
+    in every episode, and a predictor fed moving views at the bot's extremes does not start to
+    read the pixels (docs/results-cpu-demo.md, "Where the time goes in a run"). 0: from the
+    first update (the paper's)."""
 
     def __post_init__(self) -> None:
         _check_range(self, "gamma", 0.0, 1.0)
@@ -342,6 +350,8 @@ class AgentConfig:
         _check_range(self, "preact_penalty", 0.0, 1e3)
         if self.eval_ema_rate is not None:
             _check_range(self, "eval_ema_rate", 0.0, 1.0, lo_open=True)
+        if not isinstance(self.policy_start_updates, int) or isinstance(self.policy_start_updates, bool) or self.policy_start_updates < 0:
+            raise ValueError(f"AgentConfig.policy_start_updates={self.policy_start_updates!r} is out of range; allowed integers >= 0")
         _check_shift(self)
         if self.reward not in ("ce", "kl"):
             raise ValueError(f"AgentConfig.reward={self.reward!r} is invalid; allowed 'ce' or 'kl'")

@@ -244,18 +244,22 @@ class D4PG:
         policy_loss = dpg_loss(q_pi).mean() + self.preact_penalty * preact.square().mean()
         return critic_loss, policy_loss, logits_q
 
-    def apply(self, critic_loss: torch.Tensor, policy_loss: torch.Tensor) -> tuple[float, float]:
+    def apply(self, critic_loss: torch.Tensor, policy_loss: torch.Tensor, train_policy: bool = True) -> tuple[float, float]:
         """Gradient steps: the critic loss moves torso and critic, the policy loss only the
-        policy head; then the targets move. Returns the two gradient norms."""
+        policy head (not at all when ``train_policy`` is False: its weights and Adam state
+        stay as they are); then the targets move. Returns the two gradient norms."""
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         critic_norm = clip_grads(self.critic_params, self.grad_clip)
-        policy_grads = torch.autograd.grad(policy_loss, self.policy_params)  # never into the critic
-        for p, g in zip(self.policy_params, policy_grads):
-            p.grad = g
-        policy_norm = clip_grads(self.policy_params, self.grad_clip)
+        policy_norm = 0.0
+        if train_policy:
+            policy_grads = torch.autograd.grad(policy_loss, self.policy_params)  # never into the critic
+            for p, g in zip(self.policy_params, policy_grads):
+                p.grad = g
+            policy_norm = clip_grads(self.policy_params, self.grad_clip)
         self.critic_opt.step()
-        self.policy_opt.step()
+        if train_policy:
+            self.policy_opt.step()
         polyak_(self.agent_target, self.agent, self.tau)
         return critic_norm, policy_norm
 
@@ -459,7 +463,9 @@ class Learner:
         predictor_loss.backward()
         pred_norm = clip_grads(self.predictor.parameters(), self.cfg.agent.grad_clip)
         self.predictor_opt.step()
-        critic_norm, policy_norm = self.d4pg.apply(critic_loss, policy_loss)
+        # (the policy waits AgentConfig.policy_start_updates updates for the critic to learn)
+        train_policy = self.updates >= self.cfg.agent.policy_start_updates
+        critic_norm, policy_norm = self.d4pg.apply(critic_loss, policy_loss, train_policy)
         if self.agent_ema is not None:
             polyak_(self.agent_ema, self.agent, self.cfg.agent.eval_ema_rate)
         self.updates += 1
