@@ -252,6 +252,8 @@ class D4PG:
         critic_loss.backward()
         critic_norm = clip_grads(self.critic_params, self.grad_clip)
         policy_norm = 0.0
+        # (the policy's gradient is taken before the critic steps: it flows through the
+        # critic's weights, which the step changes in place)
         if train_policy:
             policy_grads = torch.autograd.grad(policy_loss, self.policy_params)  # never into the critic
             for p, g in zip(self.policy_params, policy_grads):

@@ -9,8 +9,9 @@ in O(K) (evenly spaced supports); "fused_bf16"
 adds bf16 autocast of the networks (``RunConfig.precision``), which pays where the hardware has
 bf16 units (AMX or AVX512-BF16 CPUs, any recent GPU); "fused_relabel" is the fused update with
 ``AgentConfig.relabel_targets`` (its ``relabel_cost`` is the time ratio against "fused"),
-"fused_ema_on" and "fused_ema_off" the fused update with and without the evaluation-only
-weight average (``AgentConfig.eval_ema_rate``; ``ema_cost``, their time ratio);
+"fused_ema_on" (or, where the preset keeps one, "fused_ema_off") is "fused" with (without) the
+evaluation-only weight average (``AgentConfig.eval_ema_rate``; ``ema_cost``, the time ratio
+with over without);
 "fused_general_projection" is "fused" with the general [K, K] projection
 (``projection_speedup``), "predictor_only" the update of an agent that cannot learn (the
 Random and Geometric baselines), with and without the O(K) projection; ``shift_*_ms`` time
@@ -115,10 +116,14 @@ def run(
         relabel_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, relabel_targets=True))
         learners["fused_relabel"] = Learner(relabel_cfg, bounds, dev, fused=True)
         learners["fused_general_projection"] = Learner(cfg, bounds, dev, fused=True, even_projection=False)
-        # the evaluation-only weight average, on (the preset's rate, else cpu-demo's) and off,
-        # whichever the preset has: its cost is the ratio of the two
-        for name, rate in (("fused_ema_on", cfg.agent.eval_ema_rate or 4e-4), ("fused_ema_off", None)):
-            learners[name] = Learner(dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, eval_ema_rate=rate)), bounds, dev, fused=True)
+        # the evaluation-only weight average: "fused" is the preset's own update, so one twin
+        # that differs from it only in keeping the average (cpu-demo's rate) or not suffices
+        if cfg.agent.eval_ema_rate is not None:
+            ema_on, ema_off, twin, twin_rate = "fused", "fused_ema_off", "fused_ema_off", None
+        else:
+            ema_on, ema_off, twin, twin_rate = "fused_ema_on", "fused", "fused_ema_on", 4e-4
+        twin_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, eval_ema_rate=twin_rate))
+        learners[twin] = Learner(twin_cfg, bounds, dev, fused=True)
         # the update of the Random and Geometric baselines (agent rates 0: the predictor's alone)
         still_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, policy_lr=0.0, critic_lr=0.0))
         learners["predictor_only"] = Learner(still_cfg, bounds, dev, fused=True)
@@ -155,11 +160,11 @@ def run(
             # target relabelling's cost: the heads on S copies of each transition
             "relabel_updates_per_s": relabel,
             "relabel_cost": fused / relabel,
+            # the weight average's cost: one in-place lerp over the agent's parameters per update
+            "ema_updates_per_s": done / elapsed[ema_on],
+            "ema_cost": elapsed[ema_on] / elapsed[ema_off],
             # the O(K) projection against the general [K, K] form, in the whole update and in
             # the predictor's alone (the baselines')
-            # the weight average's cost: one in-place lerp over the agent's parameters per update
-            "ema_updates_per_s": done / elapsed["fused_ema_on"],
-            "ema_cost": elapsed["fused_ema_on"] / elapsed["fused_ema_off"],
             "general_projection_updates_per_s": done / elapsed["fused_general_projection"],
             "projection_speedup": elapsed["fused_general_projection"] / elapsed["fused"],
             "predictor_only_updates_per_s": done / elapsed["predictor_only"],
