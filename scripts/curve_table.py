@@ -3,12 +3,19 @@
 metrics.jsonl: the "training curves" of docs/results-cpu-demo.md.
 
     python scripts/curve_table.py RUN_DIR [RUN_DIR ...]
+    python scripts/curve_table.py --ignition RUN_DIR [RUN_DIR ...]
+
+``--ignition``: one line per run in the form of ``docs/results/ten-minutes/ignition/curves.txt``:
+per 5,000-step bin the predictor's replay L (its training batches, mean of the logged updates)
+of the first two targets, then the training episodes' mean improvement of the same two.
 """
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from looking.analysis.curves import episode_series
 from looking.training.logger import read_metrics
@@ -29,6 +36,29 @@ def table(run: Path, bucket: int = 10_000) -> list[str]:
     return lines
 
 
+def ignition_line(run: Path, bucket: int = 5_000) -> str:
+    records = read_metrics(run)
+    series = episode_series(records, "improvement")
+    names = list(series)[:2]
+    updates = [r for r in records if r.get("kind") == "update"]
+    cells = []
+    for k in sorted({r["env_steps"] // bucket for r in records}):
+        rows = [r for r in updates if r["env_steps"] // bucket == k]
+        replay = "/".join(f"{np.mean([r[f'predictor_L/{n}'] for r in rows]):.2f}" if rows else "-" for n in names)
+        gains = []
+        for n in names:
+            steps, values = series[n]
+            inside = values[steps // bucket == k]
+            gains.append(f"{inside.mean():+.2f}" if inside.size else "-")
+        cells.append(f"{k * bucket // 1000}k {replay} {'/'.join(gains)}")
+    return f"{run.name} " + " | ".join(cells)
+
+
 if __name__ == "__main__":
-    for arg in sys.argv[1:]:
-        print("\n".join(table(Path(arg))))
+    args = sys.argv[1:]
+    if args and args[0] == "--ignition":
+        for arg in args[1:]:
+            print(ignition_line(Path(arg)))
+    else:
+        for arg in args:
+            print("\n".join(table(Path(arg))))
