@@ -71,6 +71,7 @@ def main() -> None:
     parser.add_argument("--shift", type=int, default=None, help="the predictor's augment_shift (default: the preset's)")
     parser.add_argument("--torso", default=None, help="the predictor's torso channels, e.g. 16,32,32 (default: the preset's)")
     parser.add_argument("--mlp", default=None, help="the predictor's MLP widths, e.g. 256 (default: the preset's)")
+    parser.add_argument("--targets", default=None, help="comma-separated target sensors (default: the preset's)")
     parser.add_argument("--n-step", type=int, default=None, help="the window's n (default: the preset's agent.n_step)")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -78,6 +79,8 @@ def main() -> None:
     widths = {k: tuple(int(c) for c in v.split(",")) for k, v in (("torso_channels", args.torso), ("mlp", args.mlp)) if v}
     pred = {k: v for k, v in (("learning_rate", args.lr), ("augment_shift", args.shift)) if v is not None} | widths
     cfg = dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, **pred))
+    if args.targets:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, target_sensors=tuple(args.targets.split(","))))
     if args.n_step is not None:
         cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, n_step=args.n_step))
     counts = sorted(int(u) for u in args.updates.split(","))
@@ -100,7 +103,7 @@ def main() -> None:
                 replay_L.append(m.get(f"predictor_L/{cfg.env.target_sensors[0]}", float("nan")))
                 done += 1
             fit_s = time.time() - t_fit
-            row = {"collect": collect, "lr": cfg.predictor.learning_rate, "shift": cfg.predictor.augment_shift, "n_step": cfg.agent.n_step, "torso": cfg.predictor.torso_channels, "mlp": cfg.predictor.mlp, "episodes": args.episodes, "updates": count, "replay_L_last200": round(float(np.mean(replay_L[-200:])), 4)}
+            row = {"collect": collect, "lr": cfg.predictor.learning_rate, "shift": cfg.predictor.augment_shift, "n_step": cfg.agent.n_step, "targets": cfg.env.target_sensors, "torso": cfg.predictor.torso_channels, "mlp": cfg.predictor.mlp, "episodes": args.episodes, "updates": count, "replay_L_last200": round(float(np.mean(replay_L[-200:])), 4)}
             for kind, (a, ex) in {"still": _actor(learner, S, "still", 0), "own": (actor, explore)}.items():
                 for key, value in _score(learner, env, a, ex, args.eval_episodes, args.eval_seed).items():
                     row[f"{kind}/{key}"] = value
