@@ -76,3 +76,21 @@ def test_only_the_cli_and_the_benchmarks_import_the_benchmarks():
         if not module.startswith(("looking.bench", "looking.cli")):
             bad = {d for d in deps if d.startswith("looking.bench")}
             assert not bad, (module, bad)
+
+
+def test_git_keeps_everything_under_docs(tmp_path):
+    """Results committed under docs/ (run files, kept policies) are never dropped by an ignore
+    pattern meant for the top-level run directories (``runs/`` once matched
+    docs/results/cpu-paper/runs/ and two kept policies silently never landed)."""
+    import shutil
+    import subprocess
+
+    import pytest
+
+    root = SRC.parent.parent
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    probes = ["docs/results/x/runs/ours-s4/checkpoints/c.pt", "docs/results/x/logs/a.txt", "docs/figures/build/f.png"]
+    out = subprocess.run(["git", "check-ignore", "--no-index", *probes], cwd=root, capture_output=True, text=True)
+    assert out.stdout.strip() == "", f"git ignores files under docs/: {out.stdout.split()}"
+    assert subprocess.run(["git", "check-ignore", "-q", "--no-index", "runs/r/x"], cwd=root).returncode == 0, "runs/ at the top is ignored"
