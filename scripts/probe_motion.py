@@ -71,6 +71,7 @@ def main() -> None:
     parser.add_argument("--shift", type=int, default=None, help="the predictor's augment_shift (default: the preset's)")
     parser.add_argument("--torso", default=None, help="the predictor's torso channels, e.g. 16,32,32 (default: the preset's)")
     parser.add_argument("--mlp", default=None, help="the predictor's MLP widths, e.g. 256 (default: the preset's)")
+    parser.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay on the predictor (0: the learner's Adam)")
     parser.add_argument("--targets", default=None, help="comma-separated target sensors (default: the preset's)")
     parser.add_argument("--n-step", type=int, default=None, help="the window's n (default: the preset's agent.n_step)")
     args = parser.parse_args()
@@ -89,6 +90,8 @@ def main() -> None:
         torch.manual_seed(args.seed)
         env = LookAtEnv(cfg.env)
         learner = Learner(cfg, env.task.sensors.bounds)
+        if args.weight_decay:
+            learner.predictor_opt = torch.optim.AdamW(learner.predictor.parameters(), lr=cfg.predictor.learning_rate, weight_decay=args.weight_decay)
         S = len(cfg.env.target_sensors)
         replay = Replay(args.episodes * (cfg.env.steps_per_episode + 1), env.observation_space["image"].shape, S, cfg.agent.n_step, seed=args.seed)
         actor, explore = _actor(learner, S, collect, args.seed)
@@ -103,7 +106,7 @@ def main() -> None:
                 replay_L.append(m.get(f"predictor_L/{cfg.env.target_sensors[0]}", float("nan")))
                 done += 1
             fit_s = time.time() - t_fit
-            row = {"collect": collect, "lr": cfg.predictor.learning_rate, "shift": cfg.predictor.augment_shift, "n_step": cfg.agent.n_step, "targets": cfg.env.target_sensors, "torso": cfg.predictor.torso_channels, "mlp": cfg.predictor.mlp, "episodes": args.episodes, "updates": count, "replay_L_last200": round(float(np.mean(replay_L[-200:])), 4)}
+            row = {"collect": collect, "lr": cfg.predictor.learning_rate, "shift": cfg.predictor.augment_shift, "n_step": cfg.agent.n_step, "targets": cfg.env.target_sensors, "torso": cfg.predictor.torso_channels, "mlp": cfg.predictor.mlp, "weight_decay": args.weight_decay, "episodes": args.episodes, "updates": count, "replay_L_last200": round(float(np.mean(replay_L[-200:])), 4)}
             for kind, (a, ex) in {"still": _actor(learner, S, "still", 0), "own": (actor, explore)}.items():
                 for key, value in _score(learner, env, a, ex, args.eval_episodes, args.eval_seed).items():
                     row[f"{kind}/{key}"] = value
