@@ -5,6 +5,9 @@ on the same held-out hand motions with a still camera and with the collection's 
 One JSON line per (collection, update count):
 
     python scripts/probe_motion.py --collect still,noise0.3 --episodes 150 --updates 500,1000,2000
+    # variants of the predictor on one collection (docs/results-cpu-demo.md, "Why the predictor starts late")
+    python scripts/probe_motion.py --collect noise0.3 --episodes 400 --updates 2000,4000 --eval-episodes 24
+    python scripts/probe_motion.py --collect noise0.3 --torso 16,32,32 | --mlp 256 | --shift 4 | --weight-decay 0.1
 
 Collections: ``still`` (the camera holds its reset pose, as compare_views' Random), ``noiseS``
 (the untrained agent, which holds nearly still, plus Gaussian noise of S on every action, as
