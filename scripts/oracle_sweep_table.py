@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from looking.analysis.stats import paired_t
+from looking.analysis.table import same_episodes
 from looking.evaluation.baselines import ORACLE_POSES
 
 ROWS = ("ours", "geometric", "random", "blind")
@@ -27,7 +28,15 @@ def main(row_dir: Path) -> None:
     rows = {name: json.loads((row_dir / f"{name}.json").read_text()) for name in ROWS if (row_dir / f"{name}.json").exists()}
     targets = list(next(iter(poses.values()))["per_target"])
     end = {k: {t: np.asarray(p["per_target"][t]["end_L"]) for t in targets} for k, p in poses.items()}
-    print(f"poses measured: {sorted(poses)} of {len(ORACLE_POSES)}\n")
+    # paired only if every row and pose played the same hand motions (looking report's rule:
+    # Geometric's servoed camera perturbs the hand slightly, so digests agree in the median)
+    reference = next(iter(poses.values()))
+    agree = all(
+        same_episodes(reference["per_target"][t]["hand_digest"], r["per_target"][t]["hand_digest"])
+        for r in [*rows.values(), *poses.values()]
+        for t in targets
+    )
+    print(f"poses measured: {sorted(poses)} of {len(ORACLE_POSES)}; same episodes in every row and pose: {agree}\n")
     print("| pose (azimuth, elevation, distance, yaw) | " + " | ".join(targets) + " |")
     print("|---|" + "---|" * len(targets))
     for k in sorted(poses):
