@@ -13,12 +13,22 @@ of the first two targets, then the training episodes' mean improvement of the sa
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from looking.analysis.curves import episode_series
 from looking.training.logger import read_metrics
+
+
+def _gain_cells(series: Iterable[tuple[np.ndarray, np.ndarray]], bucket: int, k: int, missing: str) -> list[str]:
+    """Each series' mean improvement in bucket k (``missing`` where it has no episode there)."""
+    cells = []
+    for steps, values in series:
+        inside = values[steps // bucket == k]
+        cells.append(f"{inside.mean():+.2f}" if inside.size else missing)
+    return cells
 
 
 def table(run: Path, bucket: int = 10_000) -> list[str]:
@@ -28,10 +38,7 @@ def table(run: Path, bucket: int = 10_000) -> list[str]:
     ends = {r["env_steps"] // bucket: (r["updates"], r["wall_s"]) for r in records if r.get("kind") == "episode"}
     lines = [f"{run}: " + "  ".join(series)]
     for k, (updates, wall) in sorted(ends.items()):
-        cells = []
-        for steps, values in series.values():
-            inside = values[steps // bucket == k]
-            cells.append(f"{inside.mean():+.2f}" if inside.size else "   - ")
+        cells = _gain_cells(series.values(), bucket, k, missing="   - ")
         lines.append(f"  {k * bucket // 1000:4d}k  updates {updates:6d}  wall {wall:6.0f} s  " + "  ".join(cells))
     return lines
 
@@ -40,16 +47,15 @@ def ignition_line(run: Path, bucket: int = 5_000) -> str:
     records = read_metrics(run)
     series = episode_series(records, "improvement")
     names = list(series)[:2]
-    updates = [r for r in records if r.get("kind") == "update"]
+    updates: dict[int, list[dict]] = {}  # bucket -> its logged updates, grouped in one pass
+    for r in records:
+        if r.get("kind") == "update":
+            updates.setdefault(r["env_steps"] // bucket, []).append(r)
     cells = []
     for k in sorted({r["env_steps"] // bucket for r in records}):
-        rows = [r for r in updates if r["env_steps"] // bucket == k]
+        rows = updates.get(k, [])
         replay = "/".join(f"{np.mean([r[f'predictor_L/{n}'] for r in rows]):.2f}" if rows else "-" for n in names)
-        gains = []
-        for n in names:
-            steps, values = series[n]
-            inside = values[steps // bucket == k]
-            gains.append(f"{inside.mean():+.2f}" if inside.size else "-")
+        gains = _gain_cells((series[n] for n in names), bucket, k, missing="-")
         cells.append(f"{k * bucket // 1000}k {replay} {'/'.join(gains)}")
     return f"{run.name} " + " | ".join(cells)
 

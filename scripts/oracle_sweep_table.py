@@ -18,7 +18,7 @@ import numpy as np
 
 from looking.analysis.stats import paired_t
 from looking.analysis.table import same_episodes
-from looking.evaluation.baselines import ORACLE_POSES
+from looking.evaluation.baselines import ORACLE_POSES, oracle_best_pose
 
 ROWS = ("ours", "geometric", "random", "blind")
 
@@ -26,11 +26,11 @@ ROWS = ("ours", "geometric", "random", "blind")
 def main(row_dir: Path) -> None:
     poses = {int(p.stem): json.loads(p.read_text()) for p in sorted((row_dir / "oracle-poses").glob("*.json"))}
     rows = {name: json.loads((row_dir / f"{name}.json").read_text()) for name in ROWS if (row_dir / f"{name}.json").exists()}
-    targets = list(next(iter(poses.values()))["per_target"])
+    reference = next(iter(poses.values()))
+    targets = list(reference["per_target"])
     end = {k: {t: np.asarray(p["per_target"][t]["end_L"]) for t in targets} for k, p in poses.items()}
     # paired only if every row and pose played the same hand motions (looking report's rule:
     # Geometric's servoed camera perturbs the hand slightly, so digests agree in the median)
-    reference = next(iter(poses.values()))
     agree = all(
         same_episodes(reference["per_target"][t]["hand_digest"], r["per_target"][t]["hand_digest"])
         for r in [*rows.values(), *poses.values()]
@@ -42,7 +42,7 @@ def main(row_dir: Path) -> None:
     for k in sorted(poses):
         pose = ", ".join(f"{v:.2f}" for v in ORACLE_POSES[k])
         print(f"| {k}: ({pose}) | " + " | ".join(f"{end[k][t].mean():.3f}" for t in targets) + " |")
-    best = {t: min(poses, key=lambda k: end[k][t].mean()) for t in targets}
+    best = {t: oracle_best_pose(poses, t) for t in targets}
     print("| best so far | " + " | ".join(f"{end[best[t]][t].mean():.3f} (pose {best[t]})" for t in targets) + " |")
     for name, row in rows.items():
         cells = []

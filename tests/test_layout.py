@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import ast
+import shutil
+import subprocess
 from pathlib import Path
+
+import pytest
 
 import looking
 
@@ -78,15 +82,10 @@ def test_only_the_cli_and_the_benchmarks_import_the_benchmarks():
             assert not bad, (module, bad)
 
 
-def test_git_keeps_everything_under_docs(tmp_path):
+def test_git_keeps_everything_under_docs():
     """Results committed under docs/ (run files, kept policies) are never dropped by an ignore
     pattern meant for the top-level run directories (``runs/`` once matched
     docs/results/cpu-paper/runs/ and two kept policies silently never landed)."""
-    import shutil
-    import subprocess
-
-    import pytest
-
     root = SRC.parent.parent
     if shutil.which("git") is None or not (root / ".git").exists():
         pytest.skip("not a git checkout")

@@ -25,8 +25,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from looking.config import RunConfig, config_to_dict
 from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config
 from looking.training.checkpoint import latest_checkpoint, write_atomic_text
@@ -132,6 +130,13 @@ def run_baseline(
     return result_path
 
 
+def oracle_best_pose(pose_results: dict[int, dict[str, Any]], sensor: str) -> int:
+    """The Oracle's pose for one sensor: of the poses measured (index -> that pose's result,
+    as ``OUT/poses/K.json`` holds it), the one with the lowest mean end-of-episode L; the
+    lowest index on a tie."""
+    return min(sorted(pose_results), key=lambda k: pose_results[k]["summary"][sensor]["end_L"])
+
+
 def _pose_path(out: Path, k: int) -> Path:
     """Where an Oracle sweep in ``out`` keeps pose ``k``'s result (each share writes its own)."""
     return Path(out) / "poses" / f"{k}.json"
@@ -179,7 +184,7 @@ def _oracle(
     names = list(per_pose[0]["per_target"])
     per_target, summary, best = {}, {}, {}
     for name in names:
-        k = int(np.argmin([p["summary"][name]["end_L"] for p in per_pose]))
+        k = oracle_best_pose(dict(enumerate(per_pose)), name)
         per_target[name] = per_pose[k]["per_target"][name]
         summary[name] = per_pose[k]["summary"][name]
         best[name] = {"pose_index": k, "pose": list(poses[k])}
