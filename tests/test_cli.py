@@ -75,6 +75,10 @@ def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
         r = result[name]
         assert r["agent_steps_per_s"] > 0 and r["updates"] > 0 and 0 < r["learning_share"] <= 1
     assert result["sequential"]["overlap_share"] == 0  # one thing at a time
+    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--precision", "fp32", "bf16", "--threads", "1"])
+    result = json.loads(capsys.readouterr().out)
+    assert {"sequential", "sequential-bf16", "speedup_sequential-bf16_over_sequential"} <= set(result)
+    assert result["sequential-bf16"]["updates"] == result["sequential"]["updates"]  # the same run, another precision
     with pytest.raises(SystemExit):
         main(["bench", "train", "--threads", "-1"])
 

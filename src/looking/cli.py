@@ -141,6 +141,7 @@ def bench(
     camera: Literal["conventional", "foveal"] = "foveal",
     acting: tuple[Literal["process", "thread", "sequential"], ...] = ("process", "thread", "sequential"),
     threads: int = 0,
+    precision: tuple[Literal["fp32", "bf16"], ...] = ("fp32",),
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
@@ -175,6 +176,8 @@ def bench(
         acting: the ways of acting to time, one run each (train; e.g. ``sequential`` alone
             for a preset's steps/s alone on this machine).
         threads: torch intra-op threads of every variant (train; 0: torch's default).
+        precision: the learner precisions to time, each with every ``--acting`` (train; a
+            bf16 run is reported as ``NAME-bf16``; bf16 pays only on CPUs with bf16 units).
     """
     _setup_logging()
     if which == "env" and backend == "warp":
@@ -210,6 +213,7 @@ def bench(
             seed=seed,
             threads=threads,
             variants=tuple(dict.fromkeys(acting)),
+            precisions=tuple(dict.fromkeys(precision)),
         )
     elif which == "replay":
         from looking.bench.replay import run as run_replay

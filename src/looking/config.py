@@ -293,6 +293,12 @@ class AgentConfig:
     """Highest critic atom (rewards are never positive)."""
     sigma: float = 0.3
     """Std of the Gaussian exploration noise added to actions while training (none in evaluation)."""
+    noise_correlation: float = 0.0
+    """rho of the exploration noise's AR(1) process within an episode (each step's noise
+    ``rho * previous + sqrt(1 - rho^2) * fresh``, std ``sigma`` at every step; restarted each
+    episode). Not in the paper: the actions are camera velocities, so correlated noise carries
+    the camera further within an episode, as DDPG's Ornstein-Uhlenbeck noise does. 0:
+    independent each step (D4PG's, the paper's)."""
     policy_lr: float = 1e-5
     """Adam learning rate of the policy head (0 freezes the policy: the Random baseline)."""
     critic_lr: float = 1e-4
@@ -344,6 +350,7 @@ class AgentConfig:
         if not isinstance(self.num_atoms, int) or not 2 <= self.num_atoms <= 1001:
             raise ValueError(f"AgentConfig.num_atoms={self.num_atoms!r} is out of range; allowed [2, 1001]")
         _check_range(self, "sigma", 0.0, 10.0)
+        _check_range(self, "noise_correlation", 0.0, 0.999)
         _check_range(self, "policy_lr", 0.0, 1.0)
         _check_range(self, "critic_lr", 0.0, 1.0)
         _check_range(self, "target_tau", 0.0, 1.0, lo_open=True)

@@ -22,7 +22,12 @@ from looking.config import preset_config
 
 
 def run(
-    preset: str = "cpu-demo", steps: int = 6000, seed: int = 0, threads: int = 0, variants: tuple[str, ...] = ("process", "thread", "sequential")
+    preset: str = "cpu-demo",
+    steps: int = 6000,
+    seed: int = 0,
+    threads: int = 0,
+    variants: tuple[str, ...] = ("process", "thread", "sequential"),
+    precisions: tuple[str, ...] = ("fp32",),
 ) -> dict[str, Any]:
     """Train ``steps`` env steps per variant; return their shares and rates.
 
@@ -32,16 +37,21 @@ def run(
         seed: seed of every variant (the same for all).
         threads: torch intra-op threads (0: torch's default).
         variants: values of ``RunConfig.acting`` (``sequential``, ``thread``, ``process``).
+        precisions: values of ``RunConfig.precision``, each crossed with every variant; an
+            fp32 run is reported under the variant's name, a bf16 one as ``NAME-bf16``.
     """
     from looking.training import train
 
     base = preset_config(preset)
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
-    for name in variants:
+    runs = [(name, precision) for precision in precisions for name in variants]
+    for name, precision in runs:
+        key = name if precision == "fp32" else f"{name}-{precision}"
         cfg = dataclasses.replace(
             base,
             acting=name,
+            precision=precision,
             seed=seed,
             threads=threads,
             total_env_steps=min_size + steps,
@@ -52,7 +62,7 @@ def run(
         with tempfile.TemporaryDirectory(prefix=f"bench-train-{name}-") as tmp:
             summary = train(cfg, Path(tmp) / "run", progress=False)
         wall = summary["wall_s"]
-        results[name] = {
+        results[key] = {
             "wall_s": wall,
             "acting_share": summary["acting_share"],
             "learning_share": summary["learning_share"],
@@ -61,7 +71,9 @@ def run(
             "updates_per_s": summary["updates"] / wall,
             "updates": summary["updates"],
         }
-    for name in variants:
-        if name != "sequential" and "sequential" in results:
-            results[f"speedup_{name}_over_sequential"] = results["sequential"]["wall_s"] / results[name]["wall_s"]
+    for name, precision in runs:
+        key = name if precision == "fp32" else f"{name}-{precision}"
+        if key != "sequential" and "sequential" in results:
+            # Ratios to the fp32 sequential loop, the in-process default.
+            results[f"speedup_{key}_over_sequential"] = results["sequential"]["wall_s"] / results[key]["wall_s"]
     return results

@@ -44,7 +44,7 @@ def _child(conn: Any, cfg_dict: dict[str, Any]) -> None:
         env.reset(seed=cfg.seed * 1000 + i)
     _, agent = build_networks(cfg)
     agent.to(memory_format=torch.channels_last)  # as the learner's agent, whose copy a thread would act with
-    actor = Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, np.random.default_rng(cfg.seed + 2))
+    actor = Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, np.random.default_rng(cfg.seed + 2), noise_correlation=cfg.agent.noise_correlation)
     conn.send(("ready", None))
     try:
         while True:

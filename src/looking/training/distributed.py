@@ -147,7 +147,7 @@ class ActorWorker:
             env.reset(seed=int(s))
         _, self.agent = build_networks(cfg)
         self.agent.eval()
-        self.actor = Actor(self.agent, len(cfg.env.target_sensors), cfg.agent.sigma, np.random.default_rng(int(seeds[0])))
+        self.actor = Actor(self.agent, len(cfg.env.target_sensors), cfg.agent.sigma, np.random.default_rng(int(seeds[0])), noise_correlation=cfg.agent.noise_correlation)
         self.cfg, self.replay, self.explore = cfg, replay, explore
         self.version = 0
         self.episodes = 0

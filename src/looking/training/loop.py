@@ -452,7 +452,7 @@ class Trainer(RunBase):
     def _make_actor(self) -> Actor:
         # The actor's own copy of the agent: the learner's weights change in place while an
         # episode is played ahead; _sync_actor copies them in before each episode.
-        return Actor(copy.deepcopy(self.learner.agent), len(self.cfg.env.target_sensors), self.cfg.agent.sigma, self.actor_rng)
+        return Actor(copy.deepcopy(self.learner.agent), len(self.cfg.env.target_sensors), self.cfg.agent.sigma, self.actor_rng, noise_correlation=self.cfg.agent.noise_correlation)
 
     def _sync_actor(self, actor: Actor) -> None:
         """Give the actor the learner's current weights (between iterations)."""
