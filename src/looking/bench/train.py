@@ -45,9 +45,9 @@ def run(
     base = preset_config(preset)
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
-    runs = [(name, precision) for precision in precisions for name in variants]
-    for name, precision in runs:
-        key = name if precision == "fp32" else f"{name}-{precision}"
+    # (key in the results, acting, precision); an fp32 run keeps the variant's own name
+    runs = [(name if precision == "fp32" else f"{name}-{precision}", name, precision) for precision in precisions for name in variants]
+    for key, name, precision in runs:
         cfg = dataclasses.replace(
             base,
             acting=name,
@@ -71,8 +71,7 @@ def run(
             "updates_per_s": summary["updates"] / wall,
             "updates": summary["updates"],
         }
-    for name, precision in runs:
-        key = name if precision == "fp32" else f"{name}-{precision}"
+    for key, _, _ in runs:
         if key != "sequential" and "sequential" in results:
             # Ratios to the fp32 sequential loop, the in-process default.
             results[f"speedup_{key}_over_sequential"] = results["sequential"]["wall_s"] / results[key]["wall_s"]

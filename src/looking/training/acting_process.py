@@ -36,7 +36,7 @@ def _child(conn: Any, cfg_dict: dict[str, Any]) -> None:
     from looking.curriculum import reset_options
     from looking.env.gym import LookAtEnv
     from looking.learner import build_networks
-    from looking.training.actor import Actor, run_episode
+    from looking.training.actor import run_episode, training_actor
 
     cfg = run_config_from_dict(cfg_dict)
     envs = [LookAtEnv(cfg.env) for _ in range(cfg.num_envs)]
@@ -44,7 +44,7 @@ def _child(conn: Any, cfg_dict: dict[str, Any]) -> None:
         env.reset(seed=cfg.seed * 1000 + i)
     _, agent = build_networks(cfg)
     agent.to(memory_format=torch.channels_last)  # as the learner's agent, whose copy a thread would act with
-    actor = Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, np.random.default_rng(cfg.seed + 2), noise_correlation=cfg.agent.noise_correlation)
+    actor = training_actor(agent, cfg, np.random.default_rng(cfg.seed + 2))
     conn.send(("ready", None))
     try:
         while True:

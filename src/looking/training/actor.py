@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import torch
@@ -13,6 +13,9 @@ from looking.env.gym import LookAtEnv
 from looking.nets.heads import Agent
 from looking.nets.impala import frames_to_input
 from looking.replay import Episode
+
+if TYPE_CHECKING:
+    from looking.config import RunConfig
 
 #: An exploration noise array: numpy in :class:`Actor`, torch in :class:`BatchedActor`.
 NoiseT = TypeVar("NoiseT", np.ndarray, torch.Tensor)
@@ -82,6 +85,12 @@ class Actor:
         return np.clip(action, -1.0, 1.0).astype(np.float32)
 
 
+def training_actor(agent: Agent, cfg: RunConfig, rng: np.random.Generator) -> Actor:
+    """The :class:`Actor` that a run's training episodes are played with: ``cfg``'s targets and
+    exploration noise (``AgentConfig.sigma`` and ``noise_correlation``), noise drawn from ``rng``."""
+    return Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, rng, noise_correlation=cfg.agent.noise_correlation)
+
+
 def correlated_noise(previous: NoiseT | None, fresh: NoiseT, rho: float) -> NoiseT:
     """The next exploration noise of an AR(1) process with the stationary std of ``fresh``:
     ``fresh`` itself at an episode's first step (``previous`` None) or when ``rho`` is 0, else
@@ -105,7 +114,9 @@ class BatchedActor:
     ``target`` [W, S], torch tensors or numpy arrays); actions come back as a [W, 4] tensor.
     """
 
-    def __init__(self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent", noise_correlation: float = 0.0) -> None:
+    def __init__(
+        self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent", noise_correlation: float = 0.0
+    ) -> None:
         _check_policy(policy)
         self.agent, self.sigma, self.generator, self.policy = agent, sigma, generator, policy
         self.noise_correlation = noise_correlation

@@ -43,7 +43,7 @@ from looking.curriculum import reset_options
 from looking.env.gym import LookAtEnv
 from looking.learner import build_networks
 from looking.replay import Batch, Episode, RateLimiter, Replay
-from looking.training.actor import Actor, run_episode
+from looking.training.actor import run_episode, training_actor
 from looking.training.loop import RunBase
 
 log = logging.getLogger(__name__)
@@ -147,7 +147,7 @@ class ActorWorker:
             env.reset(seed=int(s))
         _, self.agent = build_networks(cfg)
         self.agent.eval()
-        self.actor = Actor(self.agent, len(cfg.env.target_sensors), cfg.agent.sigma, np.random.default_rng(int(seeds[0])), noise_correlation=cfg.agent.noise_correlation)
+        self.actor = training_actor(self.agent, cfg, np.random.default_rng(int(seeds[0])))
         self.cfg, self.replay, self.explore = cfg, replay, explore
         self.version = 0
         self.episodes = 0

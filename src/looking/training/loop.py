@@ -33,7 +33,7 @@ from looking.learner import Learner, TrainingDiverged, prediction_errors
 from looking.machine import machine, software
 from looking.nets.impala import frames_to_input
 from looking.replay import Batch, Episode, RateLimiter, Replay
-from looking.training.actor import Actor, run_episode
+from looking.training.actor import Actor, run_episode, training_actor
 from looking.training.checkpoint import (
     checkpoints,
     first_line,
@@ -452,7 +452,7 @@ class Trainer(RunBase):
     def _make_actor(self) -> Actor:
         # The actor's own copy of the agent: the learner's weights change in place while an
         # episode is played ahead; _sync_actor copies them in before each episode.
-        return Actor(copy.deepcopy(self.learner.agent), len(self.cfg.env.target_sensors), self.cfg.agent.sigma, self.actor_rng, noise_correlation=self.cfg.agent.noise_correlation)
+        return training_actor(copy.deepcopy(self.learner.agent), self.cfg, self.actor_rng)
 
     def _sync_actor(self, actor: Actor) -> None:
         """Give the actor the learner's current weights (between iterations)."""

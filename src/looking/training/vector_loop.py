@@ -78,7 +78,9 @@ class VectorTrainer(Trainer):
             log.warning("checkpoint has no replay; the resumed run refills replay before learning")
 
     def _make_actor(self) -> BatchedActor:
-        return BatchedActor(self.learner.agent, self.cfg.agent.sigma, self.actor_generator, noise_correlation=self.cfg.agent.noise_correlation)
+        return BatchedActor(
+            self.learner.agent, self.cfg.agent.sigma, self.actor_generator, noise_correlation=self.cfg.agent.noise_correlation
+        )
 
     def _start_acting_process(self) -> None:
         pass  # the worlds are on the learner's device
