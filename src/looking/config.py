@@ -67,6 +67,13 @@ def _check_shift(obj: object) -> None:
         raise ValueError(f"{type(obj).__name__}.augment_scales={obj.augment_scales!r} is invalid; allowed 'all' or 'widest'")
 
 
+def _check_blocks(obj: object) -> None:
+    """Raise ValueError unless ``obj.torso_blocks`` is an integer in [0, 8]."""
+    value = obj.torso_blocks
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 8:
+        raise ValueError(f"{type(obj).__name__}.torso_blocks={value!r} is out of range; allowed integers in [0, 8]")
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """The camera carried by the camera bot (paper section 3.2)."""
@@ -232,6 +239,8 @@ class PredictorConfig:
     """Half-life h of the predicted discounted sum; gamma_pred = 0.5 ** (control_dt / h)."""
     torso_channels: tuple[int, ...] = (16, 32, 32)
     """Channels of the IMPALA ResNet's groups."""
+    torso_blocks: int = 2
+    """Residual blocks in each group of the torso (IMPALA's and the paper's: 2)."""
     mlp: tuple[int, ...] = (512, 512, 256)
     """Hidden sizes of the MLP after the torso."""
     learning_rate: float = 1e-4
@@ -258,6 +267,7 @@ class PredictorConfig:
         _check_shift(self)
         if not self.torso_channels or any(c < 1 for c in self.torso_channels) or any(h < 1 for h in self.mlp):
             raise ValueError("PredictorConfig.torso_channels and mlp must be non-empty positive sizes")
+        _check_blocks(self)
 
 
 @dataclass(frozen=True)
@@ -270,6 +280,8 @@ class AgentConfig:
     """Hidden sizes of the critic head."""
     torso_channels: tuple[int, ...] = (16, 32, 32)
     """Channels of the shared IMPALA torso (trained by the critic loss only)."""
+    torso_blocks: int = 2
+    """Residual blocks in each group of the torso (IMPALA's and the paper's: 2)."""
     num_atoms: int = 51
     """Atoms of the critic's return distribution."""
     gamma: float = 0.95
@@ -360,6 +372,7 @@ class AgentConfig:
         if not isinstance(self.policy_start_updates, int) or isinstance(self.policy_start_updates, bool) or self.policy_start_updates < 0:
             raise ValueError(f"AgentConfig.policy_start_updates={self.policy_start_updates!r} is out of range; allowed integers >= 0")
         _check_shift(self)
+        _check_blocks(self)
         if self.reward not in ("ce", "kl"):
             raise ValueError(f"AgentConfig.reward={self.reward!r} is invalid; allowed 'ce' or 'kl'")
         if self.reward_bound is not None:

@@ -93,8 +93,8 @@ def build_networks(cfg: RunConfig) -> tuple[Predictor, Agent]:
     n, res = cfg.env.camera.scales, cfg.env.camera.resolution
     in_channels = 2 * n * 3
     num_sensors = len(cfg.env.target_sensors)
-    predictor = Predictor(in_channels, res, num_sensors, cfg.predictor.num_atoms, cfg.predictor.torso_channels, cfg.predictor.mlp)
-    agent = Agent(in_channels, res, num_sensors, cfg.agent.num_atoms, cfg.agent.torso_channels, cfg.agent.policy_mlp, cfg.agent.critic_mlp)
+    predictor = Predictor(in_channels, res, num_sensors, cfg.predictor.num_atoms, cfg.predictor.torso_channels, cfg.predictor.mlp, cfg.predictor.torso_blocks)
+    agent = Agent(in_channels, res, num_sensors, cfg.agent.num_atoms, cfg.agent.torso_channels, cfg.agent.policy_mlp, cfg.agent.critic_mlp, cfg.agent.torso_blocks)
     return predictor, agent
 
 

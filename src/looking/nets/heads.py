@@ -25,10 +25,17 @@ class Predictor(nn.Module):
     """
 
     def __init__(
-        self, in_channels: int, resolution: int, num_sensors: int, num_atoms: int, torso_channels: tuple[int, ...], hidden: tuple[int, ...]
+        self,
+        in_channels: int,
+        resolution: int,
+        num_sensors: int,
+        num_atoms: int,
+        torso_channels: tuple[int, ...],
+        hidden: tuple[int, ...],
+        torso_blocks: int = 2,
     ) -> None:
         super().__init__()
-        self.torso = ImpalaTorso(in_channels, resolution, torso_channels)
+        self.torso = ImpalaTorso(in_channels, resolution, torso_channels, torso_blocks)
         self.head = mlp(self.torso.out_features, hidden, num_sensors * num_atoms)
         self.num_sensors, self.num_atoms = num_sensors, num_atoms
 
@@ -90,9 +97,10 @@ class Agent(nn.Module):
         torso_channels: tuple[int, ...],
         policy_hidden: tuple[int, ...],
         critic_hidden: tuple[int, ...],
+        torso_blocks: int = 2,
     ) -> None:
         super().__init__()
-        self.torso = ImpalaTorso(in_channels, resolution, torso_channels)
+        self.torso = ImpalaTorso(in_channels, resolution, torso_channels, torso_blocks)
         self.policy = PolicyHead(self.torso.out_features, num_targets, policy_hidden)
         self.critic = CriticHead(self.torso.out_features, num_targets, critic_hidden, num_atoms)
 

@@ -22,25 +22,24 @@ class ResidualBlock(nn.Module):
 
 
 class ImpalaTorso(nn.Module):
-    """Groups of (conv3x3, maxpool 3x3 stride 2, two residual blocks), then relu and flatten.
+    """Groups of (conv3x3, maxpool 3x3 stride 2, residual blocks), then relu and flatten.
 
     Args:
         in_channels: channels of the stacked input (2 frames x N scales x 3 colours).
         resolution: input height and width.
         channels: output channels of each group (IMPALA: 16, 32, 32).
+        blocks: residual blocks per group (IMPALA: 2; 0 leaves conv and pool alone).
     """
 
-    def __init__(self, in_channels: int, resolution: int, channels: tuple[int, ...] = (16, 32, 32)) -> None:
+    def __init__(self, in_channels: int, resolution: int, channels: tuple[int, ...] = (16, 32, 32), blocks: int = 2) -> None:
         super().__init__()
+        if blocks < 0:
+            raise ValueError(f"ImpalaTorso blocks={blocks} must be >= 0")
         layers: list[nn.Module] = []
         c, size = in_channels, resolution
         for out in channels:
-            layers += [
-                nn.Conv2d(c, out, 3, padding=1),
-                nn.MaxPool2d(3, stride=2, padding=1),
-                ResidualBlock(out),
-                ResidualBlock(out),
-            ]
+            layers += [nn.Conv2d(c, out, 3, padding=1), nn.MaxPool2d(3, stride=2, padding=1)]
+            layers += [ResidualBlock(out) for _ in range(blocks)]
             c, size = out, (size + 1) // 2
         self.body = nn.Sequential(*layers)
         self.out_features = c * size * size
