@@ -364,3 +364,30 @@ def test_policy_waits_its_start_update_while_predictor_and_critic_learn():
 
     with pytest.raises(ValueError, match="policy_start_updates"):
         AgentConfig(policy_start_updates=-1)
+
+
+@pytest.mark.parametrize("blocks", [0, 1])
+def test_torso_blocks_set_each_torsos_residual_blocks_and_the_learner_still_learns(blocks):
+    """``torso_blocks`` builds that many residual blocks per group in the predictor's and the
+    agent's torsos (2, IMPALA's, by default), with the same features out, and a learner on it
+    still fits the predictor to a fixed batch."""
+    from looking.nets.impala import ResidualBlock
+
+    base = tiny_config()
+    cfg = dataclasses.replace(
+        base,
+        predictor=dataclasses.replace(base.predictor, torso_blocks=blocks, learning_rate=3e-3),
+        agent=dataclasses.replace(base.agent, torso_blocks=blocks),
+    )
+    torch.manual_seed(0)
+    learner, default = Learner(cfg, BOUNDS), Learner(base, BOUNDS)
+    for net, ref in ((learner.predictor.torso, default.predictor.torso), (learner.agent.torso, default.agent.torso)):
+        groups = len(cfg.predictor.torso_channels)
+        assert sum(isinstance(m, ResidualBlock) for m in net.modules()) == blocks * groups
+        assert sum(isinstance(m, ResidualBlock) for m in ref.modules()) == 2 * groups
+        assert net.out_features == ref.out_features
+    batch = filled_replay(cfg).sample(cfg.replay.batch_size)
+    first = learner.step(batch)["predictor_loss"]
+    for _ in range(40):
+        last = learner.step(batch)["predictor_loss"]
+    assert last < first - 0.3
