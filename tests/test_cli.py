@@ -49,10 +49,11 @@ def test_bad_flag_fails_cleanly():
 
 
 def test_bench_learner_and_replay_json(capsys):
-    main(["bench", "learner", "--preset", "smoke", "--batch-size", "4", "--updates", "2"])
+    main(["bench", "learner", "--preset", "smoke", "--batch-size", "4", "--updates", "2", "--torso-blocks", "0"])
     result = json.loads(capsys.readouterr().out)
     for camera in ("conventional", "foveal"):
         assert result[camera]["updates_per_s"] > 0 and result[camera]["plain_updates_per_s"] > 0
+        assert result[camera]["blocks0_updates_per_s"] > 0 and result[camera]["blocks0_speedup"] > 0
         assert result[camera]["relabel_updates_per_s"] > 0 and result[camera]["relabel_cost"] > 0
         assert result[camera]["ema_updates_per_s"] > 0 and result[camera]["ema_cost"] > 0
         assert result[camera]["projection_speedup"] > 0 and result[camera]["predictor_only_updates_per_s"] > 0
@@ -75,10 +76,14 @@ def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
         r = result[name]
         assert r["agent_steps_per_s"] > 0 and r["updates"] > 0 and 0 < r["learning_share"] <= 1
     assert result["sequential"]["overlap_share"] == 0  # one thing at a time
-    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--precision", "fp32", "bf16", "--threads", "1"])
+    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--precision", "fp32", "bf16", "--torso-blocks", "2", "0", "--threads", "1"])
     result = json.loads(capsys.readouterr().out)
     assert {"sequential", "sequential-bf16", "speedup_sequential-bf16_over_sequential"} <= set(result)
-    assert result["sequential-bf16"]["updates"] == result["sequential"]["updates"]  # the same run, another precision
+    assert {"sequential-blocks0", "sequential-bf16-blocks0", "speedup_sequential-blocks0_over_sequential"} <= set(result)
+    # the same run with another precision or torso
+    assert result["sequential-bf16"]["updates"] == result["sequential-blocks0"]["updates"] == result["sequential"]["updates"]
+    with pytest.raises(SystemExit):
+        main(["bench", "learner", "--torso-blocks", "-1"])
     with pytest.raises(SystemExit):
         main(["bench", "train", "--threads", "-1"])
 

@@ -142,6 +142,7 @@ def bench(
     acting: tuple[Literal["process", "thread", "sequential"], ...] = ("process", "thread", "sequential"),
     threads: int = 0,
     precision: tuple[Literal["fp32", "bf16"], ...] = ("fp32",),
+    torso_blocks: tuple[int, ...] = (),
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
@@ -178,6 +179,10 @@ def bench(
         threads: torch intra-op threads of every variant (train; 0: torch's default).
         precision: the learner precisions to time, each with every ``--acting`` (train; a
             bf16 run is reported as ``NAME-bf16``; bf16 pays only on CPUs with bf16 units).
+        torso_blocks: residual blocks per torso group to time, both torsos together (train,
+            each crossed with ``--acting`` and ``--precision``, reported as ``NAME-blocksB``
+            where B is not the preset's; learner, as ``fused_blocksB`` with its
+            ``blocksB_speedup`` over the preset's fused update). Empty: the preset's only.
     """
     _setup_logging()
     if which == "env" and backend == "warp":
@@ -192,7 +197,11 @@ def bench(
     elif which == "learner":
         from looking.bench.learner import run as run_learner
 
-        result = run_learner(batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile, preset=preset)
+        for b in torso_blocks:
+            _at_least("--torso-blocks", b, 0)
+        result = run_learner(
+            batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile, preset=preset, torso_blocks=tuple(dict.fromkeys(torso_blocks))
+        )
     elif which == "actors":
         from looking.bench.actors import run as run_actors
 
@@ -214,6 +223,7 @@ def bench(
             threads=threads,
             variants=tuple(dict.fromkeys(acting)),
             precisions=tuple(dict.fromkeys(precision)),
+            torso_blocks=tuple(dict.fromkeys(torso_blocks)),
         )
     elif which == "replay":
         from looking.bench.replay import run as run_replay

@@ -96,8 +96,10 @@ def run(
     seed: int = 0,
     preset: str = "paper",
     compile: bool = False,
+    torso_blocks: tuple[int, ...] = (),
 ) -> dict[str, Any]:
-    """Measure fused and plain updates/s for both cameras (and fused + torch.compile)."""
+    """Measure fused and plain updates/s for both cameras (and fused + torch.compile, and
+    fused with ``torso_blocks`` residual blocks per torso group in both torsos)."""
     dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
     base = PRESETS[preset]
     result: dict[str, Any] = {
@@ -130,6 +132,11 @@ def run(
         learners["predictor_only_general_projection"] = Learner(still_cfg, bounds, dev, fused=True, even_projection=False)
         if compile:
             learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev, fused=True)
+        for b in torso_blocks:
+            blocks_cfg = dataclasses.replace(
+                cfg, predictor=dataclasses.replace(cfg.predictor, torso_blocks=b), agent=dataclasses.replace(cfg.agent, torso_blocks=b)
+            )
+            learners[f"fused_blocks{b}"] = Learner(blocks_cfg, bounds, dev, fused=True)
         batches = [replay.sample(batch_size) for _ in range(block)]
         elapsed = {name: 0.0 for name in learners}
         warmup = {}
@@ -171,6 +178,9 @@ def run(
             "predictor_only_projection_speedup": elapsed["predictor_only_general_projection"] / elapsed["predictor_only"],
             **_shift_ms(cfg, batches[0], dev),
         }
+        for b in torso_blocks:
+            result[kind][f"blocks{b}_updates_per_s"] = done / elapsed[f"fused_blocks{b}"]
+            result[kind][f"blocks{b}_speedup"] = elapsed["fused"] / elapsed[f"fused_blocks{b}"]
         if compile:
             compiled = done / elapsed["compiled"]
             result[kind].update(compiled_updates_per_s=compiled, compiled_speedup=compiled / plain, compile_warmup_s=warmup["compiled"])

@@ -28,6 +28,7 @@ def run(
     threads: int = 0,
     variants: tuple[str, ...] = ("process", "thread", "sequential"),
     precisions: tuple[str, ...] = ("fp32",),
+    torso_blocks: tuple[int, ...] = (),
 ) -> dict[str, Any]:
     """Train ``steps`` env steps per variant; return their shares and rates.
 
@@ -39,17 +40,29 @@ def run(
         variants: values of ``RunConfig.acting`` (``sequential``, ``thread``, ``process``).
         precisions: values of ``RunConfig.precision``, each crossed with every variant; an
             fp32 run is reported under the variant's name, a bf16 one as ``NAME-bf16``.
+        torso_blocks: residual blocks per torso group (``PredictorConfig.torso_blocks`` and
+            ``AgentConfig.torso_blocks`` together), each crossed with the rest; a run with a
+            count other than the preset's is reported as ``...-blocksB``. Empty: the preset's.
     """
     from looking.training import train
 
     base = preset_config(preset)
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
-    # (key in the results, acting, precision); an fp32 run keeps the variant's own name
-    runs = [(name if precision == "fp32" else f"{name}-{precision}", name, precision) for precision in precisions for name in variants]
-    for key, name, precision in runs:
+    own_blocks = base.predictor.torso_blocks
+    # (key in the results, acting, precision, torso blocks); an fp32 run with the preset's
+    # torsos keeps the variant's own name
+    runs = [
+        (name + ("" if precision == "fp32" else f"-{precision}") + ("" if blocks == own_blocks else f"-blocks{blocks}"), name, precision, blocks)
+        for blocks in torso_blocks or (own_blocks,)
+        for precision in precisions
+        for name in variants
+    ]
+    for key, name, precision, blocks in runs:
         cfg = dataclasses.replace(
             base,
+            predictor=dataclasses.replace(base.predictor, torso_blocks=blocks),
+            agent=dataclasses.replace(base.agent, torso_blocks=blocks),
             acting=name,
             precision=precision,
             seed=seed,
@@ -71,7 +84,7 @@ def run(
             "updates_per_s": summary["updates"] / wall,
             "updates": summary["updates"],
         }
-    for key, _, _ in runs:
+    for key, *_ in runs:
         if key != "sequential" and "sequential" in results:
             # Ratios to the fp32 sequential loop, the in-process default.
             results[f"speedup_{key}_over_sequential"] = results["sequential"]["wall_s"] / results[key]["wall_s"]
