@@ -83,7 +83,7 @@ def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
     # the same run with another precision or torso
     assert result["sequential-bf16"]["updates"] == result["sequential-blocks0"]["updates"] == result["sequential"]["updates"]
     with pytest.raises(SystemExit):
-        main(["bench", "learner", "--torso-blocks", "-1"])
+        main(["bench", "train", "--torso-blocks", "-1"])
     with pytest.raises(SystemExit):
         main(["bench", "train", "--threads", "-1"])
 

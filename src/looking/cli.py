@@ -185,6 +185,8 @@ def bench(
             ``blocksB_speedup`` over the preset's fused update). Empty: the preset's only.
     """
     _setup_logging()
+    for b in torso_blocks:
+        _at_least("--torso-blocks", b, 0)
     if which == "env" and backend == "warp":
         from looking.bench.env import run_warp
         from looking.training.loop import resolve_device
@@ -197,8 +199,6 @@ def bench(
     elif which == "learner":
         from looking.bench.learner import run as run_learner
 
-        for b in torso_blocks:
-            _at_least("--torso-blocks", b, 0)
         result = run_learner(
             batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile, preset=preset, torso_blocks=tuple(dict.fromkeys(torso_blocks))
         )
