@@ -732,6 +732,14 @@ def preset_config(name: str, **changes: Any) -> RunConfig:
     return dataclasses.replace(PRESETS[name], **changes) if changes else PRESETS[name]
 
 
+def with_torso_blocks(cfg: RunConfig, blocks: int) -> RunConfig:
+    """``cfg`` with ``blocks`` residual blocks per group in both torsos, the predictor's and the
+    agent's (``PredictorConfig.torso_blocks`` and ``AgentConfig.torso_blocks``)."""
+    return dataclasses.replace(
+        cfg, predictor=dataclasses.replace(cfg.predictor, torso_blocks=blocks), agent=dataclasses.replace(cfg.agent, torso_blocks=blocks)
+    )
+
+
 def config_to_dict(cfg: object) -> dict:
     """A JSON-ready dict of a (nested) config dataclass."""
     return dataclasses.asdict(cfg)  # type: ignore[arg-type]

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from looking.config import PRESETS, CameraConfig, RunConfig
+from looking.config import PRESETS, CameraConfig, RunConfig, with_torso_blocks
 from looking.learner import Learner
 from looking.replay import Episode, Replay
 
@@ -133,10 +133,7 @@ def run(
         if compile:
             learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev, fused=True)
         for b in torso_blocks:
-            blocks_cfg = dataclasses.replace(
-                cfg, predictor=dataclasses.replace(cfg.predictor, torso_blocks=b), agent=dataclasses.replace(cfg.agent, torso_blocks=b)
-            )
-            learners[f"fused_blocks{b}"] = Learner(blocks_cfg, bounds, dev, fused=True)
+            learners[f"fused_blocks{b}"] = Learner(with_torso_blocks(cfg, b), bounds, dev, fused=True)
         batches = [replay.sample(batch_size) for _ in range(block)]
         elapsed = {name: 0.0 for name in learners}
         warmup = {}

@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from looking.config import preset_config
+from looking.config import preset_config, with_torso_blocks
 
 
 def run(
@@ -60,9 +60,7 @@ def run(
     ]
     for key, name, precision, blocks in runs:
         cfg = dataclasses.replace(
-            base,
-            predictor=dataclasses.replace(base.predictor, torso_blocks=blocks),
-            agent=dataclasses.replace(base.agent, torso_blocks=blocks),
+            with_torso_blocks(base, blocks),
             acting=name,
             precision=precision,
             seed=seed,
