@@ -128,6 +128,31 @@ def test_acting_beside_learning_changes_when_not_what_is_learned(tmp_path, monke
         small(acting="fork")
 
 
+def _adam_steps(opt_state: dict) -> set[int]:
+    return {int(v["step"]) for v in opt_state["state"].values()}
+
+
+def test_extra_predictor_updates_train_the_predictor_alone_and_leave_the_limiter_as_it_is(tmp_path):
+    """``PredictorConfig.extra_updates`` k: after each joint update, k predictor-only updates
+    on their own batches. The joint updates per env step and the limiter's count are those
+    of the run without them; the predictor's optimizer takes (1 + k) steps per joint update,
+    the critic's one; and the runs differ, since the rewards come from the predictor."""
+    torch.set_num_threads(1)
+    plain = train(small(total=240), tmp_path / "plain", progress=False)
+    cfg = small(total=240, predictor=dataclasses.replace(SMOKE.predictor, extra_updates=2))
+    extra = train(cfg, tmp_path / "extra", progress=False)
+    assert extra["updates"] == plain["updates"] > 0
+    assert extra["samples_per_insert"] == plain["samples_per_insert"]
+    state = load_state(latest_checkpoint(tmp_path / "extra"))["learner"]
+    assert state["updates"] == extra["updates"]
+    assert _adam_steps(state["predictor_opt"]) == {3 * extra["updates"]}
+    assert _adam_steps(state["critic_opt"]) == {extra["updates"]}
+    a, b = _params(tmp_path / "plain"), _params(tmp_path / "extra")
+    assert any(not torch.equal(a[k], b[k]) for k in a if k.startswith("predictor."))
+    with pytest.raises(ValueError, match="extra_updates"):
+        dataclasses.replace(SMOKE.predictor, extra_updates=9)
+
+
 def test_kill_dash_nine_then_resume(tmp_path):
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "looking.cli", "train", "--preset", "smoke", "--run-dir", str(run), "--no-progress"]

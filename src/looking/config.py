@@ -254,6 +254,11 @@ class PredictorConfig:
     """Which scales of a foveal camera the shift moves: ``all`` by the same pixels (so by a
     different angle in each), ``widest`` only the widest, the narrow ones left in place.
     No effect on a one-scale camera."""
+    extra_updates: int = 0
+    """Predictor-only updates after each joint update of the three networks, each on its own
+    freshly sampled batch (0: one update of each network per batch, the paper's). These
+    batches do not count against the samples-per-insert limiter, so the agent's updates per
+    env step stay as the replay config sets them; only the predictor learns more per step."""
 
     def gamma_pred(self, control_dt: float) -> float:
         """The predictor's discount for a frame period ``control_dt`` (0.25 by default)."""
@@ -268,6 +273,9 @@ class PredictorConfig:
         if not self.torso_channels or any(c < 1 for c in self.torso_channels) or any(h < 1 for h in self.mlp):
             raise ValueError("PredictorConfig.torso_channels and mlp must be non-empty positive sizes")
         _check_blocks(self)
+        value = self.extra_updates
+        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 8:
+            raise ValueError(f"PredictorConfig.extra_updates={value!r} is out of range; allowed integers in [0, 8]")
 
 
 @dataclass(frozen=True)

@@ -398,8 +398,11 @@ class Learner:
             frames, sensors, _, target_idx = self._window(batch)
             return self._predictor_terms(self._predict(self._pairs(frames)), sensors, target_idx)[1]
 
-    def predictor_step(self, batch: Batch) -> dict[str, float]:
-        """An update of the predictor alone (the Blind and Oracle baselines, fixed-camera studies)."""
+    def predictor_step(self, batch: Batch, counted: bool = True) -> dict[str, float]:
+        """An update of the predictor alone (the Blind and Oracle baselines, fixed-camera
+        studies). ``counted`` False leaves :attr:`updates` as it is: a joint run's extra
+        predictor updates (``PredictorConfig.extra_updates``), which must not move the
+        schedules that count joint updates (policy start, logging, weight publishing)."""
         frames, sensors, _, target_idx = self._window(batch)
         x = self._pairs(frames, self.cfg.predictor.augment_shift, self.cfg.predictor.augment_scales)
         predictor_loss, _, errors = self._predictor_terms(self._predict(x), sensors, target_idx)
@@ -409,7 +412,8 @@ class Learner:
         predictor_loss.backward()
         clip_grads(self.predictor.parameters(), self.cfg.agent.grad_clip)
         self.predictor_opt.step()
-        self.updates += 1
+        if counted:
+            self.updates += 1
         return {"predictor_loss": float(predictor_loss.detach()), **self._error_metrics(errors)}
 
     @property

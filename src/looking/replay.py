@@ -205,8 +205,10 @@ class Replay:
         """Slots that currently start a valid window."""
         return int(self._valid(self._arange(self.size)).sum()) if self.size else 0
 
-    def sample(self, batch_size: int) -> Batch:
-        """Uniformly sample ``batch_size`` valid windows (with replacement)."""
+    def sample(self, batch_size: int, counted: bool = True) -> Batch:
+        """Uniformly sample ``batch_size`` valid windows (with replacement). ``counted`` False
+        leaves :attr:`sampled`, the samples-per-insert limiter's count, as it is (the
+        predictor's extra batches)."""
         if self.size == 0 or self.num_episodes == 0:
             raise RuntimeError("cannot sample from an empty replay")
         found = []
@@ -223,7 +225,8 @@ class Replay:
         offsets = self._arange(self.n_step + 3) - 1
         slots = (idx[:, None] + offsets[None, :]) % self.capacity
         slots[:, 0] = self._where(self.step[idx] == 0, idx, slots[:, 0])  # f_{-1} := f_0
-        self.sampled += batch_size
+        if counted:
+            self.sampled += batch_size
         return Batch(
             frames=self.frames[slots],
             sensors=self.sensors[slots[:, 1:]],

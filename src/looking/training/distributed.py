@@ -101,6 +101,10 @@ class ReplayService:
             return None, self.counters()
         return self.replay.sample(batch_size), self.counters()
 
+    def sample_uncounted(self, batch_size: int) -> Batch:
+        """A batch that the limiter does not count (the predictor's extra updates)."""
+        return self.replay.sample(batch_size, counted=False)
+
     def save(self, path: str) -> dict[str, int]:
         """Write the buffer (on this actor's node) and return the counters it holds."""
         self.replay.save(Path(path))
@@ -342,6 +346,10 @@ class DistributedTrainer(RunBase):
         )
         self.logger.flush()  # operators (and tests) look processes up here
         log.info("actor %d (incarnation %d) started, pid %d", slot.index, slot.incarnation, slot.pid)
+
+    def _extra_batch(self) -> Batch:
+        """A batch for an extra predictor update, from the replay actor, not counted."""
+        return ray.get(self.service.sample_uncounted.remote(self.cfg.replay.batch_size))
 
     # -- weights ----------------------------------------------------------------------
 

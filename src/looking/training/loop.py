@@ -240,11 +240,18 @@ class RunBase:
 
     # -- learning ---------------------------------------------------------------------
 
+    def _extra_batch(self) -> Batch:
+        """A batch for one of ``PredictorConfig.extra_updates``, not counted by the limiter
+        (each subclass draws it from its replay)."""
+        raise NotImplementedError
+
     def _learn(self, batch: Batch, extra: dict[str, float] | None = None) -> dict[str, float]:
         """One learner update on ``batch``; logs every ``log_every_updates``."""
         t0 = time.perf_counter()
         try:
             metrics = self.learner.step(batch)
+            for _ in range(self.cfg.predictor.extra_updates):
+                self.learner.predictor_step(self._extra_batch(), counted=False)
         except TrainingDiverged:
             self.logger.flush()
             log.error("training diverged; the last good checkpoint is %s", latest_checkpoint(self.run_dir))
@@ -477,6 +484,10 @@ class Trainer(RunBase):
         self.episodes += 1
         self._log_episode(episode)
         return episode.num_transitions
+
+    def _extra_batch(self) -> Batch:
+        """A batch for an extra predictor update, not counted by the limiter."""
+        return self.replay.sample(self.cfg.replay.batch_size, counted=False)
 
     def _learn_one(self) -> dict[str, float]:
         batch = self.replay.sample(self.cfg.replay.batch_size)
