@@ -82,6 +82,13 @@ def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
     assert {"sequential-blocks0", "sequential-bf16-blocks0", "speedup_sequential-blocks0_over_sequential"} <= set(result)
     # the same run with another precision or torso
     assert result["sequential-bf16"]["updates"] == result["sequential-blocks0"]["updates"] == result["sequential"]["updates"]
+    # extra predictor updates: the same joint updates (the limiter does not count their batches)
+    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--extra-updates", "0", "1", "--threads", "1"])
+    result = json.loads(capsys.readouterr().out)
+    assert {"sequential", "sequential-extra1", "speedup_sequential-extra1_over_sequential"} <= set(result)
+    assert result["sequential-extra1"]["updates"] == result["sequential"]["updates"] > 0
+    with pytest.raises(SystemExit):
+        main(["bench", "train", "--extra-updates", "-1"])
     with pytest.raises(SystemExit):
         main(["bench", "train", "--torso-blocks", "-1"])
     with pytest.raises(SystemExit):

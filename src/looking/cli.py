@@ -143,6 +143,7 @@ def bench(
     threads: int = 0,
     precision: tuple[Literal["fp32", "bf16"], ...] = ("fp32",),
     torso_blocks: tuple[int, ...] = (),
+    extra_updates: tuple[int, ...] = (),
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
@@ -183,10 +184,15 @@ def bench(
             each crossed with ``--acting`` and ``--precision``, reported as ``NAME-blocksB``
             where B is not the preset's; learner, as ``fused_blocksB`` with its
             ``blocksB_speedup`` over the preset's fused update). Empty: the preset's only.
+        extra_updates: extra predictor-only updates per joint update to time
+            (``PredictorConfig.extra_updates``; train, each crossed with the rest, reported as
+            ``NAME-extraK`` where K is not the preset's). Empty: the preset's only.
     """
     _setup_logging()
     for b in torso_blocks:
         _at_least("--torso-blocks", b, 0)
+    for k in extra_updates:
+        _at_least("--extra-updates", k, 0)
     if which == "env" and backend == "warp":
         from looking.bench.env import run_warp
         from looking.training.loop import resolve_device
@@ -224,6 +230,7 @@ def bench(
             variants=tuple(dict.fromkeys(acting)),
             precisions=tuple(dict.fromkeys(precision)),
             torso_blocks=tuple(dict.fromkeys(torso_blocks)),
+            extra_updates=tuple(dict.fromkeys(extra_updates)),
         )
     elif which == "replay":
         from looking.bench.replay import run as run_replay

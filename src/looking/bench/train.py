@@ -29,6 +29,7 @@ def run(
     variants: tuple[str, ...] = ("process", "thread", "sequential"),
     precisions: tuple[str, ...] = ("fp32",),
     torso_blocks: tuple[int, ...] = (),
+    extra_updates: tuple[int, ...] = (),
 ) -> dict[str, Any]:
     """Train ``steps`` env steps per variant; return their shares and rates.
 
@@ -43,24 +44,39 @@ def run(
         torso_blocks: residual blocks per torso group (``PredictorConfig.torso_blocks`` and
             ``AgentConfig.torso_blocks`` together), each crossed with the rest; a run with a
             count other than the preset's is reported as ``...-blocksB``. Empty: the preset's.
+        extra_updates: values of ``PredictorConfig.extra_updates``, each crossed with the
+            rest; a value other than the preset's is reported as ``...-extraK``. Empty: the
+            preset's.
     """
     from looking.training import train
 
     base = preset_config(preset)
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
-    own_blocks = base.predictor.torso_blocks
-    # (key in the results, acting, precision, torso blocks); an fp32 run with the preset's
-    # torsos keeps the variant's own name
+    own_blocks, own_extra = base.predictor.torso_blocks, base.predictor.extra_updates
+    # (key in the results, acting, precision, torso blocks, extra predictor updates); an fp32
+    # run with the preset's torsos and updates keeps the variant's own name
     runs = [
-        (name + ("" if precision == "fp32" else f"-{precision}") + ("" if blocks == own_blocks else f"-blocks{blocks}"), name, precision, blocks)
+        (
+            name
+            + ("" if precision == "fp32" else f"-{precision}")
+            + ("" if blocks == own_blocks else f"-blocks{blocks}")
+            + ("" if extra == own_extra else f"-extra{extra}"),
+            name,
+            precision,
+            blocks,
+            extra,
+        )
+        for extra in extra_updates or (own_extra,)
         for blocks in torso_blocks or (own_blocks,)
         for precision in precisions
         for name in variants
     ]
-    for key, name, precision, blocks in runs:
+    for key, name, precision, blocks, extra in runs:
+        shaped = with_torso_blocks(base, blocks)
         cfg = dataclasses.replace(
-            with_torso_blocks(base, blocks),
+            shaped,
+            predictor=dataclasses.replace(shaped.predictor, extra_updates=extra),
             acting=name,
             precision=precision,
             seed=seed,
