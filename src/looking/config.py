@@ -67,11 +67,12 @@ def _check_shift(obj: object) -> None:
         raise ValueError(f"{type(obj).__name__}.augment_scales={obj.augment_scales!r} is invalid; allowed 'all' or 'widest'")
 
 
-def _check_blocks(obj: object) -> None:
-    """Raise ValueError unless ``obj.torso_blocks`` is an integer in [0, 8]."""
-    value = obj.torso_blocks
+def _check_blocks(obj: object, name: str = "torso_blocks") -> None:
+    """Raise ValueError unless ``obj.<name>`` (a count of blocks or of updates) is an
+    integer in [0, 8]."""
+    value = getattr(obj, name)
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 8:
-        raise ValueError(f"{type(obj).__name__}.torso_blocks={value!r} is out of range; allowed integers in [0, 8]")
+        raise ValueError(f"{type(obj).__name__}.{name}={value!r} is out of range; allowed integers in [0, 8]")
 
 
 @dataclass(frozen=True)
@@ -273,9 +274,7 @@ class PredictorConfig:
         if not self.torso_channels or any(c < 1 for c in self.torso_channels) or any(h < 1 for h in self.mlp):
             raise ValueError("PredictorConfig.torso_channels and mlp must be non-empty positive sizes")
         _check_blocks(self)
-        value = self.extra_updates
-        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 8:
-            raise ValueError(f"PredictorConfig.extra_updates={value!r} is out of range; allowed integers in [0, 8]")
+        _check_blocks(self, "extra_updates")
 
 
 @dataclass(frozen=True)
