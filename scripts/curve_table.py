@@ -7,7 +7,10 @@ metrics.jsonl: the "training curves" of docs/results-cpu-demo.md.
 
 ``--ignition``: one line per run in the form of ``docs/results/ten-minutes/ignition/curves.txt``:
 per 5,000-step bin the predictor's replay L (its training batches, mean of the logged updates)
-of the first two targets, then the training episodes' mean improvement of the same two.
+of the run's first two targets in its config's order (cpu-demo: wrist flexion / wrist
+deviation), then the training episodes' mean improvement of the same two. (Before 2026-12-21 the
+order was that of the run's first episodes, so lines of seeds whose first episode served wrist
+deviation had the two swapped; docs/results-cpu-demo.md, "A correction".)
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from looking.analysis.curves import episode_series
+from looking.training.checkpoint import load_run_config
 from looking.training.logger import read_metrics
 
 
@@ -33,7 +37,7 @@ def _gain_cells(series: Iterable[tuple[np.ndarray, np.ndarray]], bucket: int, k:
 
 def table(run: Path, bucket: int = 10_000) -> list[str]:
     records = read_metrics(run)
-    series = episode_series(records, "improvement")  # target -> (env_steps, values)
+    series = episode_series(records, "improvement", load_run_config(run).env.target_sensors)  # target -> (env_steps, values)
     # updates and wall seconds of the last episode in each bucket
     ends = {r["env_steps"] // bucket: (r["updates"], r["wall_s"]) for r in records if r.get("kind") == "episode"}
     lines = [f"{run}: " + "  ".join(series)]
@@ -45,7 +49,7 @@ def table(run: Path, bucket: int = 10_000) -> list[str]:
 
 def ignition_line(run: Path, bucket: int = 5_000) -> str:
     records = read_metrics(run)
-    series = episode_series(records, "improvement")
+    series = episode_series(records, "improvement", load_run_config(run).env.target_sensors)
     names = list(series)[:2]
     updates: dict[int, list[dict]] = {}  # bucket -> its logged updates, grouped in one pass
     for r in records:

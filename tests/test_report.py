@@ -11,6 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
+from looking.analysis.curves import episode_series
 from looking.analysis.paper_figures import binned_band
 from looking.analysis.table import (
     build_table,
@@ -447,3 +448,20 @@ def test_an_oracle_sweep_splits_over_processes(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(baselines, "ORACLE_POSES", poses)
     main(["baseline", "oracle", "--poses", "1", "--out", str(tmp_path / "o3"), "--no-progress"])
     assert json.loads(capsys.readouterr().out) == {"out": str(tmp_path / "o3"), "method": "oracle", "poses_done": [1], "poses_left": [0, 2]}
+
+
+def test_episode_series_follows_the_given_target_order_not_the_first_episodes():
+    """A run whose first episode served deviation must still list flexion first when told: the
+    curve tables read "flexion / deviation" from the first two keys."""
+    records = [
+        {"kind": "update", "env_steps": 0},
+        {"kind": "episode", "env_steps": 60, "target": "dev", "improvement/dev": 0.5},
+        {"kind": "episode", "env_steps": 120, "target": "flex", "improvement/flex": 0.25},
+        {"kind": "episode", "env_steps": 180, "target": "touch", "improvement/touch": 0.0},
+        {"kind": "episode", "env_steps": 240, "target": "dev", "improvement/dev": 0.75},
+    ]
+    assert list(episode_series(records, "improvement")) == ["dev", "flex", "touch"]  # first episodes' order
+    series = episode_series(records, "improvement", ("flex", "dev", "absent"))
+    assert list(series) == ["flex", "dev", "touch"]  # the given order, unlisted ones after, absent ones left out
+    np.testing.assert_array_equal(series["dev"][0], [60, 240])
+    np.testing.assert_array_equal(series["dev"][1], [0.5, 0.75])

@@ -24,8 +24,13 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
     return (c[idx] - c[lo]) / (idx - lo)
 
 
-def episode_series(records: list[dict], metric: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per target sensor: (env_steps, values) of an episode metric such as ``improvement``."""
+def episode_series(records: list[dict], metric: str, targets: tuple[str, ...] = ()) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per target sensor: (env_steps, values) of an episode metric such as ``improvement``.
+
+    The keys come in the order of ``targets`` (pass the run's ``env.target_sensors``), then any
+    other target in the order of its first episode. Without ``targets`` the order is the first
+    episodes', which differs between seeds: a table that reads "flexion / deviation" from the
+    first two keys must pass ``targets``."""
     out: dict[str, tuple[list, list]] = defaultdict(lambda: ([], []))
     for r in records:
         if r.get("kind") != "episode":
@@ -34,7 +39,8 @@ def episode_series(records: list[dict], metric: str) -> dict[str, tuple[np.ndarr
         if r.get(key) is not None:
             out[r["target"]][0].append(r["env_steps"])
             out[r["target"]][1].append(r[key])
-    return {k: (np.array(x), np.array(y)) for k, (x, y) in out.items()}
+    order = [t for t in targets if t in out] + [t for t in out if t not in targets]
+    return {k: (np.array(out[k][0]), np.array(out[k][1])) for k in order}
 
 
 def plot_run(run_dir: Path, path: Path | None = None) -> Path:
