@@ -51,8 +51,8 @@ def _pose(name: str, named: dict[str, tuple[float, float, float, float]]) -> tup
     return tuple(float(x) for x in parts)  # type: ignore[return-value]
 
 
-def _end_l(result: dict, targets: tuple[str, ...]) -> dict[str, float]:
-    return {t: float(np.mean(result["per_target"][t]["end_L"])) for t in targets}
+def _end_l(result: dict, targets: tuple[str, ...], key: str = "end_L") -> dict[str, float]:
+    return {t: float(np.mean(result["per_target"][t][key])) for t in targets}
 
 
 def _given(config: object, **fields: object) -> object:
@@ -138,7 +138,10 @@ def run(args: argparse.Namespace) -> None:
                 critic[t] = {"Q_policy": q[0], "Q_still": q[1], "mean_action": a_pi.mean(0).tolist()}
         row = {"probe": "run", "run": str(args.run_dir), "checkpoint": checkpoint.name, "env_steps": int(state["env_steps"]), "pose": name}
         row["camera_pos"] = [round(float(x), 3) for x in reset_info["camera_pos"]]
-        row.update(end_L=_end_l(result, WRISTS), critic=critic)
+        # mean_L: the still camera's per-step L over its episodes, so -mean_L / (1 - gamma) is
+        # about the discounted return that the critic's Q_still estimates there (the reward is -L)
+        row.update(end_L=_end_l(result, WRISTS), mean_L=_end_l(result, WRISTS, "mean_L"), critic=critic)
+        row["gamma"] = cfg.agent.gamma
         print(json.dumps(row), flush=True)
 
 
