@@ -35,9 +35,15 @@ def _gain_cells(series: Iterable[tuple[np.ndarray, np.ndarray]], bucket: int, k:
     return cells
 
 
-def table(run: Path, bucket: int = 10_000) -> list[str]:
+def _improvement_series(run: Path) -> tuple[list[dict], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """The run's metrics records, and per target (in the run's ``env.target_sensors`` order, so
+    that columns read the same on every seed) the training episodes' (env_steps, improvement)."""
     records = read_metrics(run)
-    series = episode_series(records, "improvement", load_run_config(run).env.target_sensors)  # target -> (env_steps, values)
+    return records, episode_series(records, "improvement", load_run_config(run).env.target_sensors)
+
+
+def table(run: Path, bucket: int = 10_000) -> list[str]:
+    records, series = _improvement_series(run)
     # updates and wall seconds of the last episode in each bucket
     ends = {r["env_steps"] // bucket: (r["updates"], r["wall_s"]) for r in records if r.get("kind") == "episode"}
     lines = [f"{run}: " + "  ".join(series)]
@@ -48,8 +54,7 @@ def table(run: Path, bucket: int = 10_000) -> list[str]:
 
 
 def ignition_line(run: Path, bucket: int = 5_000) -> str:
-    records = read_metrics(run)
-    series = episode_series(records, "improvement", load_run_config(run).env.target_sensors)
+    records, series = _improvement_series(run)
     names = list(series)[:2]
     updates: dict[int, list[dict]] = {}  # bucket -> its logged updates, grouped in one pass
     for r in records:

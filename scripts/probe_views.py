@@ -51,7 +51,8 @@ def _pose(name: str, named: dict[str, tuple[float, float, float, float]]) -> tup
     return tuple(float(x) for x in parts)  # type: ignore[return-value]
 
 
-def _end_l(result: dict, targets: tuple[str, ...], key: str = "end_L") -> dict[str, float]:
+def _episode_mean(result: dict, targets: tuple[str, ...], key: str) -> dict[str, float]:
+    """Per target, the mean over the evaluated episodes of ``key`` (``end_L``, ``mean_L``)."""
     return {t: float(np.mean(result["per_target"][t][key])) for t in targets}
 
 
@@ -68,7 +69,7 @@ def _score_at(points: set[int], args: argparse.Namespace, cfg: object, info: dic
     if done not in points:
         return
     result = evaluate_learner(cfg, learner, "zero", args.eval_episodes, args.eval_seed, targets=WRISTS)
-    row = {**info, "updates": done, "end_L": _end_l(result, WRISTS)}
+    row = {**info, "updates": done, "end_L": _episode_mean(result, WRISTS, "end_L")}
     row["per_episode_end_L"] = {t: result["per_target"][t]["end_L"] for t in WRISTS}
     row["wall_s"] = round(time.time() - start, 1)
     print(json.dumps(row), flush=True)
@@ -140,7 +141,7 @@ def run(args: argparse.Namespace) -> None:
         row["camera_pos"] = [round(float(x), 3) for x in reset_info["camera_pos"]]
         # mean_L: the still camera's per-step L over its episodes, so -mean_L / (1 - gamma) is
         # about the discounted return that the critic's Q_still estimates there (the reward is -L)
-        row.update(end_L=_end_l(result, WRISTS), mean_L=_end_l(result, WRISTS, "mean_L"), critic=critic)
+        row.update(end_L=_episode_mean(result, WRISTS, "end_L"), mean_L=_episode_mean(result, WRISTS, "mean_L"), critic=critic)
         row["gamma"] = cfg.agent.gamma
         print(json.dumps(row), flush=True)
 

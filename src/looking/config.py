@@ -67,9 +67,9 @@ def _check_shift(obj: object) -> None:
         raise ValueError(f"{type(obj).__name__}.augment_scales={obj.augment_scales!r} is invalid; allowed 'all' or 'widest'")
 
 
-def _check_blocks(obj: object, name: str = "torso_blocks") -> None:
-    """Raise ValueError unless ``obj.<name>`` (a count of blocks or of updates) is an
-    integer in [0, 8]."""
+def _check_count(obj: object, name: str) -> None:
+    """Raise ValueError unless ``obj.<name>`` (a small count: residual blocks, extra updates)
+    is an integer in [0, 8]."""
     value = getattr(obj, name)
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 8:
         raise ValueError(f"{type(obj).__name__}.{name}={value!r} is out of range; allowed integers in [0, 8]")
@@ -273,8 +273,8 @@ class PredictorConfig:
         _check_shift(self)
         if not self.torso_channels or any(c < 1 for c in self.torso_channels) or any(h < 1 for h in self.mlp):
             raise ValueError("PredictorConfig.torso_channels and mlp must be non-empty positive sizes")
-        _check_blocks(self)
-        _check_blocks(self, "extra_updates")
+        _check_count(self, "torso_blocks")
+        _check_count(self, "extra_updates")
 
 
 @dataclass(frozen=True)
@@ -379,7 +379,7 @@ class AgentConfig:
         if not isinstance(self.policy_start_updates, int) or isinstance(self.policy_start_updates, bool) or self.policy_start_updates < 0:
             raise ValueError(f"AgentConfig.policy_start_updates={self.policy_start_updates!r} is out of range; allowed integers >= 0")
         _check_shift(self)
-        _check_blocks(self)
+        _check_count(self, "torso_blocks")
         if self.reward not in ("ce", "kl"):
             raise ValueError(f"AgentConfig.reward={self.reward!r} is invalid; allowed 'ce' or 'kl'")
         if self.reward_bound is not None:
