@@ -15,7 +15,7 @@ deviation had the two swapped; docs/results-cpu-demo.md, "A correction".)
 
 from __future__ import annotations
 
-import sys
+import argparse
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -70,10 +70,9 @@ def ignition_line(run: Path, bucket: int = 5_000) -> str:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    if args and args[0] == "--ignition":
-        for arg in args[1:]:
-            print(ignition_line(Path(arg)))
-    else:
-        for arg in args:
-            print("\n".join(table(Path(arg))))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR", help="training run directories (looking train --run-dir)")
+    parser.add_argument("--ignition", action="store_true", help="one line per run: replay L and improvement per 5,000-step bin")
+    args = parser.parse_args()
+    for run in args.runs:
+        print(ignition_line(run) if args.ignition else "\n".join(table(run)))
