@@ -8,6 +8,8 @@ One JSON line per (collection, update count):
     # variants of the predictor on one collection (docs/results-cpu-demo.md, "Why the predictor starts late")
     python scripts/probe_motion.py --collect noise0.3 --episodes 400 --updates 2000,4000 --eval-episodes 24
     python scripts/probe_motion.py --collect noise0.3 --torso 16,32,32 | --mlp 256 | --shift 4 | --weight-decay 0.1
+    # the same transitions in twice as many, half as long episodes (held-out scoring unchanged)
+    python scripts/probe_motion.py --collect noise0.3 --episodes 800 --episode-seconds 6 --updates 2000,4000 --eval-episodes 24
 
 Collections: ``still`` (the camera holds its reset pose, as compare_views' Random), ``noiseS``
 (the untrained agent, which holds nearly still, plus Gaussian noise of S on every action, as
@@ -77,6 +79,9 @@ def main() -> None:
     parser.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay on the predictor (0: the learner's Adam)")
     parser.add_argument("--targets", default=None, help="comma-separated target sensors (default: the preset's)")
     parser.add_argument("--n-step", type=int, default=None, help="the window's n (default: the preset's agent.n_step)")
+    parser.add_argument(
+        "--episode-seconds", type=float, default=None, help="length of the collected episodes (default: the preset's); held-out episodes keep the preset's"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = PRESETS[args.preset]
@@ -91,16 +96,18 @@ def main() -> None:
     for collect in args.collect.split(","):
         t0 = time.time()
         torch.manual_seed(args.seed)
-        env = LookAtEnv(cfg.env)
+        env = LookAtEnv(cfg.env)  # held-out scoring: the preset's episodes
+        collect_env = env if args.episode_seconds is None else LookAtEnv(dataclasses.replace(cfg.env, episode_seconds=args.episode_seconds))
         learner = Learner(cfg, env.task.sensors.bounds)
         if args.weight_decay:
             learner.predictor_opt = torch.optim.AdamW(learner.predictor.parameters(), lr=cfg.predictor.learning_rate, weight_decay=args.weight_decay)
         S = len(cfg.env.target_sensors)
-        replay = Replay(args.episodes * (cfg.env.steps_per_episode + 1), env.observation_space["image"].shape, S, cfg.agent.n_step, seed=args.seed)
+        steps = collect_env.config.steps_per_episode
+        replay = Replay(args.episodes * (steps + 1), env.observation_space["image"].shape, S, cfg.agent.n_step, seed=args.seed)
         actor, explore = _actor(learner, S, collect, args.seed)
-        env.reset(seed=args.seed)
+        collect_env.reset(seed=args.seed)
         for _ in range(args.episodes):
-            replay.add_episode(run_episode(env, actor, explore=explore)[0])
+            replay.add_episode(run_episode(collect_env, actor, explore=explore)[0])
         done, replay_L = 0, []
         for count in counts:
             t_fit = time.time()
@@ -109,7 +116,7 @@ def main() -> None:
                 replay_L.append(m.get(f"predictor_L/{cfg.env.target_sensors[0]}", float("nan")))
                 done += 1
             fit_s = time.time() - t_fit
-            row = {"collect": collect, "lr": cfg.predictor.learning_rate, "shift": cfg.predictor.augment_shift, "n_step": cfg.agent.n_step, "targets": cfg.env.target_sensors, "torso": cfg.predictor.torso_channels, "mlp": cfg.predictor.mlp, "weight_decay": args.weight_decay, "episodes": args.episodes, "updates": count, "replay_L_last200": round(float(np.mean(replay_L[-200:])), 4)}
+            row = {"collect": collect, "lr": cfg.predictor.learning_rate, "shift": cfg.predictor.augment_shift, "n_step": cfg.agent.n_step, "targets": cfg.env.target_sensors, "torso": cfg.predictor.torso_channels, "mlp": cfg.predictor.mlp, "weight_decay": args.weight_decay, "episodes": args.episodes, "episode_steps": steps, "updates": count, "replay_L_last200": round(float(np.mean(replay_L[-200:])), 4)}
             for kind, (a, ex) in {"still": _actor(learner, S, "still", 0), "own": (actor, explore)}.items():
                 for key, value in _score(learner, env, a, ex, args.eval_episodes, args.eval_seed).items():
                     row[f"{kind}/{key}"] = value
@@ -117,6 +124,8 @@ def main() -> None:
             row["fit_s_since_last"] = round(fit_s, 1)
             print(json.dumps(row), flush=True)
         env.close()
+        if collect_env is not env:
+            collect_env.close()
 
 
 if __name__ == "__main__":
