@@ -196,7 +196,7 @@ def test_an_oracle_sweep_stopped_before_its_result_gets_one(tmp_path, monkeypatc
 
     computed = []
 
-    def fake_pose(cfg, episodes_per_target, seed, progress, desc=""):
+    def fake_pose(cfg, episodes_per_target, seed, progress, desc="", state_dir=None):
         computed.append(desc)
         return {"per_target": {"a": {"end_L": [1.0]}}, "summary": {"a": {"end_L": 1.0}}, "env_steps": 1, "updates": 1}
 

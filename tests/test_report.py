@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -225,12 +226,9 @@ def test_predictor_only_training_uses_the_run_device():
 def test_predictor_only_training_shows_its_progress(capsys):
     """The Blind and Oracle fits run for most of an hour at a preset's budget: they show bars
     for the collection and the fit, labelled with the pose."""
-    import dataclasses
-
     from looking.evaluation.predictor_only import train_predictor_only
 
-    cfg = dataclasses.replace(PRESETS["smoke"], seed=0)
-    cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=(0.0, 0.35, 0.3, 0.0)))
+    cfg = _fixed_smoke()
     calls = []  # after_update: a learning curve from one fit (scripts/probe_views.py alone)
     learner = train_predictor_only(
         cfg, episodes=2, updates=3, progress=True, desc="oracle pose 1/6", after_update=lambda done, lr: calls.append((done, lr.updates))
@@ -239,6 +237,71 @@ def test_predictor_only_training_shows_its_progress(capsys):
     assert "oracle pose 1/6: collect" in err and "oracle pose 1/6: fit" in err
     assert learner.updates == 3
     assert calls == [(1, 1), (2, 2), (3, 3)]  # after each update, with the count done
+
+
+def _fixed_smoke(seed: int = 0):
+    cfg = dataclasses.replace(PRESETS["smoke"], seed=seed)
+    return dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=(0.0, 0.35, 0.3, 0.0)))
+
+
+def _predictor_weights(learner):
+    return {k: v.clone() for k, v in learner.predictor.state_dict().items()}
+
+
+@pytest.mark.parametrize("stop_at", ["collect", "fit"])
+def test_an_interrupted_predictor_job_continues_to_the_same_predictor(tmp_path, monkeypatch, stop_at):
+    """Blind and each Oracle pose take most of an hour: Ctrl-C during the collection or the
+    fit checkpoints the job, and the same call again continues it to the predictor that an
+    uninterrupted job gives, bit for bit (episodes, sampler, shifts and Adam all restored)."""
+    import os
+    import signal
+
+    import torch
+
+    import looking.evaluation.predictor_only as po
+
+    cfg = _fixed_smoke()
+    cfg = dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, augment_shift=1))  # shifts draw on torch's generator
+    whole = _predictor_weights(po.train_predictor_only(cfg, episodes=3, updates=6, seed=4))
+
+    real_episode = po.run_episode
+    played = []
+
+    def episode_then_ctrl_c(*args, **kwargs):
+        out = real_episode(*args, **kwargs)
+        played.append(1)
+        if stop_at == "collect" and len(played) == 2:
+            os.kill(os.getpid(), signal.SIGINT)  # as Ctrl-C: the handler asks the job to stop
+        return out
+
+    def ctrl_c_at_update_3(done, learner):
+        if stop_at == "fit" and done == 3 and len(played) == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(po, "run_episode", episode_then_ctrl_c)
+    state = tmp_path / "partial"
+    with pytest.raises(KeyboardInterrupt, match="run the same command again"):
+        po.train_predictor_only(cfg, episodes=3, updates=6, seed=4, state_dir=state, checkpoint_every_s=1e9, after_update=ctrl_c_at_update_3)
+    assert (state / "job.json").is_file() and list((state / "checkpoints").glob("step_*"))
+    torch.manual_seed(123)  # the global generator is restored from the checkpoint, not reused
+    resumed = po.train_predictor_only(cfg, episodes=3, updates=6, seed=4, state_dir=state, checkpoint_every_s=1e9)
+    assert len(played) == 3  # no episode played twice: the collection continued where it stopped
+    assert resumed.updates == 6
+    for name, value in _predictor_weights(resumed).items():
+        assert torch.equal(value, whole[name]), name
+    with pytest.raises(Exception, match="other settings"):  # the directory belongs to that job
+        po.train_predictor_only(cfg, episodes=3, updates=7, seed=4, state_dir=state)
+
+
+def test_a_finished_blind_job_removes_its_checkpoints(tmp_path):
+    """The checkpoints of a predictor-only job hold its episodes (about a GB at a preset's
+    budget): once the job's result is written they are removed."""
+    from looking.evaluation.baselines import run_baseline
+
+    out = tmp_path / "blind"
+    cfg = dataclasses.replace(PRESETS["smoke"], total_env_steps=120)
+    path = run_baseline("blind", cfg, "conventional", 0, out, episodes_per_target=1, progress=False)
+    assert path.is_file() and not (out / "partial").exists()
 
 
 def test_stable_from_is_the_first_point_that_passes_at_every_later_one():

@@ -260,6 +260,15 @@ class Replay:
         self.head, self.num_slots, self.num_episodes, self.inserted, self.sampled = head, num_slots, num_episodes, inserted, sampled
         self._set_rng_state(state)
 
+    def sampling_state(self) -> dict[str, Any]:
+        """What sampling changes: the sampler's generator state and the sampled count (JSON-able)."""
+        return {"rng": self._rng_state(), "sampled": self.sampled}
+
+    def restore_sampling_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`sampling_state` (the stored data stay as they are)."""
+        self._set_rng_state(state["rng"])
+        self.sampled = int(state["sampled"])
+
     def _rng_state(self) -> Any:
         return self.rng.bit_generator.state
 

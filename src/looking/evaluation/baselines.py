@@ -18,10 +18,12 @@ per pose and takes as many predictor updates as the training run would.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
 import math
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -61,15 +63,19 @@ def _fixed_pose(base: RunConfig, camera: str, seed: int, pose: tuple[float, ...]
 
 
 def evaluate_fixed_pose(
-    cfg: RunConfig, episodes_per_target: int, seed: int, progress: bool = False, desc: str = "predictor"
+    cfg: RunConfig, episodes_per_target: int, seed: int, progress: bool = False, desc: str = "predictor", state_dir: Path | None = None
 ) -> dict[str, Any]:
     """Train a predictor alone on ``cfg``'s fixed camera pose, then evaluate it there
-    (``progress``: bars labelled ``desc`` for its collection and fit)."""
+    (``progress``: bars labelled ``desc`` for its collection and fit). ``state_dir``: where
+    the training keeps its checkpoints, so that an interrupted job continues
+    (:func:`~looking.evaluation.predictor_only.train_predictor_only`)."""
     from looking.evaluation.predictor_only import train_predictor_only
     from looking.evaluation.rollouts import evaluate_learner
 
     episodes = max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
-    learner = train_predictor_only(cfg, episodes, predictor_updates(cfg), seed=seed, camera_policy="zero", progress=progress, desc=desc)
+    learner = train_predictor_only(
+        cfg, episodes, predictor_updates(cfg), seed=seed, camera_policy="zero", progress=progress, desc=desc, state_dir=state_dir
+    )
     result = evaluate_learner(cfg, learner, "zero", episodes_per_target, seed + EVAL_SEED_OFFSET)
     result.update(env_steps=episodes * cfg.env.steps_per_episode, updates=learner.updates, pose=list(cfg.env.camera_pose))
     return result
@@ -89,7 +95,9 @@ def run_baseline(
     """Train and evaluate one method into ``out``; returns ``out/eval/agent.json``.
 
     Resumable: a training run continues from its checkpoint, an Oracle sweep from the poses
-    already done (``out/poses/K.json``); a finished job returns at once. ``poses``: the
+    already done (``out/poses/K.json``), and a predictor-only job (Blind, an Oracle pose) from
+    its own checkpoint in ``out/partial/`` (removed when its result is written); a finished
+    job returns at once. ``poses``: the
     Oracle's sweep (default :data:`ORACLE_POSES`). ``pose_indices``: the Oracle computes
     only these of its poses, so that several processes (or machines sharing ``out``) can
     split one sweep; whichever finds every pose done writes the result, and until then
@@ -119,7 +127,7 @@ def run_baseline(
         result = evaluate_run(str(out), episodes_per_target, "agent", seed + EVAL_SEED_OFFSET)
     elif method == "blind":
         cfg = _fixed_pose(base, camera, seed, BLIND_POSE)
-        result = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc="blind")
+        result = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc="blind", state_dir=_partial_dir(out, "blind"))
         result["config"] = config_to_dict(cfg)
     else:
         result = _oracle(base, camera, seed, out, episodes_per_target, poses or ORACLE_POSES, progress, pose_indices)
@@ -127,7 +135,21 @@ def run_baseline(
             return None
     result.update(meta)
     write_atomic_text(result_path, json.dumps(result))
+    _remove_partial(out, "blind")
     return result_path
+
+
+def _partial_dir(out: Path, name: str) -> Path:
+    """Where a predictor-only job of ``out`` (``blind``, ``pose-K``) keeps its checkpoints until its result is written."""
+    return Path(out) / "partial" / name
+
+
+def _remove_partial(out: Path, name: str) -> None:
+    """Remove a finished job's checkpoints (a collection's episodes take about a GB), and
+    ``out/partial`` once it is empty."""
+    shutil.rmtree(_partial_dir(out, name), ignore_errors=True)
+    with contextlib.suppress(OSError):  # another job's checkpoints are still there
+        (Path(out) / "partial").rmdir()
 
 
 def oracle_best_pose(pose_results: dict[int, dict[str, Any]], sensor: str) -> int:
@@ -166,8 +188,11 @@ def _oracle(
             continue
         log.info("oracle pose %d/%d: %s", k + 1, len(poses), poses[k])
         cfg = _fixed_pose(base, camera, seed, poses[k])
-        res = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc=f"oracle pose {k + 1}/{len(poses)}")
+        res = evaluate_fixed_pose(
+            cfg, episodes_per_target, seed, progress, desc=f"oracle pose {k + 1}/{len(poses)}", state_dir=_partial_dir(out, f"pose-{k}")
+        )
         write_atomic_text(_pose_path(out, k), json.dumps(res))
+        _remove_partial(out, f"pose-{k}")
     # (another process may have finished its share meanwhile)
     left = oracle_poses_left(out, len(poses))
     if left:
