@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -150,3 +152,31 @@ def test_device_replay_holds_what_the_host_replay_holds_through_wrap_around(tmp_
     with pytest.raises(ValueError, match="fit"):
         frames, sensors, actions = _stacked([numbered_episode(0, steps=10)] * 5)
         dev.add_episodes(frames, sensors, actions, torch.zeros(5), version=0)
+
+
+@pytest.mark.parametrize("kind", ["host", "device"])
+def test_the_sampling_state_restores_the_next_batches_and_the_count(kind):
+    """A predictor-only job checkpoints only what sampling changes (its episodes are
+    written once): restoring that state on a replay of the same episodes gives the next
+    batches and the sampled count of the original, on either kind of replay."""
+
+    def filled(seed: int) -> Replay:
+        episodes = [numbered_episode(ep, steps=10) for ep in range(4)]
+        if kind == "host":
+            replay = Replay(80, (1, 2, 2, 3), 2, 2, seed=seed)
+            for ep in episodes:
+                replay.add_episode(ep)
+            return replay
+        replay = DeviceReplay(80, (1, 2, 2, 3), 2, 2, seed=seed, device="cpu")
+        replay.add_episodes(*_stacked(episodes), torch.zeros(4), version=0)
+        return replay
+
+    original = filled(seed=3)
+    original.sample(16)
+    state = json.loads(json.dumps(original.sampling_state()))  # as a checkpoint stores it
+    copy = filled(seed=77)
+    copy.restore_sampling_state(state)
+    assert copy.sampled == original.sampled == 16
+    for _ in range(3):
+        a, b = original.sample(16).frames, copy.sample(16).frames
+        assert np.array_equal(np.asarray(a), np.asarray(b))
