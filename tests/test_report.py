@@ -473,7 +473,7 @@ def test_an_oracle_sweep_splits_over_processes(tmp_path, monkeypatch, capsys):
 
     computed = []
 
-    def fake_pose(cfg, episodes_per_target, seed, progress, desc=""):
+    def fake_pose(cfg, episodes_per_target, seed, progress, desc="", state_dir=None):
         k = len(computed)
         computed.append(cfg.env.camera_pose)
         end_l = {"a": 3.0 - k, "b": 1.0 + k}  # pose 2 is best for a, pose 0 for b
