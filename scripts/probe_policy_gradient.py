@@ -31,18 +31,27 @@ from looking.replay import Replay
 from looking.training.checkpoint import latest_checkpoint, load_replay
 
 
-def _per_transition_grads(learner: object, x_t: torch.Tensor, target: int, num_targets: int) -> tuple[np.ndarray, np.ndarray]:
-    """[B, P] flattened policy-parameter gradients and [B] |dQ/da| for one target's one-hot."""
-    agent = learner.agent
-    params = list(agent.policy.parameters())
+def _features_and_onehot(learner: object, x_t: torch.Tensor, target: int, num_targets: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The critic torso's features of ``x_t`` (no gradient) and one target's one-hot rows."""
     with torch.no_grad():
-        features = agent.torso(x_t)
+        features = learner.agent.torso(x_t)
     onehot = torch.zeros(len(features), num_targets)
     onehot[:, target] = 1.0
-    grads, action_grads = [], []
+    return features, onehot
+
+
+def _flat(grads: tuple[torch.Tensor, ...]) -> np.ndarray:
+    return torch.cat([g.reshape(-1) for g in grads]).numpy()
+
+
+def _per_transition_grads(learner: object, x_t: torch.Tensor, target: int, num_targets: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """[B, P] flattened policy-parameter DPG gradients, [B] |dQ/da| and the [B, 4] actions, for one target's one-hot."""
+    agent = learner.agent
+    params = list(agent.policy.parameters())
+    features, onehot = _features_and_onehot(learner, x_t, target, num_targets)
     with torch.no_grad():
-        action_all = torch.tanh(agent.policy.preactivation(features, onehot))
-    _per_transition_grads.actions = action_all.numpy()  # type: ignore[attr-defined]
+        actions = torch.tanh(agent.policy.preactivation(features, onehot)).numpy()
+    grads, action_grads = [], []
     for i in range(len(features)):
         f, h = features[i : i + 1], onehot[i : i + 1]
         action = torch.tanh(agent.policy.preactivation(f, h))
@@ -50,47 +59,47 @@ def _per_transition_grads(learner: object, x_t: torch.Tensor, target: int, num_t
         q_leaf = categorical_mean(agent.critic(f, h, a_leaf), learner.critic_atoms).sum()
         action_grads.append(float(torch.autograd.grad(q_leaf, a_leaf)[0].norm()))
         q = categorical_mean(agent.critic(f, h, action), learner.critic_atoms).sum()
-        g = torch.autograd.grad(-q, params)
-        grads.append(torch.cat([x.reshape(-1) for x in g]).numpy())
-    return np.stack(grads), np.asarray(action_grads)
+        grads.append(_flat(torch.autograd.grad(-q, params)))
+    return np.stack(grads), np.asarray(action_grads), actions
 
 
 def _penalty_grad(learner: object, x_t: torch.Tensor, target: int, num_targets: int, weight: float) -> np.ndarray:
     """The preact penalty's mean gradient over the transitions, flattened like the DPG's."""
-    agent = learner.agent
-    params = list(agent.policy.parameters())
-    with torch.no_grad():
-        features = agent.torso(x_t)
-    onehot = torch.zeros(len(features), num_targets)
-    onehot[:, target] = 1.0
-    loss = weight * agent.policy.preactivation(features, onehot).square().mean()
-    return torch.cat([g.reshape(-1) for g in torch.autograd.grad(loss, params)]).numpy()
+    features, onehot = _features_and_onehot(learner, x_t, target, num_targets)
+    loss = weight * learner.agent.policy.preactivation(features, onehot).square().mean()
+    return _flat(torch.autograd.grad(loss, list(learner.agent.policy.parameters())))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--milestones", default="30000,40020,50040", help="comma-separated env steps of the run's milestones")
-    parser.add_argument("--batches", type=int, default=40, help="batches of the run's size drawn per milestone (the same for every milestone)")
+    parser.add_argument(
+        "--batches", type=int, default=40, help="batches of the run's size drawn per milestone (the same for every milestone)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
     latest = latest_checkpoint(args.run_dir)
     if latest is None:
         raise SystemExit(f"{args.run_dir} has no checkpoint with a replay")
+    x_t = None  # the same transitions for every milestone, drawn once
     for steps in (int(s) for s in args.milestones.split(",")):
         milestone = args.run_dir / "milestones" / f"step_{steps:010d}"
         cfg, learner, state, _, env = load_run(args.run_dir, checkpoint=milestone)
         env.close()
-        if steps == int(args.milestones.split(",")[0]):
-            replay = Replay(cfg.replay.capacity, env.observation_space["image"].shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=args.seed)
+        if x_t is None:
+            replay = Replay(
+                cfg.replay.capacity, env.observation_space["image"].shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=args.seed
+            )
             load_replay(replay, latest / "replay.npz")
+            # draws from --seed, not from where the run's sampler stopped
             replay.restore_sampling_state({"rng": np.random.default_rng(args.seed).bit_generator.state, "sampled": 0})
             batches = [replay.sample(cfg.replay.batch_size, counted=False) for _ in range(args.batches)]
-        x_t = torch.cat([learner._pairs(learner._window(b)[0])[:, 0] for b in batches])
+            x_t = torch.cat([learner._pairs(learner._window(b)[0])[:, 0] for b in batches])
         names = cfg.env.target_sensors
         for k, name in enumerate(names):
-            g, dq_da = _per_transition_grads(learner, x_t, k, len(names))
+            g, dq_da, actions = _per_transition_grads(learner, x_t, k, len(names))
             # unbiased: the sample covariance's trace (ddof 1), and |mean|^2 less its noise tr S / N
             mean = g.mean(axis=0)
             trace = float(((g - mean) ** 2).sum() / (len(g) - 1))
@@ -109,7 +118,6 @@ def main() -> None:
             }
             # where the policy acts: its mean action and the share of saturated components
             # (|a| > 0.95, where tanh's slope is below a tenth and the preact penalty pulls back)
-            actions = _per_transition_grads.actions  # type: ignore[attr-defined]
             row["mean_action"] = [round(float(v), 3) for v in actions.mean(axis=0)]
             row["saturated_share"] = [round(float(v), 3) for v in (np.abs(actions) > 0.95).mean(axis=0)]
             # the penalty's pull on the policy against the DPG push (cosine of the two mean gradients)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import os
 import signal
 import threading
 import time
@@ -28,7 +27,15 @@ from looking.errors import CheckpointError
 from looking.learner import Learner
 from looking.replay import DeviceReplay, Replay
 from looking.training.actor import Actor, run_episode
-from looking.training.checkpoint import RunLock, latest_checkpoint, load_replay, load_state, save_checkpoint, write_atomic_text
+from looking.training.checkpoint import (
+    RunLock,
+    latest_checkpoint,
+    load_replay,
+    load_state,
+    save_checkpoint,
+    write_atomic,
+    write_atomic_text,
+)
 from looking.training.loop import episode_metrics, resolve_device
 
 log = logging.getLogger(__name__)
@@ -83,26 +90,22 @@ class _Resumable:
 
     def save(self, phase: str, episodes: int, updates: int, learner: Learner, replay: Replay) -> None:
         """Checkpoint the job: ``phase`` collect (with the episodes so far) or fit."""
+        # a collection resumes from its last episode boundary's generators, a fit from now
+        generators = self._boundary if phase == "collect" else {"torch_rng": torch.get_rng_state()}
         state = {
             "learner": learner.state_dict(),
             "phase": phase,
             "episodes": episodes,
             "updates": updates,
             "sampling": json.dumps(replay.sampling_state()),
-            **self._boundary,
+            **generators,
         }
-        if phase == "fit":
-            state["torch_rng"] = torch.get_rng_state()
         save_checkpoint(self.dir, episodes + updates, state, replay if phase == "collect" else None)
         self._last = time.monotonic()
 
     def collected(self, episodes: int, learner: Learner, replay: Replay) -> None:
         """The collection is complete: its episodes to ``replay.npz``, then the fit's first checkpoint."""
-        tmp = self.dir / "replay.npz.tmp"
-        replay.save(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, self.dir / "replay.npz")
+        write_atomic(self.dir / "replay.npz", replay.save)
         self.save("fit", episodes, 0, learner, replay)
 
     def restore(self, env: LookAtEnv, actor: Actor, learner: Learner, replay: Replay) -> tuple[int, int]:
@@ -118,7 +121,6 @@ class _Resumable:
         if state["phase"] == "collect":
             env.np_random.bit_generator.state = json.loads(state["env_rng"])
             actor.rng.bit_generator.state = json.loads(state["actor_rng"])
-            self._boundary = {k: state[k] for k in ("env_rng", "actor_rng", "torch_rng")}
         log.info(
             "continuing the predictor job in %s: %d episodes collected, %d updates done", self.dir, state["episodes"], state["updates"]
         )

@@ -22,6 +22,7 @@ import pickle
 import shutil
 import socket
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,20 +34,26 @@ from looking.replay import Replay
 log = logging.getLogger(__name__)
 
 
-def write_atomic_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a synced temporary file and a rename, so that a
-    reader (or a resumed run) never sees half a file. Creates the parent directory."""
+def write_atomic(path: Path, write: Callable[[Path], None]) -> None:
+    """Have ``write(tmp)`` write a temporary file beside ``path``, sync it and rename it to
+    ``path``, so that a reader (or a resumed run) never sees half a file. Creates the parent
+    directory."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     try:
-        with open(tmp, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
+        write(tmp)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)  # a full disk or a kill leaves the old file, never half a new one
         raise
+
+
+def write_atomic_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`write_atomic`)."""
+    write_atomic(path, lambda tmp: tmp.write_text(text))
 
 
 def save_checkpoint(run_dir: Path, env_steps: int, state: dict[str, Any], replay: Replay | None, keep: int = 2) -> Path:
