@@ -53,6 +53,18 @@ def _changed(before: list[torch.Tensor], module: torch.nn.Module) -> bool:
     return any(not torch.equal(a, b) for a, b in zip(before, module.parameters()))
 
 
+def _twin_learners(batches: int, **agent: object) -> tuple[Learner, Learner, list]:
+    """Two learners built under one torch seed, the second with ``agent``'s changes to
+    AgentConfig, and ``batches`` batches of 8 from one replay."""
+    replay = filled_replay(tiny_config())
+    sampled = [replay.sample(8) for _ in range(batches)]
+    torch.manual_seed(0)
+    plain = Learner(tiny_config(), BOUNDS)
+    torch.manual_seed(0)
+    changed = Learner(tiny_config(**agent), BOUNDS)
+    return plain, changed, sampled
+
+
 def _learner_with_rates(cfg: RunConfig, predictor: float, critic: float, policy: float, fused: bool) -> Learner:
     cfg = dataclasses.replace(
         cfg,
@@ -293,14 +305,7 @@ def test_weight_average_is_polyak_of_the_agent_and_changes_nothing_learned():
     """AgentConfig.eval_ema_rate: the average after each update is (1 - r) avg + r agent, and
     the networks learn the same bit for bit as without it (it only evaluates)."""
     rate = 0.25
-    plain_cfg = tiny_config()
-    ema_cfg = dataclasses.replace(plain_cfg, agent=dataclasses.replace(plain_cfg.agent, eval_ema_rate=rate))
-    replay = filled_replay(plain_cfg)
-    batches = [replay.sample(8) for _ in range(3)]
-    torch.manual_seed(0)
-    plain = Learner(plain_cfg, BOUNDS)
-    torch.manual_seed(0)
-    kept = Learner(ema_cfg, BOUNDS)
+    plain, kept, batches = _twin_learners(3, eval_ema_rate=rate)
     assert plain.agent_ema is None and "agent_ema" not in plain.state_dict()
     expected = _snapshot(kept.agent)  # the average starts at the initial weights
     for batch in batches:
@@ -319,7 +324,7 @@ def test_weight_average_is_polyak_of_the_agent_and_changes_nothing_learned():
 
     # it survives a checkpoint; a checkpoint without one starts it from the agent's weights
     state = copy.deepcopy(kept.state_dict())
-    restored = Learner(ema_cfg, BOUNDS)
+    restored = Learner(kept.cfg, BOUNDS)
     restored.load_state_dict(state)
     assert all(torch.equal(a, b) for a, b in zip(restored.agent_ema.parameters(), kept.agent_ema.parameters()))
     restored.load_state_dict(plain.state_dict())
@@ -391,3 +396,48 @@ def test_torso_blocks_set_each_torsos_residual_blocks_and_the_learner_still_lear
     for _ in range(40):
         last = learner.step(batch)["predictor_loss"]
     assert last < first - 0.3
+
+
+def test_action_penalty_adds_the_mean_squared_action_and_waits_for_its_start_update():
+    """AgentConfig.action_penalty: the policy loss grows by exactly the weight times the mean
+    squared action; its gradient alone shrinks the actions; and in a Learner it is absent
+    before ``action_penalty_start_updates`` (the same update as without it) and present from it."""
+    from looking.learner import D4PG
+    from looking.losses import uniform_support
+    from looking.nets.heads import Agent
+
+    torch.manual_seed(0)
+    agent = Agent(in_channels=6, resolution=4, num_targets=2, num_atoms=11, torso_channels=(4,), policy_hidden=(16,), critic_hidden=(16,))
+    d4pg = D4PG(agent, uniform_support(-10.0, 0.0, 11), lr_policy=1e-2, lr_critic=0.0, tau=0.0, grad_clip=None)
+    x_t, x_tn = torch.rand(16, 6, 4, 4), torch.rand(16, 6, 4, 4)
+    onehot = torch.eye(2)[torch.arange(16) % 2]
+    args = (x_t, x_tn, onehot, torch.rand(16, 4) * 2 - 1, -torch.rand(16), torch.full((16,), 0.9))
+    _, plain, _ = d4pg.losses(*args)
+    _, penalized, _ = d4pg.losses(*args, action_penalty=0.5)
+    with torch.no_grad():
+        mean_sq = agent.act(x_t, onehot).square().mean()
+    torch.testing.assert_close(penalized - plain, 0.5 * mean_sq)
+    # a penalty that dominates the critic's gradient pulls every action towards zero
+    _, strong, _ = d4pg.losses(*args, action_penalty=1e3)
+    grads = torch.autograd.grad(strong, d4pg.policy_params)
+    with torch.no_grad():
+        for p, g in zip(d4pg.policy_params, grads):
+            p -= 1e-4 * g
+        assert agent.act(x_t, onehot).square().mean() < mean_sq
+
+    plain_l, pen_l, batches = _twin_learners(2, action_penalty=0.5, action_penalty_start_updates=1)
+    for i, batch in enumerate(batches):
+        torch.manual_seed(1)
+        m_plain = plain_l.step(batch)
+        torch.manual_seed(1)
+        m_pen = pen_l.step(batch)
+        if i == 0:  # before its start: the same update
+            assert m_pen["policy_loss"] == m_plain["policy_loss"]
+            assert all(torch.equal(a, b) for a, b in zip(plain_l.agent.parameters(), pen_l.agent.parameters()))
+        else:  # from it: the policy's gradient differs (the untrained actions are small, so the loss barely moves)
+            assert m_pen["grad_norm_policy"] != m_plain["grad_norm_policy"]
+            assert _changed(_snapshot(plain_l.agent.policy), pen_l.agent.policy)
+            assert all(torch.equal(a, b) for a, b in zip(plain_l.predictor.parameters(), pen_l.predictor.parameters()))
+    for bad in (dict(action_penalty=-1.0), dict(action_penalty_start_updates=-1)):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            AgentConfig(**bad)

@@ -342,6 +342,19 @@ class AgentConfig:
     """Weight of a penalty on the policy's squared pre-tanh outputs. Not in the paper: without
     it DPG drives the tanh into saturation, where its gradient vanishes and the policy
     freezes at the corners of the action box (seen in a cpu-small run)."""
+    action_penalty: float = 0.0
+    """Weight of a penalty on the policy's squared actions (after the tanh, mean over the batch
+    and the four joints), from learner update ``action_penalty_start_updates`` on. Not in the
+    paper. Why: the camera bot is velocity-controlled and the agent sees only pixels, so a view
+    inside the joints' ranges is held only by a policy whose velocities fall to zero there; DPG
+    alone saturates the velocities wherever the critic's action gradient has a sign, and a
+    policy whose best view is interior circles it (docs/results-cpu-demo.md, "Holding an interior
+    view"). With the penalty an action component stays below full speed where the critic's
+    |dQ/da| is below ``action_penalty / 2`` (its balance, a = 2 |dQ/da| / action_penalty).
+    0: none (the paper's)."""
+    action_penalty_start_updates: int = 0
+    """Learner update from which ``action_penalty`` applies. Why not from the start: a policy
+    held still before the critic has any contrast feeds the predictor too few views."""
     eval_ema_rate: float | None = None
     """Keep, beside training, an exponential moving average of the agent's weights (torso,
     policy and critic): after every agent update ``ema <- ema + eval_ema_rate * (agent - ema)``,
@@ -378,6 +391,11 @@ class AgentConfig:
             _check_range(self, "eval_ema_rate", 0.0, 1.0, lo_open=True)
         if not isinstance(self.policy_start_updates, int) or isinstance(self.policy_start_updates, bool) or self.policy_start_updates < 0:
             raise ValueError(f"AgentConfig.policy_start_updates={self.policy_start_updates!r} is out of range; allowed integers >= 0")
+        _check_range(self, "action_penalty", 0.0, 1e3)
+        if not isinstance(self.action_penalty_start_updates, int) or isinstance(self.action_penalty_start_updates, bool) or self.action_penalty_start_updates < 0:
+            raise ValueError(
+                f"AgentConfig.action_penalty_start_updates={self.action_penalty_start_updates!r} is out of range; allowed integers >= 0"
+            )
         _check_shift(self)
         _check_count(self, "torso_blocks")
         if self.reward not in ("ce", "kl"):

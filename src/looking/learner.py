@@ -203,12 +203,14 @@ class D4PG:
         n_step_return: torch.Tensor,
         bootstrap_discount: torch.Tensor,
         copies: int = 1,
+        action_penalty: float = 0.0,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Critic loss, policy loss and the critic's logits at (x_t, a_t).
 
         The critic's target is proj(n_step_return + bootstrap_discount * Z_target(x_tn,
         pi_target(x_tn))); the policy loss is -mean Q(x_t, pi(x_t)) on detached features,
-        plus ``preact_penalty`` times the mean squared pre-tanh action.
+        plus ``preact_penalty`` times the mean squared pre-tanh action and ``action_penalty``
+        times the mean squared action (AgentConfig.action_penalty).
 
         ``copies`` > 1: x_t, x_tn and action hold B transitions and onehot, n_step_return and
         bootstrap_discount B * copies rows (transition-major); each torso runs on the B
@@ -242,6 +244,8 @@ class D4PG:
         ).mean()
         q_pi = categorical_mean(logits_q_pi.float(), atoms)
         policy_loss = dpg_loss(q_pi).mean() + self.preact_penalty * preact.square().mean()
+        if action_penalty:
+            policy_loss = policy_loss + action_penalty * action_pi.float().square().mean()
         return critic_loss, policy_loss, logits_q
 
     def apply(self, critic_loss: torch.Tensor, policy_loss: torch.Tensor, train_policy: bool = True) -> tuple[float, float]:
@@ -453,8 +457,10 @@ class Learner:
             bootstrap_discount = torch.full((bsz * copies,), sup.gamma**n, device=dev)
 
         # 3-4. Critic on (x_t, a_t) against the target networks at x_{t+n}; DPG for the policy.
+        a = self.cfg.agent
+        action_penalty = a.action_penalty if self.updates >= a.action_penalty_start_updates else 0.0
         critic_loss, policy_loss, logits_q = self.d4pg.losses(
-            x[:, 0], x[:, n], onehot, action, n_step_return, bootstrap_discount, copies=copies
+            x[:, 0], x[:, n], onehot, action, n_step_return, bootstrap_discount, copies=copies, action_penalty=action_penalty
         )
 
         losses = {"predictor_loss": predictor_loss, "critic_loss": critic_loss, "policy_loss": policy_loss}
