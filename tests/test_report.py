@@ -384,6 +384,10 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert again["points"] == summary["points"]
     late = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, from_steps=50)
     assert [p["env_steps"] for p in late["points"]] == [80] and late["from_steps"] == 50
+    # the latest scan is time_to_effect.json; each settings' scan keeps its own copy
+    assert json.loads((run / "eval" / "time_to_effect.json").read_text())["from_steps"] == 50
+    assert json.loads((run / "eval" / "time_to_effect-e2-s5.json").read_text())["points"] == summary["points"]
+    assert json.loads((run / "eval" / "time_to_effect-e2-s5-from50.json").read_text())["points"] == late["points"]
     named = time_to_effect(run, episodes_per_target=2, seed=5, progress=False, from_steps=50, targets=("wrist_flexion",))
     assert named["targets"] == ["wrist_flexion"] and len(list((run / "eval" / "effect").glob("*wrist_flexion.json"))) == 3
     # the run's only target, so the same episodes as without the subset
@@ -414,6 +418,7 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert summary["points"][-1]["updates"] > 0  # the average has followed some updates
     assert averaged["policy"] == "ema" and [p["per_target"] for p in averaged["points"]] == [p["per_target"] for p in summary["points"]]
     assert len(list((run / "eval" / "effect").glob("*-ema-e2-s5.json"))) == 2
+    assert (run / "eval" / "time_to_effect-ema-e2-s5.json").exists()
     assert json.loads((run / "eval" / "time_to_effect-ema.json").read_text())["policy"] == "ema"
     assert json.loads((run / "eval" / "time_to_effect.json").read_text())["policy"] == "agent"
     assert "| ema - random policy |" in effect_markdown(averaged)

@@ -303,7 +303,9 @@ def time_to_effect(
     on every target (or every one of TARGETS), the improvement over a noise-free episode beats the random-action
     policy's and the still camera's (two-sided paired t-tests at ALPHA, same episodes).
     Evaluates every milestone (train with --milestone-every-steps N) and the latest
-    checkpoint; writes RUN_DIR/eval/time_to_effect.json and prints a table. Given several
+    checkpoint; writes RUN_DIR/eval/time_to_effect.json (the latest scan) and a copy named by
+    the scan's settings (time_to_effect-e48-s31337-from40000.json: a scan with other settings
+    does not overwrite it), and prints a table. Given several
     runs (training seeds), scans each on the same evaluation episodes, then prints their
     first and lasting passing points with the median and the worst.
 

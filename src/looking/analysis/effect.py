@@ -104,10 +104,18 @@ def effect_cache_path(point: Path, policy: str, episodes_per_target: int, seed: 
     return run / "eval" / "effect" / f"{point.parent.name}-{point.name}-{policy}-e{episodes_per_target}-s{seed}{subset}.json"
 
 
-def effect_summary_path(run_dir: str | Path, policy: str = "agent") -> Path:
-    """Where :func:`time_to_effect` writes a run's scan with ``policy``: ``RUN_DIR/eval/
-    time_to_effect.json`` for its own policy, ``time_to_effect-ema.json`` for its weight average."""
-    return Path(run_dir) / "eval" / ("time_to_effect.json" if policy == "agent" else f"time_to_effect-{policy}.json")
+def effect_summary_path(run_dir: str | Path, policy: str = "agent", scan: dict[str, Any] | None = None) -> Path:
+    """Where :func:`time_to_effect` writes a run's latest scan with ``policy``: ``RUN_DIR/eval/
+    time_to_effect.json`` for its own policy, ``time_to_effect-ema.json`` for its weight average.
+    With ``scan`` (a summary's settings: ``episodes_per_target``, ``seed``, ``from_steps``,
+    ``targets``) the copy named by them, ``time_to_effect-ema-e48-s31337-from40000.json``, which
+    a scan with other settings does not overwrite."""
+    name = "time_to_effect" if policy == "agent" else f"time_to_effect-{policy}"
+    if scan is not None:
+        name += f"-e{scan['episodes_per_target']}-s{scan['seed']}"
+        name += f"-from{scan['from_steps']}" if scan["from_steps"] else ""
+        name += "-" + "+".join(scan["targets"]) if scan["targets"] else ""
+    return Path(run_dir) / "eval" / f"{name}.json"
 
 
 def time_to_effect(
@@ -126,7 +134,8 @@ def time_to_effect(
     (``first_passing``, None when none does) and the earliest from which every later point
     passes too (``stable_from``, :func:`stable_from`), with their env steps and training
     wall time. Written to
-    ``RUN_DIR/eval/time_to_effect.json``. With ``from_steps`` the earliest passing point is
+    ``RUN_DIR/eval/time_to_effect.json`` (the latest scan) and to a copy named by the scan's
+    settings (:func:`effect_summary_path`), which a scan with other settings leaves alone. With ``from_steps`` the earliest passing point is
     the earliest at or after it (``from_steps`` is recorded). ``targets``: evaluate only
     these targets, and require them to pass (default: all of the run's). ``milestones_only``:
     leave out the latest checkpoint (to follow a run that is still training, milestone by
@@ -168,7 +177,8 @@ def time_to_effect(
         "stable_from": _when(stable_from(scanned)),
         "passes_at_end": scanned[-1]["passes"],
     }
-    write_atomic_text(effect_summary_path(run, policy), json.dumps(summary, indent=2))
+    for path in (effect_summary_path(run, policy), effect_summary_path(run, policy, summary)):
+        write_atomic_text(path, json.dumps(summary, indent=2))
     return summary
 
 
