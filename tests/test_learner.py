@@ -425,8 +425,8 @@ def test_action_penalty_adds_the_mean_squared_action_and_waits_for_its_start_upd
             p -= 1e-4 * g
         assert agent.act(x_t, onehot).square().mean() < mean_sq
 
-    plain_l, pen_l, batches = _twin_learners(2, action_penalty=0.5, action_penalty_start_updates=1)
-    for i, batch in enumerate(batches):
+    plain_l, pen_l, batches = _twin_learners(3, action_penalty=0.5, action_penalty_start_updates=1, action_penalty_stop_updates=2)
+    for i, batch in enumerate(batches[:2]):
         torch.manual_seed(1)
         m_plain = plain_l.step(batch)
         torch.manual_seed(1)
@@ -438,6 +438,16 @@ def test_action_penalty_adds_the_mean_squared_action_and_waits_for_its_start_upd
             assert m_pen["grad_norm_policy"] != m_plain["grad_norm_policy"]
             assert _changed(_snapshot(plain_l.agent.policy), pen_l.agent.policy)
             assert all(torch.equal(a, b) for a, b in zip(plain_l.predictor.parameters(), pen_l.predictor.parameters()))
-    for bad in (dict(action_penalty=-1.0), dict(action_penalty_start_updates=-1)):
+    # from its stop update on, the policy's gradient is the plain one again (the networks have
+    # diverged, so compare copies of the penalized learner, configured three ways, on one batch)
+    def grad_at_update_2(**changes: object) -> float:
+        learner = copy.deepcopy(pen_l)
+        learner.cfg = dataclasses.replace(learner.cfg, agent=dataclasses.replace(learner.cfg.agent, **changes))
+        torch.manual_seed(1)
+        return learner.step(batches[2])["grad_norm_policy"]
+
+    assert grad_at_update_2() == grad_at_update_2(action_penalty=0.0, action_penalty_stop_updates=None)
+    assert grad_at_update_2() != grad_at_update_2(action_penalty_stop_updates=None)  # (without a stop it still pulls)
+    for bad in (dict(action_penalty=-1.0), dict(action_penalty_start_updates=-1), dict(action_penalty_stop_updates=0)):
         with pytest.raises(ValueError, match=next(iter(bad))):
             AgentConfig(**bad)

@@ -355,6 +355,11 @@ class AgentConfig:
     action_penalty_start_updates: int = 0
     """Learner update from which ``action_penalty`` applies. Why not from the start: a policy
     held still before the critic has any contrast feeds the predictor too few views."""
+    action_penalty_stop_updates: int | None = None
+    """Learner update from which ``action_penalty`` no longer applies (None: never stops). Why:
+    the penalty starts the predictor sooner but then keeps the camera from the close views where
+    it improves most (docs/results-cpu-demo.md, "Holding an interior view"); a window uses it
+    for the first part only."""
     eval_ema_rate: float | None = None
     """Keep, beside training, an exponential moving average of the agent's weights (torso,
     policy and critic): after every agent update ``ema <- ema + eval_ema_rate * (agent - ema)``,
@@ -395,6 +400,12 @@ class AgentConfig:
         if not isinstance(self.action_penalty_start_updates, int) or isinstance(self.action_penalty_start_updates, bool) or self.action_penalty_start_updates < 0:
             raise ValueError(
                 f"AgentConfig.action_penalty_start_updates={self.action_penalty_start_updates!r} is out of range; allowed integers >= 0"
+            )
+        stop = self.action_penalty_stop_updates
+        if stop is not None and (not isinstance(stop, int) or isinstance(stop, bool) or stop <= self.action_penalty_start_updates):
+            raise ValueError(
+                f"AgentConfig.action_penalty_stop_updates={stop!r} is out of range; allowed None or an integer above "
+                f"action_penalty_start_updates ({self.action_penalty_start_updates})"
             )
         _check_shift(self)
         _check_count(self, "torso_blocks")

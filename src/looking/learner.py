@@ -458,7 +458,8 @@ class Learner:
 
         # 3-4. Critic on (x_t, a_t) against the target networks at x_{t+n}; DPG for the policy.
         a = self.cfg.agent
-        action_penalty = a.action_penalty if self.updates >= a.action_penalty_start_updates else 0.0
+        in_window = a.action_penalty_start_updates <= self.updates and (a.action_penalty_stop_updates is None or self.updates < a.action_penalty_stop_updates)
+        action_penalty = a.action_penalty if in_window else 0.0
         critic_loss, policy_loss, logits_q = self.d4pg.losses(
             x[:, 0], x[:, n], onehot, action, n_step_return, bootstrap_discount, copies=copies, action_penalty=action_penalty
         )
