@@ -75,6 +75,13 @@ def _check_count(obj: object, name: str) -> None:
         raise ValueError(f"{type(obj).__name__}.{name}={value!r} is out of range; allowed integers in [0, 8]")
 
 
+def _check_update_count(obj: object, name: str) -> None:
+    """Raise ValueError unless ``obj.<name>`` (a learner update count) is an integer >= 0."""
+    value = getattr(obj, name)
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise ValueError(f"{type(obj).__name__}.{name}={value!r} is out of range; allowed integers >= 0")
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """The camera carried by the camera bot (paper section 3.2)."""
@@ -394,13 +401,9 @@ class AgentConfig:
         _check_range(self, "preact_penalty", 0.0, 1e3)
         if self.eval_ema_rate is not None:
             _check_range(self, "eval_ema_rate", 0.0, 1.0, lo_open=True)
-        if not isinstance(self.policy_start_updates, int) or isinstance(self.policy_start_updates, bool) or self.policy_start_updates < 0:
-            raise ValueError(f"AgentConfig.policy_start_updates={self.policy_start_updates!r} is out of range; allowed integers >= 0")
+        _check_update_count(self, "policy_start_updates")
         _check_range(self, "action_penalty", 0.0, 1e3)
-        if not isinstance(self.action_penalty_start_updates, int) or isinstance(self.action_penalty_start_updates, bool) or self.action_penalty_start_updates < 0:
-            raise ValueError(
-                f"AgentConfig.action_penalty_start_updates={self.action_penalty_start_updates!r} is out of range; allowed integers >= 0"
-            )
+        _check_update_count(self, "action_penalty_start_updates")
         stop = self.action_penalty_stop_updates
         if stop is not None and (not isinstance(stop, int) or isinstance(stop, bool) or stop <= self.action_penalty_start_updates):
             raise ValueError(
