@@ -293,6 +293,26 @@ def test_an_interrupted_predictor_job_continues_to_the_same_predictor(tmp_path, 
         po.train_predictor_only(cfg, episodes=3, updates=7, seed=4, state_dir=state)
 
 
+def test_a_predictor_job_started_before_a_new_config_field_still_continues(tmp_path):
+    """A job directory written before a config field existed (its job.json lacks the field)
+    is the same job when the field is at its default, and another job when it is not."""
+    import json
+
+    import looking.evaluation.predictor_only as po
+
+    cfg = _fixed_smoke()
+    config = po.config_to_dict(cfg)
+    del config["agent"]["action_penalty_stop_updates"]  # as a job from before that field
+    state = tmp_path / "partial"
+    state.mkdir()
+    fingerprint = {"config": config, "episodes": 3, "updates": 6, "seed": 4, "camera_policy": "zero"}
+    (state / "job.json").write_text(json.dumps(fingerprint))
+    po._Resumable(state, {**fingerprint, "config": po.config_to_dict(cfg)}, 1e9).claim()  # accepted
+    changed = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, action_penalty_stop_updates=7))
+    with pytest.raises(Exception, match="other settings"):
+        po._Resumable(state, {**fingerprint, "config": po.config_to_dict(changed)}, 1e9).claim()
+
+
 def test_a_finished_blind_job_removes_its_checkpoints(tmp_path):
     """The checkpoints of a predictor-only job hold its episodes (about a GB at a preset's
     budget): once the job's result is written they are removed."""

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from tqdm import trange
 
-from looking.config import RunConfig, config_to_dict
+from looking.config import RunConfig, config_to_dict, run_config_from_dict
 from looking.env.gym import LookAtEnv
 from looking.errors import CheckpointError
 from looking.learner import Learner
@@ -39,6 +39,17 @@ from looking.training.checkpoint import (
 from looking.training.loop import episode_metrics, resolve_device
 
 log = logging.getLogger(__name__)
+
+
+def _normalized(job: dict[str, Any]) -> dict[str, Any]:
+    """A stored ``job.json`` as this version writes it: a config field added since the job
+    started reads back at its default, so the job still continues (a field whose value
+    differs, or one this version lacks, still makes it another job)."""
+    try:
+        config = config_to_dict(run_config_from_dict(job["config"]))
+    except (KeyError, TypeError, ValueError):
+        return job  # unreadable: compares unequal, so the directory is refused
+    return json.loads(json.dumps({**job, "config": config}))
 
 
 class _Resumable:
@@ -66,7 +77,7 @@ class _Resumable:
         """Write ``job.json``, or check that the directory's job is this one."""
         path = self.dir / "job.json"
         if path.exists():
-            if json.loads(path.read_text()) != self.fingerprint:
+            if _normalized(json.loads(path.read_text())) != self.fingerprint:
                 raise CheckpointError(f"{self.dir} holds a predictor job with other settings; remove it to start this one again")
         else:
             write_atomic_text(path, json.dumps(self.fingerprint))
