@@ -50,3 +50,26 @@ def test_unknown_field_in_saved_config_is_a_clear_error():
 def test_gamma_pred_from_half_life():
     assert PredictorConfig().gamma_pred(0.2) == pytest.approx(0.25)
     assert PredictorConfig(half_life_s=0.2).gamma_pred(0.2) == pytest.approx(0.5)
+
+
+def test_cpu_paper_budget_has_margin_over_every_committed_seed():
+    """`cpu-paper`'s budget rests on committed scans (docs/results-cpu-paper.md): every seed
+    run with the preset's method (target relabelling, the curriculum) first passes both
+    wrists at a milestone, and the budget is at least 1.2x the slowest of them. Lowering
+    the budget below that evidence, or losing the scans, fails here."""
+    from pathlib import Path
+
+    results = Path(__file__).resolve().parents[1] / "docs" / "results" / "cpu-paper"
+    scans = [results / f"{name}-time_to_effect.json" for name in ("relabel-seed2", "relabel-seed3", "fresh-seed4", "fresh-seed5")]
+    scans.append(results / "margin-seed6" / "time_to_effect.json")
+    first = []
+    for path in scans:
+        scan = json.loads(path.read_text())
+        assert scan["targets"] == ["wrist_flexion", "wrist_deviation"], path
+        assert scan["first_passing"] is not None, path
+        first.append(scan["first_passing"]["env_steps"])
+    budget = PRESETS["cpu-paper"].total_env_steps
+    assert budget >= 1.2 * max(first) - 100, (budget, first)  # milestones land a few steps past the round number
+    # the registered seed 6 passes at every milestone it was scanned at, up to the budget itself
+    seed6 = json.loads((results / "margin-seed6" / "time_to_effect.json").read_text())
+    assert seed6["passes_at_end"] and max(p["env_steps"] for p in seed6["points"]) >= budget

@@ -721,13 +721,13 @@ def _cpu_paper() -> RunConfig:
       each of the five targets' Q sees all the data (1.04x per update here). Without it no
       seed passed on both wrists by 120,000 steps.
 
-    200,000 env steps, a milestone every 20,000 (``looking time-to-effect --targets
-    wrist_flexion wrist_deviation``): on seeds 2 and 3 flexion passed the paired tests from
-    120,000 on and both wrists passed at 180,000; at 200,000 seed 2's deviation narrowly
-    missed (p = 0.050). On fresh seeds 4 and 5 (registered before their runs) both wrists
-    pass at 200,000 and deviation at 180,000 on neither. So the effect appears in the paper's
-    world at this budget on four seeds, but 200,000 is at the edge, not a budget with margin
-    (docs/results-cpu-paper.md).
+    240,000 env steps, a milestone every 20,000 (``looking time-to-effect --targets
+    wrist_flexion wrist_deviation``). At 200,000 (the budget until 2026-12-22) seeds 2 and 3
+    passed both wrists first at 180,000 (seed 2's deviation then narrowly missed at 200,000,
+    p = 0.050) and fresh seeds 4 and 5 at 200,000 only: at the edge. 240,000 was registered on
+    fresh seed 6 before its run (adopted if it passed both wrists at 200,000, 220,000 and
+    240,000); it passes both at every milestone from 160,020, so 240,000 is 1.2x the slowest
+    of seeds 2 to 6 (docs/results-cpu-paper.md).
     """
     base = _cpu_demo()
     return dataclasses.replace(
@@ -738,7 +738,7 @@ def _cpu_paper() -> RunConfig:
         # Measured with a 100k replay; cpu-demo's 20k replay is not yet measured in this world.
         replay=dataclasses.replace(base.replay, capacity=100_000),
         curriculum=CurriculumConfig(widen_from_updates=2_500, widen_until_updates=20_000),
-        total_env_steps=200_000,
+        total_env_steps=240_000,
         milestone_every_steps=20_000,
         preset="cpu-paper",
     )
