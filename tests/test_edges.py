@@ -191,6 +191,20 @@ def test_evaluation_uses_the_previous_checkpoint_when_the_newest_is_damaged(trai
     assert any("skipping checkpoint" in r.message for r in caplog.records)
 
 
+def test_evaluate_shows_a_progress_bar_that_changes_nothing(trained, tmp_path, capsys):
+    """`looking evaluate` runs minutes on a preset: it shows a bar over its episodes on stderr
+    (--no-progress hides it), and the evaluation is the same with and without it."""
+    runs = {}
+    for flag in ([], ["--no-progress"]):
+        out = tmp_path / f"eval{len(flag)}.json"
+        capsys.readouterr()
+        main(["evaluate", str(trained), "--episodes-per-target", "1", "--out", str(out), *flag])
+        err = capsys.readouterr().err
+        assert ("evaluate" in err and "episode" in err) == (not flag), err
+        runs[bool(flag)] = json.loads(out.read_text())["per_target"]
+    assert runs[True] == runs[False]
+
+
 def test_one_writer_per_run_directory_and_a_lost_holder_does_not_block(tmp_path):
     run = tmp_path / "run"
     with RunLock(run):

@@ -257,6 +257,7 @@ def evaluate(
     out: Path | None = None,
     seed: int = 10_000,
     milestone: int | None = None,
+    no_progress: bool = False,
 ) -> None:
     """Evaluate a run's latest checkpoint (or a milestone) without exploration noise; write JSON.
 
@@ -278,13 +279,14 @@ def evaluate(
         milestone: evaluate the run's first milestone at or after this many env steps
             (train with --milestone-every-steps) instead of its latest checkpoint; a run
             still training can be evaluated this way.
+        no_progress: no progress bar.
     """
     from looking.evaluation.rollouts import milestone_at, write_evaluation
 
     _setup_logging()
     _at_least("--episodes-per-target", episodes_per_target, 1)
     checkpoint = milestone_at(run_dir, milestone) if milestone is not None else None
-    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint)
+    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint, progress=not no_progress)
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from looking.env.gym import LookAtEnv
 from looking.errors import NoWeightAverage
@@ -22,7 +23,13 @@ from looking.training.loop import EPISODE_METRICS, episode_metrics, resolve_devi
 
 
 def evaluate_policy(
-    learner: Learner, env: LookAtEnv, actor: Actor, episodes_per_target: int, seed: int, targets: tuple[str, ...] | None = None
+    learner: Learner,
+    env: LookAtEnv,
+    actor: Actor,
+    episodes_per_target: int,
+    seed: int,
+    targets: tuple[str, ...] | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Run ``episodes_per_target`` noise-free episodes for every target sensor (or for each
     of ``targets``, in the config's order: policies evaluated with the same ``targets`` are
@@ -36,14 +43,18 @@ def evaluate_policy(
     scale at each step (0/1, steps 0 to T), for the finding-the-hand analysis. Episode k of
     every target starts from the same environment state for any policy given the same
     ``seed`` (the policy's own randomness has its own generator), so two policies'
-    results are paired episode by episode.
+    results are paired episode by episode. ``progress``: a bar over the episodes (it draws
+    on no generator, so the results are the same with it).
     """
     env.reset(seed=seed)
     per_target: dict[str, dict[str, list]] = {}
+    chosen = [name for name in env.config.target_sensors if targets is None or name in targets]
+    bar = tqdm(total=len(chosen) * episodes_per_target, desc="evaluate", unit="episode", disable=not progress)
     for index, name in enumerate(env.config.target_sensors):
-        if targets is not None and name not in targets:
+        if name not in chosen:
             continue
         rec = _empty_record()
+        bar.set_postfix_str(name)
         for _ in range(episodes_per_target):
             episode, traj = run_episode(env, actor, explore=False, version=learner.updates, options={"target_index": index})
             m = episode_metrics(learner, episode)
@@ -57,7 +68,9 @@ def evaluate_policy(
             # The hand's motion does not depend on the camera: equal digests show two
             # evaluations played the same episodes (the pairing of a paired test).
             rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))
+            bar.update()
         per_target[name] = rec
+    bar.close()
     summary = {name: {key: float(np.mean(rec[key])) for key in EPISODE_METRICS} for name, rec in per_target.items()}
     return {"per_target": per_target, "summary": summary}
 
@@ -116,6 +129,7 @@ def evaluate_learner(
     seed: int,
     env: LookAtEnv | None = None,
     targets: tuple[str, ...] | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """:func:`evaluate_policy` of ``learner`` (its predictor, and its policy, its weight
     average ``ema``, its policy told the wrong target ``swapped``, or ``random`` /
@@ -123,7 +137,8 @@ def evaluate_learner(
     backend (``episodes_per_target`` worlds at once on the learner's device, through
     :func:`evaluate_policy_vector`), so its predictor sees the images it learned from.
     ``env``: a CPU environment of ``cfg.env`` to use (and close) instead of building one.
-    ``targets``: evaluate only these targets (the CPU backend; default all)."""
+    ``targets``: evaluate only these targets (the CPU backend; default all). ``progress``: a
+    bar over the CPU backend's episodes."""
     import torch
 
     unknown = set(targets or ()) - set(cfg.env.target_sensors)
@@ -146,7 +161,7 @@ def evaluate_learner(
         else:
             env = env or LookAtEnv(cfg.env)
             actor = Actor(net, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=acting)
-            result = evaluate_policy(learner, env, actor, episodes_per_target, seed, targets)
+            result = evaluate_policy(learner, env, actor, episodes_per_target, seed, targets, progress=progress)
     env.close()
     return result
 
@@ -158,10 +173,12 @@ def evaluate_run(
     seed: int = 10_000,
     checkpoint: Path | None = None,
     targets: tuple[str, ...] | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a run's latest checkpoint (or ``checkpoint``: a milestone) with
     :func:`evaluate_learner`: its predictor, with its policy (no exploration noise) or with a
-    ``random`` / ``zero`` camera policy; ``targets``: only these."""
+    ``random`` / ``zero`` camera policy; ``targets``: only these; ``progress``: a bar over
+    the episodes."""
     import torch
 
     from looking.analysis.episodes import load_run
@@ -171,7 +188,7 @@ def evaluate_run(
     saved = load_run_config(Path(run_dir))
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
     cfg, learner, state, checkpoint, env = load_run(run_dir, device=device, checkpoint=checkpoint)
-    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed, env=env, targets=targets)
+    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed, env=env, targets=targets, progress=progress)
     result.update(
         method=method_of(cfg),
         camera=cfg.env.camera.kind,
@@ -209,13 +226,14 @@ def write_evaluation(
     seed: int,
     out: Path | None = None,
     checkpoint: Path | None = None,
+    progress: bool = False,
 ) -> tuple[Path, dict[str, Any]]:
     """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``,
     where ``looking report`` and ``looking experiment demo`` look; for a ``checkpoint`` other
     than the latest, ``RUN_DIR/eval/POLICY-CHECKPOINT.json``); returns (path, result)."""
     from looking.training.checkpoint import write_atomic_text
 
-    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint)
+    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint, progress=progress)
     name = f"{policy}.json" if checkpoint is None else f"{policy}-{Path(checkpoint).name}.json"
     path = Path(out) if out is not None else Path(run_dir) / "eval" / name
     write_atomic_text(path, json.dumps(result))
