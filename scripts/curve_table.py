@@ -4,11 +4,13 @@ metrics.jsonl: the "training curves" of docs/results-cpu-demo.md.
 
     python scripts/curve_table.py RUN_DIR [RUN_DIR ...]
     python scripts/curve_table.py --ignition RUN_DIR [RUN_DIR ...]
+    python scripts/curve_table.py --ignition --targets wrist_flexion wrist_deviation RUN_DIR  # cpu-paper
 
 ``--ignition``: one line per run in the form of ``docs/results/ten-minutes/ignition/curves.txt``:
 per 5,000-step bin the predictor's replay L (its training batches, mean of the logged updates)
 of the run's first two targets in its config's order (cpu-demo: wrist flexion / wrist
-deviation), then the training episodes' mean improvement of the same two. (Before 2026-12-21 the
+deviation; ``--targets`` names two others, e.g. cpu-paper's wrists), then the training
+episodes' mean improvement of the same two. (Before 2026-12-21 the
 order was that of the run's first episodes, so lines of seeds whose first episode served wrist
 deviation had the two swapped; docs/results-cpu-demo.md, "A correction".)
 """
@@ -53,9 +55,12 @@ def table(run: Path, bucket: int = 10_000) -> list[str]:
     return lines
 
 
-def ignition_line(run: Path, bucket: int = 5_000) -> str:
+def ignition_line(run: Path, bucket: int = 5_000, targets: list[str] | None = None) -> str:
     records, series = _improvement_series(run)
-    names = list(series)[:2]
+    names = targets or list(series)[:2]
+    unknown = [n for n in names if n not in series]
+    if unknown:
+        raise SystemExit(f"{run}: no training episodes of {', '.join(unknown)}; its targets are {', '.join(series)}")
     updates: dict[int, list[dict]] = {}  # bucket -> its logged updates, grouped in one pass
     for r in records:
         if r.get("kind") == "update":
@@ -73,6 +78,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR", help="training run directories (looking train --run-dir)")
     parser.add_argument("--ignition", action="store_true", help="one line per run: replay L and improvement per 5,000-step bin")
+    parser.add_argument("--targets", nargs=2, metavar="TARGET", help="with --ignition: these two targets (default: the run's first two)")
     args = parser.parse_args()
     for run in args.runs:
-        print(ignition_line(run) if args.ignition else "\n".join(table(run)))
+        print(ignition_line(run, targets=args.targets) if args.ignition else "\n".join(table(run)))
