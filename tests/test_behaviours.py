@@ -57,6 +57,32 @@ def test_finding_the_hand_counts_discordant_episodes():
     assert "no episode" in bh.finding_the_hand(_visible(3, [True] * 3, [None] * 3), _visible(3, [True] * 3, [None] * 3))["reason"]
 
 
+def test_sidestepping_counts_episodes_that_start_behind_the_board_and_end_with_the_target_seen():
+    """Figure 9 as a test: of the episodes whose target starts behind the board, those that end
+    with it seen (in view and not behind the board); in view but still behind does not count."""
+    n = 14
+    in_view = _visible(n, [True] * n, [None] * n)  # inside the image throughout
+    behind = np.zeros((n, 11), int)
+    behind[:10, :] = 1  # episodes 0-9 start behind the board
+    agent_behind, random_behind = behind.copy(), behind.copy()
+    agent_behind[:9, 4:] = 0  # the agent clears the line of sight in 9 of them, from step 4
+    random_behind[9, 6:] = 0  # the random policy in one other
+    agent = {**in_view, "occluded": agent_behind.tolist()}
+    random = {**in_view, "occluded": random_behind.tolist()}
+    res = bh.sidestepping(agent, random)
+    assert res["start_behind_board"] == 10 and res["only_agent"] == 9 and res["only_random_policy"] == 1
+    assert res["end_seen"] == {"agent": pytest.approx(0.9), "random_policy": pytest.approx(0.1)}
+    assert res["p"] == pytest.approx(stats.mcnemar_exact(9, 1)) and res["holds"]
+    assert res["steps_to_seen"]["agent"] == {"found": 9, "mean_steps": 4.0}
+    assert not bh.sidestepping(random, agent)["holds"]
+    out_of_image = {"visible": np.zeros((n, 11), int).tolist(), "occluded": agent_behind.tolist()}
+    assert bh.sidestepping(out_of_image, random)["end_seen"]["agent"] == 0.0  # clear of the board, not in view
+    with pytest.raises(ValueError, match="not paired"):
+        bh.sidestepping(agent, {**in_view, "occluded": np.zeros((n, 11), int).tolist()})
+    clear = {**in_view, "occluded": np.zeros((n, 11), int).tolist()}
+    assert "no episode" in bh.sidestepping(clear, clear)["reason"]
+
+
 def _ends(uv, visible=None):
     uv = np.asarray(uv, float)
     vis = np.ones(len(uv), bool) if visible is None else np.asarray(visible)
@@ -122,6 +148,11 @@ def test_run_behaviours_reports_what_old_records_cannot_show():
     assert list(out["viewpoints"]) == ["wrist_flexion vs wrist_deviation"]
     text = "\n".join(behaviours_markdown(out, "Behaviours"))
     assert "| wrist_flexion |" in text and "Viewpoints, wrist_flexion vs wrist_deviation" in text
+    assert "sidestepping" not in flex and "Sidestepping" not in text  # no board in the run
+    results["agent"]["config"] = {"env": {"occluder": True}}
+    boarded = bh.run_behaviours(results)["per_target"]["wrist_deviation"]["sidestepping"]
+    assert not boarded["holds"] and "'occluded'" in boarded["reason"]  # evaluated before the board was tested
+    assert "Sidestepping the board, wrist_deviation" in "\n".join(behaviours_markdown(bh.run_behaviours(results), "B"))
 
 
 class _EchoAgent(torch.nn.Module):

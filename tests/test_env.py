@@ -342,6 +342,48 @@ def test_occluder_ranges_and_facing():
     task.close()
 
 
+def test_board_occlusion_matches_mujocos_ray_test():
+    """`LookAtTask.board_blocks` (the line of sight from the camera to a point crosses the
+    occluding board) agrees with MuJoCo's own ray-geom intersection on random lines of sight,
+    blocks the line from behind the board to the hand's centre, and is False without a board."""
+    task = LookAtTask(EnvConfig(occluder=True))
+    rng = np.random.default_rng(0)
+    blocked = agree = total = 0
+    for seed in range(8):
+        task.reset(np.random.default_rng(seed))
+        d, g = task.data, task.ids.occluder_geom
+        board = d.geom_xpos[g].copy()
+        behind = task.ids.hand_center + 2.0 * (board - task.ids.hand_center)  # the board halfway to the hand
+        assert task.board_blocks(behind, task.ids.hand_center)
+        assert not task.board_blocks(task.ids.hand_center + 0.1, task.ids.hand_center)  # both on the hand's side
+        for _ in range(40):
+            cam = board + rng.uniform(-1.0, 1.0, size=3)
+            point = task.ids.hand_center + rng.uniform(-0.1, 0.1, size=3)
+            vec = point - cam
+            x = mujoco.mju_rayGeom(board, d.geom_xmat[g], task.model.geom_size[g], cam, vec, int(mujoco.mjtGeom.mjGEOM_BOX))
+            reference = 0.0 <= x <= 1.0
+            ours = task.board_blocks(cam, point)
+            total += 1
+            agree += ours == reference
+            blocked += ours
+    # the board is 1 cm thick and ours a plane: lines grazing its rim may differ
+    assert agree >= total - 3 and 40 <= blocked <= total - 40, (agree, blocked, total)
+    task.close()
+    plain = LookAtTask(EnvConfig())
+    plain.reset(np.random.default_rng(0))
+    assert plain.board_blocks(np.array([1.0, 0.0, 0.5]), plain.ids.hand_center) is False
+    plain.close()
+    # every step's info says it, for the evaluation's per-step record
+    env = LookAtEnv(EnvConfig(occluder=True))
+    starts = []
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        starts.append(info["target_occluded"])
+    _, _, _, _, info = env.step(np.zeros(4))
+    assert isinstance(info["target_occluded"], bool) and all(isinstance(b, bool) for b in starts)
+    env.close()
+
+
 def test_hand_writhes_and_touches():
     task = LookAtTask(EnvConfig(target_sensors=("little_finger_touch", "wrist_flexion", "forefinger_root")))
     readings = []

@@ -11,6 +11,10 @@ episode; quantities of a distribution (a spread, a set of positions) get two-sam
   episodes whose target starts outside the widest scale, the fraction that end with it
   inside, agent against the random-action policy, by McNemar's exact test on the same
   episodes; and the mean number of steps until it first comes into view.
+* :func:`sidestepping` (4.7, figure 9, runs with the occluding board): of the episodes whose
+  target starts behind the board, the fraction that end with it seen (inside the widest scale
+  and not behind the board), agent against the random-action policy (McNemar's exact test),
+  and the mean steps until it is first seen.
 * :func:`framing` (4.4, figure 6b/c, the behavioural fovea): the paper's 95 % box of the
   target's end position in the image, and each episode's distance from the policy's median
   end position, agent against random-action policy (Mann-Whitney U, one-sided: the agent's
@@ -79,6 +83,47 @@ def finding_the_hand(agent: dict[str, Any], random: dict[str, Any], alpha: float
         "only_random_policy": c,
         "p": p,
         "steps_to_view": {"agent": steps_to_view(va[start_out]), "random_policy": steps_to_view(vr[start_out])},
+        "holds": bool(b > c and p < alpha),
+    }
+
+
+def _paired_flags(agent: dict[str, Any], random: dict[str, Any], key: str) -> tuple[np.ndarray, np.ndarray]:
+    a, r = np.asarray(agent[key], dtype=bool), np.asarray(random[key], dtype=bool)
+    if a.shape != r.shape:
+        raise ValueError(f"the two evaluations are not paired: {key} of shape {a.shape} and {r.shape}")
+    return a, r
+
+
+def sidestepping(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0.05) -> dict[str, Any]:
+    """Figure 9's claim, as a test: of the episodes whose target starts behind the occluding
+    board (the board crosses the line of sight at the first step), how many end with the
+    target seen (inside the widest scale and not behind the board), agent against the
+    random-action policy on the same episodes (McNemar's exact test); and the mean steps
+    until it is first seen."""
+    va, vr = _paired_flags(agent, random, "visible")
+    oa, orr = _paired_flags(agent, random, "occluded")
+    start = oa[:, 0]
+    if not np.array_equal(start, orr[:, 0]):
+        raise ValueError("the two evaluations are not paired: the target starts behind the board in different episodes")
+    out: dict[str, Any] = {"episodes": int(len(va)), "start_behind_board": int(start.sum())}
+    if not start.any():
+        return {**out, "holds": False, "reason": "no episode starts with the target behind the board"}
+    seen_a, seen_r = (va & ~oa)[start], (vr & ~orr)[start]
+    ea, er = seen_a[:, END], seen_r[:, END]
+    b, c = int((ea & ~er).sum()), int((~ea & er).sum())
+    p = mcnemar_exact(b, c)
+
+    def steps_to_seen(v: np.ndarray) -> dict[str, Any]:
+        found = v.any(axis=1)
+        return {"found": int(found.sum()), "mean_steps": float(v.argmax(axis=1)[found].mean()) if found.any() else None}
+
+    return {
+        **out,
+        "end_seen": {"agent": float(ea.mean()), "random_policy": float(er.mean())},
+        "only_agent": b,
+        "only_random_policy": c,
+        "p": p,
+        "steps_to_seen": {"agent": steps_to_seen(seen_a), "random_policy": steps_to_seen(seen_r)},
         "holds": bool(b > c and p < alpha),
     }
 
@@ -188,18 +233,21 @@ def run_behaviours(
 ) -> dict[str, Any]:
     """Every single-run behaviour of one run's evaluations: ``results`` maps a role
     (``agent``, ``random_policy`` and optionally ``swapped``) to an evaluation result.
-    Per target: finding the hand and framing; the swapped-target test where ``swapped`` is
-    given; viewpoints for each pair of targets in ``pairs`` (default: the last two, the
+    Per target: finding the hand and framing; sidestepping the board where the agent's run
+    had one (``config.env.occluder``); the swapped-target test where ``swapped`` is given; viewpoints for each pair of targets in ``pairs`` (default: the last two, the
     paper's wrist flexion and deviation). A behaviour the records cannot show (an old
     evaluation without per-step visibility) is reported with its reason."""
     agent, random = results["agent"]["per_target"], results["random_policy"]["per_target"]
     targets = list(agent)
+    board = bool(results["agent"].get("config", {}).get("env", {}).get("occluder"))
     out: dict[str, Any] = {"per_target": {}, "viewpoints": {}}
     for name in targets:
         entry = {
             "finding_the_hand": _shown(finding_the_hand, agent[name], random[name], alpha),
             "framing": _shown(framing, agent[name], random[name], fovea_u, alpha),
         }
+        if board:
+            entry["sidestepping"] = _shown(sidestepping, agent[name], random[name], alpha)
         if "swapped" in results and len(targets) > 1:
             entry["swapped_target"] = _shown(swapped_target, agent[name], results["swapped"]["per_target"][name], alpha)
         out["per_target"][name] = entry

@@ -192,6 +192,22 @@ def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
             f"| {name} | {start} | {ends} | {p} | {steps} | {box} | {spread} | {swapped} "
             f"| {_yes(f)} / {_yes(fr)} / {_yes(sw) if sw else '-'} |"
         )
+    for name, t in b["per_target"].items():
+        st = t.get("sidestepping")
+        if st is None:
+            continue
+        if "end_seen" not in st:
+            lines += ["", f"Sidestepping the board, {name}: {_yes(st)}."]
+            continue
+        steps = " / ".join(
+            "-" if st["steps_to_seen"][k]["mean_steps"] is None else f"{st['steps_to_seen'][k]['mean_steps']:.1f}" for k in ("agent", "random_policy")
+        )
+        lines += [
+            "",
+            f"Sidestepping the board, {name}: {st['start_behind_board']} of {st['episodes']} episodes start with the target "
+            f"behind it; {st['end_seen']['agent']:.2f} / {st['end_seen']['random_policy']:.2f} (agent / random) end with it seen "
+            f"(McNemar p = {st['p']:.2g}); steps until first seen {steps}: holds: {_yes(st)}.",
+        ]
     for pair, v in b["viewpoints"].items():
         if "mean_pos" not in v:
             lines += ["", f"Viewpoints, {pair}: {_yes(v)}."]

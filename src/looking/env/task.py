@@ -199,6 +199,23 @@ class LookAtTask:
         """(S,) noise-free readings of the configured sensors."""
         return self.sensors.read(self.data)
 
+    def board_blocks(self, cam_pos: np.ndarray, point: np.ndarray) -> bool:
+        """Whether the occluding board (section 4.7) crosses the line of sight from the
+        camera at ``cam_pos`` to ``point``: the segment meets the board's face rectangle.
+        False without a board. Only the board counts (the hand's own links are not tested),
+        and ``target_visible`` does not count it: together they say whether the target is
+        seen."""
+        m, d, g = self.model, self.data, self.ids.occluder_geom
+        if self.ids.occluder_mocap < 0 or g < 0:
+            return False
+        rot = d.geom_xmat[g].reshape(3, 3)  # the board's axes: x, y along its face, z its normal
+        a, b = (np.array([cam_pos, point], dtype=float) - d.geom_xpos[g]) @ rot  # both ends in the board's frame
+        if a[2] * b[2] > 0 or a[2] == b[2]:
+            return False  # both on one side of its plane (or along it)
+        hit = a + (b - a) * (a[2] / (a[2] - b[2]))
+        half = m.geom_size[g]
+        return bool(abs(hit[0]) <= half[0] and abs(hit[1]) <= half[1])
+
     def info(self, sensors: np.ndarray, sensors_true: np.ndarray) -> dict[str, Any]:
         """Everything an analysis needs about the current state (never seen by the agent)."""
         d, ids = self.data, self.ids
@@ -207,6 +224,7 @@ class LookAtTask:
         target_loc = self.sensors.locations(d)[self.target_index]
         uv, visible = self.geometry.project(cam_pos, cam_xmat, target_loc[None])
         _, hand_vis = self.geometry.project(cam_pos, cam_xmat, d.xpos[ids.hand_key_bodies])
+        occluded = self.board_blocks(cam_pos, target_loc)
         return {
             "sensors": sensors.astype(np.float32),
             "sensors_true": sensors_true.astype(np.float32),
@@ -218,6 +236,7 @@ class LookAtTask:
             "camera_xmat": cam_xmat.astype(np.float32),
             "target_uv": uv[:, 0].astype(np.float32),
             "target_visible": visible[:, 0].copy(),
+            "target_occluded": occluded,
             "hand_in_view": bool(hand_vis[0].any()),
             "time": float(d.time),
         }

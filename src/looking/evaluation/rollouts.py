@@ -38,9 +38,11 @@ def evaluate_policy(
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
     ... (every :data:`~looking.training.loop.EPISODE_METRICS`, L in the paper's cross-entropy unit
     and the same with ``_KL``), "end_uv": [...], "end_visible": [...], "end_camera_pos":
-    [...], "visible": [...], "trajectories": [...], "hand_digest": [...]}}, "summary": {name:
-    {metric: mean}}}``; ``visible`` is, per episode, whether the target is inside the widest
-    scale at each step (0/1, steps 0 to T), for the finding-the-hand analysis. Episode k of
+    [...], "visible": [...], "occluded": [...], "trajectories": [...], "hand_digest": [...]}},
+    "summary": {name: {metric: mean}}}``; ``visible`` is, per episode, whether the target is
+    inside the widest scale at each step (0/1, steps 0 to T), for the finding-the-hand
+    analysis, and ``occluded`` whether the occluding board crosses the line of sight to it
+    (0 throughout without a board). Episode k of
     every target starts from the same environment state for any policy given the same
     ``seed`` (the policy's own randomness has its own generator), so two policies'
     results are paired episode by episode. ``progress``: a bar over the episodes (it draws
@@ -64,6 +66,7 @@ def evaluate_policy(
             rec["end_visible"].append(np.asarray(traj.target_visible[-1]).tolist())
             rec["end_camera_pos"].append(np.asarray(traj.camera_pos[-1]).tolist())
             rec["visible"].append([int(v[0]) for v in traj.target_visible])
+            rec["occluded"].append([int(o) for o in traj.target_occluded])
             rec["trajectories"].append(np.asarray(traj.camera_pos).round(4).tolist())
             # The hand's motion does not depend on the camera: equal digests show two
             # evaluations played the same episodes (the pairing of a paired test).
@@ -76,7 +79,7 @@ def evaluate_policy(
 
 
 def _empty_record() -> dict[str, list]:
-    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "visible", "trajectories", "hand_digest")}
+    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "visible", "occluded", "trajectories", "hand_digest")}
 
 
 def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) -> dict[str, Any]:
@@ -102,6 +105,7 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
             rec["visible"].append(host["target_visible"][world, :, 0].astype(int).tolist())
             rec["trajectories"].append(host["camera_pos"][world].round(4).tolist())
             rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))
+        del rec["occluded"]  # the warp backend does not test the board: an analysis needing it says so
         per_target[name] = rec
     summary = {name: {key: float(np.mean(rec[key])) for key in EPISODE_METRICS} for name, rec in per_target.items()}
     return {"per_target": per_target, "summary": summary}

@@ -220,6 +220,7 @@ class Trajectory:
     camera_pos: list[np.ndarray] = field(default_factory=list)
     target_uv: list[np.ndarray] = field(default_factory=list)
     target_visible: list[np.ndarray] = field(default_factory=list)
+    target_occluded: list[bool] = field(default_factory=list)
     hand_in_view: list[bool] = field(default_factory=list)
 
     def add(self, info: dict) -> None:
@@ -228,6 +229,7 @@ class Trajectory:
         self.camera_pos.append(info["camera_pos"])
         self.target_uv.append(info["target_uv"])
         self.target_visible.append(info["target_visible"])
+        self.target_occluded.append(bool(info.get("target_occluded", False)))
         self.hand_in_view.append(bool(info["hand_in_view"]))
 
 
