@@ -41,10 +41,6 @@ from looking.analysis.stats import energy_distance_test, mcnemar_exact, paired_t
 END = -1
 
 
-def _visible(rec: dict[str, Any]) -> np.ndarray:
-    return np.asarray(rec["visible"], dtype=bool)
-
-
 def _shown(test: Any, *args: Any, **kwargs: Any) -> dict[str, Any]:
     """``test(*args, **kwargs)``, or why the records cannot show it: an evaluation made
     before a field was recorded (e.g. per-step ``visible``) lacks it."""
@@ -58,31 +54,39 @@ def finding_the_hand(agent: dict[str, Any], random: dict[str, Any], alpha: float
     """Episodes whose target starts out of view: how many end with it in view, agent
     against the random-action policy on the same episodes (McNemar's exact test), and the
     mean steps until it first comes into view (over the episodes where it does)."""
-    va, vr = _visible(agent), _visible(random)
-    if va.shape != vr.shape:
-        raise ValueError(f"the two evaluations are not paired: visibility of shape {va.shape} and {vr.shape}")
+    va, vr = _paired_flags(agent, random, "visible")
     start_out = ~va[:, 0]
     if not np.array_equal(start_out, ~vr[:, 0]):
         raise ValueError("the two evaluations are not paired: the target starts in view in different episodes")
     out: dict[str, Any] = {"episodes": int(len(va)), "start_out_of_view": int(start_out.sum())}
     if not start_out.any():
         return {**out, "holds": False, "reason": "no episode starts with the target out of view"}
-    ea, er = va[start_out, END], vr[start_out, END]
-    b, c = int((ea & ~er).sum()), int((~ea & er).sum())  # discordant pairs
-    p = mcnemar_exact(b, c)
-
-    def steps_to_view(v: np.ndarray) -> dict[str, Any]:
-        found = v.any(axis=1)
-        first = v.argmax(axis=1)[found]
-        return {"found": int(found.sum()), "mean_steps": float(first.mean()) if found.any() else None}
-
+    test = _end_state_test(va[start_out], vr[start_out], alpha)
     return {
         **out,
-        "end_in_view": {"agent": float(ea.mean()), "random_policy": float(er.mean())},
+        "end_in_view": test.pop("end"),
+        **test,
+        "steps_to_view": {"agent": _steps_to_first(va[start_out]), "random_policy": _steps_to_first(vr[start_out])},
+    }
+
+
+def _steps_to_first(v: np.ndarray) -> dict[str, Any]:
+    """(E, T+1) flags: how many episodes ever set the flag, and the mean first step of those."""
+    found = v.any(axis=1)
+    return {"found": int(found.sum()), "mean_steps": float(v.argmax(axis=1)[found].mean()) if found.any() else None}
+
+
+def _end_state_test(a: np.ndarray, r: np.ndarray, alpha: float) -> dict[str, Any]:
+    """The flags' last step, agent ``a`` against the random policy ``r`` on the same episodes:
+    their means, the discordant pairs and McNemar's exact test; ``holds`` in the agent's favour."""
+    ea, er = a[:, END], r[:, END]
+    b, c = int((ea & ~er).sum()), int((~ea & er).sum())  # discordant pairs
+    p = mcnemar_exact(b, c)
+    return {
+        "end": {"agent": float(ea.mean()), "random_policy": float(er.mean())},
         "only_agent": b,
         "only_random_policy": c,
         "p": p,
-        "steps_to_view": {"agent": steps_to_view(va[start_out]), "random_policy": steps_to_view(vr[start_out])},
         "holds": bool(b > c and p < alpha),
     }
 
@@ -109,22 +113,12 @@ def sidestepping(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0
     if not start.any():
         return {**out, "holds": False, "reason": "no episode starts with the target behind the board"}
     seen_a, seen_r = (va & ~oa)[start], (vr & ~orr)[start]
-    ea, er = seen_a[:, END], seen_r[:, END]
-    b, c = int((ea & ~er).sum()), int((~ea & er).sum())
-    p = mcnemar_exact(b, c)
-
-    def steps_to_seen(v: np.ndarray) -> dict[str, Any]:
-        found = v.any(axis=1)
-        return {"found": int(found.sum()), "mean_steps": float(v.argmax(axis=1)[found].mean()) if found.any() else None}
-
+    test = _end_state_test(seen_a, seen_r, alpha)
     return {
         **out,
-        "end_seen": {"agent": float(ea.mean()), "random_policy": float(er.mean())},
-        "only_agent": b,
-        "only_random_policy": c,
-        "p": p,
-        "steps_to_seen": {"agent": steps_to_seen(seen_a), "random_policy": steps_to_seen(seen_r)},
-        "holds": bool(b > c and p < alpha),
+        "end_seen": test.pop("end"),
+        **test,
+        "steps_to_seen": {"agent": _steps_to_first(seen_a), "random_policy": _steps_to_first(seen_r)},
     }
 
 

@@ -152,6 +152,11 @@ def _yes(entry: dict[str, Any]) -> str:
     return "yes" if entry.get("holds") else ("no: " + entry["reason"] if "reason" in entry else "no")
 
 
+def _mean_steps(steps: dict[str, Any]) -> str:
+    """``agent / random`` mean steps of a behaviour's ``steps_to_*`` entry (``-``: never)."""
+    return " / ".join("-" if steps[k]["mean_steps"] is None else f"{steps[k]['mean_steps']:.1f}" for k in ("agent", "random_policy"))
+
+
 def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
     """Lines of a markdown section for :func:`looking.analysis.behaviours.run_behaviours`."""
     lines = [
@@ -171,10 +176,7 @@ def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
         f, fr = t["finding_the_hand"], t["framing"]
         if "end_in_view" in f:
             ends = f"{f['end_in_view']['agent']:.2f} / {f['end_in_view']['random_policy']:.2f}"
-            steps = " / ".join(
-                "-" if f["steps_to_view"][k]["mean_steps"] is None else f"{f['steps_to_view'][k]['mean_steps']:.1f}"
-                for k in ("agent", "random_policy")
-            )
+            steps = _mean_steps(f["steps_to_view"])
             p, start = f"{f['p']:.2g}", f"{f['start_out_of_view']} of {f['episodes']}"
         else:
             ends = steps = p = "-"
@@ -199,9 +201,7 @@ def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
         if "end_seen" not in st:
             lines += ["", f"Sidestepping the board, {name}: {_yes(st)}."]
             continue
-        steps = " / ".join(
-            "-" if st["steps_to_seen"][k]["mean_steps"] is None else f"{st['steps_to_seen'][k]['mean_steps']:.1f}" for k in ("agent", "random_policy")
-        )
+        steps = _mean_steps(st["steps_to_seen"])
         lines += [
             "",
             f"Sidestepping the board, {name}: {st['start_behind_board']} of {st['episodes']} episodes start with the target "
