@@ -451,3 +451,31 @@ def test_action_penalty_adds_the_mean_squared_action_and_waits_for_its_start_upd
     for bad in (dict(action_penalty=-1.0), dict(action_penalty_start_updates=-1), dict(action_penalty_stop_updates=0)):
         with pytest.raises(ValueError, match=next(iter(bad))):
             AgentConfig(**bad)
+
+
+def test_reward_contrast_stretches_each_targets_rewards_about_a_uniform_guess():
+    """AgentConfig.reward_contrast: target i's learned rewards become -ln K + c_i (r + ln K),
+    clipped to [-reward_bound, 0]; a factor of 1 leaves a target's rewards as they were, and
+    the predictor's loss (what evaluation scores) is untouched."""
+    cfg = tiny_config(n_step=2)
+    stretched = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, reward_contrast=(1.0, 3.0)))
+    torch.manual_seed(0)
+    plain = Learner(cfg, BOUNDS)
+    torch.manual_seed(0)
+    scaled = Learner(stretched, BOUNDS)
+    batch = filled_replay(cfg).sample(8)
+    assert set(batch.target) == {0, 1}  # both targets in the batch
+    r, r_scaled = plain.rewards(batch), scaled.rewards(batch)
+    centre = -math.log(cfg.predictor.num_atoms)
+    expect = (centre + 3.0 * (r - centre)).clamp(-plain.sup.reward_bound, 0.0)
+    is_1 = torch.as_tensor(batch.target) == 1
+    assert torch.equal(r_scaled[~is_1], r[~is_1])
+    torch.testing.assert_close(r_scaled[is_1], expect[is_1])
+    assert not torch.allclose(r_scaled[is_1], r[is_1])
+    assert _losses_of_one_step(plain, batch)["predictor_loss"] == _losses_of_one_step(scaled, batch)["predictor_loss"]
+
+
+@pytest.mark.parametrize("contrast", [(1.0,), (1.0, 0.0), (1.0, float("nan")), [1.0, 2.0]])
+def test_reward_contrast_needs_one_positive_factor_per_target(contrast):
+    with pytest.raises(ValueError, match="reward_contrast"):
+        tiny_config(reward_contrast=contrast)

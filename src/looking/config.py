@@ -345,6 +345,16 @@ class AgentConfig:
     the heads see the S copies. The same objective per target (each target's Q), more of
     it per update: like training a goal-conditioned critic on every goal (UVFA, HER). Not in
     the paper, which trains each transition for its episode's target only. False: the paper's."""
+    reward_contrast: tuple[float, ...] = ()
+    """Per-target scale of the learned reward's contrast, one factor c_i per entry of
+    ``EnvConfig.target_sensors`` (empty: 1 for every target, the paper's). The critic and the
+    policy learn from ``r' = -ln K + c_i (r + ln K)`` for target i, clipped to
+    [-reward_bound, 0] (K the predictor's atoms; -ln K is a uniform guess's reward, the centre
+    the scale stretches from). An offset per target does not change DPG's action gradient, so
+    only the contrast between views moves. Not in the paper. Why: the views' returns differ
+    half as much for wrist deviation as for flexion while one policy network serves both
+    (docs/results-cpu-demo.md, "The fifteen-minute goal after fifteen candidates"). Evaluation
+    always scores the unscaled L."""
     preact_penalty: float = 1e-3
     """Weight of a penalty on the policy's squared pre-tanh outputs. Not in the paper: without
     it DPG drives the tanh into saturation, where its gradient vanishes and the policy
@@ -416,6 +426,10 @@ class AgentConfig:
             raise ValueError(f"AgentConfig.reward={self.reward!r} is invalid; allowed 'ce' or 'kl'")
         if self.reward_bound is not None:
             _check_range(self, "reward_bound", 0.0, 1e6, lo_open=True)
+        if not isinstance(self.reward_contrast, tuple) or not all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) and 0 < c <= 100 for c in self.reward_contrast
+        ):
+            raise ValueError(f"AgentConfig.reward_contrast={self.reward_contrast!r} is invalid; allowed a tuple of factors in (0, 100]")
         if self.grad_clip is not None:
             _check_range(self, "grad_clip", 0.0, 1e9, lo_open=True)
         if self.v_min is not None and not self.v_min < self.v_max:
@@ -600,6 +614,12 @@ class RunConfig:
             raise ValueError(f"RunConfig.backend={self.backend!r} is invalid; allowed 'mujoco' or 'warp'")
         if not isinstance(self.num_worlds, int) or isinstance(self.num_worlds, bool) or not 1 <= self.num_worlds <= 1_000_000:
             raise ValueError(f"RunConfig.num_worlds={self.num_worlds!r} is out of range; allowed [1, 1000000]")
+        contrast, targets = self.agent.reward_contrast, self.env.target_sensors
+        if contrast and len(contrast) != len(targets):
+            raise ValueError(
+                f"AgentConfig.reward_contrast has {len(contrast)} factors for {len(targets)} target sensors {targets}; "
+                "give one per target, in that order, or none"
+            )
         if self.backend == "warp" and self.curriculum.enabled:
             raise ValueError("RunConfig.curriculum is not implemented for backend='warp'; use the mujoco backend")
         if self.backend == "warp" and self.actors > 0:

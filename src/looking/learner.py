@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import math
 import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -335,6 +336,10 @@ class Learner:
         self.updates = 0
         self.sensor_names = cfg.env.target_sensors
         self.reward_kind = cfg.agent.reward
+        # AgentConfig.reward_contrast: factors c_i per target about a uniform guess's reward.
+        contrast = cfg.agent.reward_contrast
+        self.reward_contrast = torch.tensor(contrast, dtype=torch.float32, device=self.device) if contrast else None
+        self.reward_centre = -math.log(cfg.predictor.num_atoms)
         if cfg.compile:
             # In place (nn.Module.compile), so state_dict keys and checkpoints are unchanged.
             for module in (self.predictor, self.agent.torso, self.agent_target.torso):
@@ -387,6 +392,9 @@ class Learner:
             per_row = target_idx.view(bsz, -1)  # [B, copies]
             at_target = chosen.transpose(1, 2).gather(1, per_row.unsqueeze(2).expand(-1, -1, positions - 1))  # [B, copies, P-1]
             rewards = -at_target[:, :, 1 : n + 1].reshape(-1, n).clamp(max=sup.reward_bound)  # [B * copies, n]
+            if self.reward_contrast is not None:  # r' = centre + c_i (r - centre), per row's target
+                factor = self.reward_contrast[per_row.reshape(-1)].unsqueeze(1)
+                rewards = (self.reward_centre + factor * (rewards - self.reward_centre)).clamp(-sup.reward_bound, 0.0)
         return predictor_loss, rewards, errors
 
     def _error_metrics(self, errors: PredictionErrors) -> dict[str, float]:
