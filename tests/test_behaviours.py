@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -81,6 +83,37 @@ def test_sidestepping_counts_episodes_that_start_behind_the_board_and_end_with_t
         bh.sidestepping(agent, {**in_view, "occluded": np.zeros((n, 11), int).tolist()})
     clear = {**in_view, "occluded": np.zeros((n, 11), int).tolist()}
     assert "no episode" in bh.sidestepping(clear, clear)["reason"]
+
+
+def test_board_detour_finds_paths_that_part_where_the_board_blocks_the_view():
+    """Figure 9's pair: the same episodes with the board and with it hidden. Where the target
+    starts behind the board the paths end 0.3 m apart, elsewhere 0.01 m: the board moves the
+    path where it blocks; the path with it is the longer (a detour), by known amounts."""
+    n, steps = 12, 5
+    start = np.array([True] * 5 + [False] * 7)
+    hidden = np.zeros((n, steps + 1, 3))
+    hidden[:, :, 0] = np.linspace(0.0, 0.4, steps + 1)  # a straight 0.4 m path
+    board = hidden.copy()
+    board[start, 1:, 1] = 0.3  # a step sideways of 0.3 m at the first move, then parallel
+    board[~start, -1, 2] = 0.01
+    occluded = np.zeros((n, steps + 1), int)
+    occluded[start, 0] = 1
+    visible = np.ones((n, steps + 1), int)
+    common = {"hand_digest": list(range(n)), "visible": visible.tolist()}
+    with_board = {**common, "trajectories": board.tolist(), "occluded": occluded.tolist(), "end_L": [2.0] * n}
+    no_board = {**common, "trajectories": hidden.tolist(), "occluded": np.zeros_like(occluded).tolist(), "end_L": [1.5] * n}
+    res = bh.board_detour(with_board, no_board)
+    assert res["start_behind_board"] == 5 and res["holds"]
+    assert res["end_separation_m"]["start_behind"] == pytest.approx(0.3) and res["end_separation_m"]["others"] == pytest.approx(0.01)
+    step = math.hypot(0.08, 0.3)  # the first move with the board
+    assert res["path_length_m"]["board"] == pytest.approx(step + 0.32) and res["path_length_m"]["hidden"] == pytest.approx(0.4)
+    assert res["end_L"] == {"board": 2.0, "hidden": 1.5} and res["end_seen"] == {"board": 1.0, "hidden": 1.0}
+    assert not bh.board_detour(no_board | {"occluded": occluded.tolist()}, no_board)["holds"]  # the same paths: no detour
+    with pytest.raises(ValueError, match="not paired"):
+        bh.board_detour(with_board, {**no_board, "hand_digest": [0] * n})
+    with pytest.raises(ValueError, match="hide-occluder"):
+        bh.board_detour(with_board, with_board)
+    assert "fewer than 2" in bh.board_detour({**with_board, "occluded": np.zeros_like(occluded).tolist()}, no_board)["reason"]
 
 
 def _ends(uv, visible=None):

@@ -256,3 +256,11 @@ def test_gymnasium_vector_entry_point():
         env.close()
     assert gymnasium.spec("looking/LookAt-v0").vector_entry_point == "looking.env.vector:make_vec_entry_point"
     assert looking.make_vec_env  # the function the entry point builds on
+
+
+def test_hiding_the_board_of_a_run_without_one_is_a_clear_error_that_writes_nothing(trained, tmp_path, capsys):
+    out = tmp_path / "hidden.json"
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", str(trained), "--episodes-per-target", "1", "--out", str(out), "--hide-occluder", "--no-progress"])
+    assert exc.value.code == 2 and "no occluding board" in capsys.readouterr().err
+    assert not out.exists()

@@ -342,6 +342,30 @@ def test_occluder_ranges_and_facing():
     task.close()
 
 
+def test_a_hidden_board_leaves_the_episode_as_it_was_without_the_board_in_the_way():
+    """reset(hide_occluder=True) draws the board as always (the same random stream, so the
+    same hand, camera and later episodes) and then moves it out of every line of sight."""
+    from looking.env.task import HIDDEN_OCCLUDER_POS
+
+    shown, hidden = LookAtTask(EnvConfig(occluder=True)), LookAtTask(EnvConfig(occluder=True))
+    for seed in range(4):
+        rng_a, rng_b = np.random.default_rng(seed), np.random.default_rng(seed)
+        shown.reset(rng_a)
+        hidden.reset(rng_b, hide_occluder=True)
+        assert rng_a.bit_generator.state == rng_b.bit_generator.state
+        np.testing.assert_array_equal(shown.data.qpos, hidden.data.qpos)
+        np.testing.assert_array_equal(hidden.data.mocap_pos[hidden.ids.occluder_mocap], HIDDEN_OCCLUDER_POS)
+        board = shown.data.geom_xpos[shown.ids.occluder_geom]
+        behind = shown.ids.hand_center + 2.0 * (board - shown.ids.hand_center)
+        assert shown.board_blocks(behind, shown.ids.hand_center) and not hidden.board_blocks(behind, hidden.ids.hand_center)
+    shown.close()
+    hidden.close()
+    env = LookAtEnv(EnvConfig(occluder=True))
+    _, info = env.reset(seed=3, options={"hide_occluder": True})
+    assert env.task.data.mocap_pos[env.task.ids.occluder_mocap][2] == HIDDEN_OCCLUDER_POS[2] and not info["target_occluded"]
+    env.close()
+
+
 def test_board_occlusion_matches_mujocos_ray_test():
     """`LookAtTask.board_blocks` (the line of sight from the camera to a point crosses the
     occluding board) agrees with MuJoCo's own ray-geom intersection on random lines of sight,

@@ -258,6 +258,7 @@ def evaluate(
     seed: int = 10_000,
     milestone: int | None = None,
     no_progress: bool = False,
+    hide_occluder: bool = False,
 ) -> None:
     """Evaluate a run's latest checkpoint (or a milestone) without exploration noise; write JSON.
 
@@ -280,13 +281,18 @@ def evaluate(
             (train with --milestone-every-steps) instead of its latest checkpoint; a run
             still training can be evaluated this way.
         no_progress: no progress bar.
+        hide_occluder: for a run trained with --env.occluder: the same episodes (same
+            --seed) with each board drawn and then moved out of the scene, to compare the
+            policy's paths with and without it (figure 9; default out gains -hidden).
     """
     from looking.evaluation.rollouts import milestone_at, write_evaluation
 
     _setup_logging()
     _at_least("--episodes-per-target", episodes_per_target, 1)
     checkpoint = milestone_at(run_dir, milestone) if milestone is not None else None
-    path, result = write_evaluation(run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint, progress=not no_progress)
+    path, result = write_evaluation(
+        run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint, progress=not no_progress, hide_occluder=hide_occluder
+    )
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 

@@ -15,6 +15,8 @@ episode; quantities of a distribution (a spread, a set of positions) get two-sam
   target starts behind the board, the fraction that end with it seen (inside the widest scale
   and not behind the board), agent against the random-action policy (McNemar's exact test),
   and the mean steps until it is first seen.
+* :func:`board_detour` (4.7, figure 9's pair): one policy on the same episodes with the
+  board and with it hidden; the paths end further apart where the board blocks the view.
 * :func:`framing` (4.4, figure 6b/c, the behavioural fovea): the paper's 95 % box of the
   target's end position in the image, and each episode's distance from the policy's median
   end position, agent against random-action policy (Mann-Whitney U, one-sided: the agent's
@@ -119,6 +121,43 @@ def sidestepping(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0
         "end_seen": test.pop("end"),
         **test,
         "steps_to_seen": {"agent": _steps_to_first(seen_a), "random_policy": _steps_to_first(seen_r)},
+    }
+
+
+def board_detour(with_board: dict[str, Any], hidden: dict[str, Any], alpha: float = 0.05) -> dict[str, Any]:
+    """Figure 9's pair, over many episodes: one policy on the same episodes with the board
+    and with it drawn and moved away (``looking evaluate --hide-occluder`` under the same
+    seed). The test: the board moves the camera's path where it blocks the view, so the two
+    paths end further apart in the episodes whose target starts behind the board than in
+    the others (one-sided Mann-Whitney U on the end separations, metres). Also, over the
+    episodes starting behind the board: the path lengths with and without it (paired t; a
+    detour makes the first longer) and the end L and end-seen fractions of both."""
+    from scipy import stats
+
+    if not np.array_equal(np.asarray(with_board["hand_digest"]), np.asarray(hidden["hand_digest"])):
+        raise ValueError("the two evaluations are not paired: their hands moved differently (evaluate both with one --seed)")
+    if np.asarray(hidden["occluded"], bool).any():
+        raise ValueError("the second evaluation has a board in the way: evaluate it with --hide-occluder")
+    tw, th = np.asarray(with_board["trajectories"], float), np.asarray(hidden["trajectories"], float)
+    start = np.asarray(with_board["occluded"], bool)[:, 0]
+    out: dict[str, Any] = {"episodes": int(len(tw)), "start_behind_board": int(start.sum())}
+    if start.sum() < 2 or (~start).sum() < 2:
+        return {**out, "holds": False, "reason": "fewer than 2 episodes start behind the board, or fewer than 2 do not"}
+    separation = np.linalg.norm(tw[:, END] - th[:, END], axis=1)
+    test = stats.mannwhitneyu(separation[start], separation[~start], alternative="greater")
+
+    def length(t: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(np.diff(t, axis=1), axis=2).sum(axis=1)
+
+    seen = np.asarray(with_board["visible"], bool)[:, END] & ~np.asarray(with_board["occluded"], bool)[:, END]
+    seen_hidden = np.asarray(hidden["visible"], bool)[:, END]
+    return {
+        **out,
+        "end_separation_m": {"start_behind": float(separation[start].mean()), "others": float(separation[~start].mean()), "p": float(test.pvalue)},
+        "path_length_m": {"board": float(length(tw[start]).mean()), "hidden": float(length(th[start]).mean()), **paired_t(length(tw[start]), length(th[start]))},
+        "end_L": {"board": float(np.mean(np.asarray(with_board["end_L"])[start])), "hidden": float(np.mean(np.asarray(hidden["end_L"])[start]))},
+        "end_seen": {"board": float(seen[start].mean()), "hidden": float(seen_hidden[start].mean())},
+        "holds": bool(separation[start].mean() > separation[~start].mean() and test.pvalue < alpha),
     }
 
 

@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 import torch
 
@@ -69,15 +68,10 @@ def record_episode(
 ) -> Recording:
     """Play one noise-free episode from ``env.reset(seed=seed)``; ``hide_occluder`` moves
     the board far away after the reset (same initial conditions, no occlusion)."""
-    obs, info = env.reset(seed=seed, options={"target_index": target_index})
+    obs, info = env.reset(seed=seed, options={"target_index": target_index, "hide_occluder": hide_occluder})
     rec = Recording()
-    if env.task.ids.occluder_mocap >= 0:
-        if hide_occluder:
-            env.task.data.mocap_pos[env.task.ids.occluder_mocap] = [0.0, 0.0, -50.0]
-            mujoco.mj_forward(env.task.model, env.task.data)
-            obs = {"image": env.task.render_agent(), "target": obs["target"]}
-        else:
-            rec.occluder = occluder_corners(env)
+    if env.task.ids.occluder_mocap >= 0 and not hide_occluder:
+        rec.occluder = occluder_corners(env)
     actor.begin_episode(obs)
 
     def add(obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:

@@ -71,10 +71,16 @@ class LookAtEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start an episode. ``options={"target_index": i}`` fixes the target sensor;
         ``"reset_ranges"``: the camera bot's four reset ranges for this episode (the reset
-        curriculum, :mod:`looking.curriculum`)."""
+        curriculum, :mod:`looking.curriculum`); ``"hide_occluder": True``: the board is drawn,
+        then moved out of the scene (the same episode without it)."""
         super().reset(seed=seed)
         options = options or {}
-        self.task.reset(self.np_random, target_index=options.get("target_index"), reset_ranges=options.get("reset_ranges"))
+        self.task.reset(
+            self.np_random,
+            target_index=options.get("target_index"),
+            reset_ranges=options.get("reset_ranges"),
+            hide_occluder=bool(options.get("hide_occluder", False)),
+        )
         self._steps = 0
         return self._observation(), self._readings()
 

@@ -53,6 +53,11 @@ def spherical_to_cartesian(center: np.ndarray, azimuth: float, elevation: float,
     )
 
 
+#: Where a hidden board goes (``LookAtTask.reset(hide_occluder=True)``): far below the floor,
+#: out of every camera's view and of every line of sight.
+HIDDEN_OCCLUDER_POS = (0.0, 0.0, -50.0)
+
+
 class LookAtTask:
     """Physics, hand driver, sensors and cameras of one camera world."""
 
@@ -112,11 +117,17 @@ class LookAtTask:
     # -- dynamics ----------------------------------------------------------------
 
     def reset(
-        self, rng: np.random.Generator, target_index: int | None = None, reset_ranges: tuple[tuple[float, float], ...] | None = None
+        self,
+        rng: np.random.Generator,
+        target_index: int | None = None,
+        reset_ranges: tuple[tuple[float, float], ...] | None = None,
+        hide_occluder: bool = False,
     ) -> None:
         """Randomize hand, camera bot, box, lights, occluder and the target sensor.
         ``reset_ranges``: the camera bot's four reset ranges for this episode instead of the
-        config's (the reset curriculum); the same draws either way."""
+        config's (the reset curriculum); the same draws either way. ``hide_occluder``: draw
+        the board as always, then move it far below the scene, so the episode is the one it
+        would have been with the board, without it (figure 9's control)."""
         m, d, ids, cfg = self.model, self.data, self.ids, self.cfg
         mujoco.mj_resetData(m, d)
         lo, hi = ids.hand_joint_ranges[:, 0], ids.hand_joint_ranges[:, 1]
@@ -141,6 +152,8 @@ class LookAtTask:
                 m.light_diffuse[light] = rng.uniform(0.3, 0.7)
         if ids.occluder_mocap >= 0:
             self._place_occluder(rng)
+            if hide_occluder:
+                d.mocap_pos[ids.occluder_mocap] = HIDDEN_OCCLUDER_POS
         self.target_index = int(rng.integers(len(cfg.target_sensors))) if target_index is None else int(target_index)
         if not 0 <= self.target_index < len(cfg.target_sensors):
             raise ValueError(f"target_index={self.target_index} is out of range; allowed [0, {len(cfg.target_sensors) - 1}]")

@@ -30,6 +30,7 @@ def evaluate_policy(
     seed: int,
     targets: tuple[str, ...] | None = None,
     progress: bool = False,
+    hide_occluder: bool = False,
 ) -> dict[str, Any]:
     """Run ``episodes_per_target`` noise-free episodes for every target sensor (or for each
     of ``targets``, in the config's order: policies evaluated with the same ``targets`` are
@@ -46,7 +47,9 @@ def evaluate_policy(
     every target starts from the same environment state for any policy given the same
     ``seed`` (the policy's own randomness has its own generator), so two policies'
     results are paired episode by episode. ``progress``: a bar over the episodes (it draws
-    on no generator, so the results are the same with it).
+    on no generator, so the results are the same with it). ``hide_occluder``: every
+    episode's board is drawn and then moved away, so the episodes are the same ones without
+    it (figure 9's control, paired with an evaluation under the same seed).
     """
     env.reset(seed=seed)
     per_target: dict[str, dict[str, list]] = {}
@@ -58,7 +61,8 @@ def evaluate_policy(
         rec = _empty_record()
         bar.set_postfix_str(name)
         for _ in range(episodes_per_target):
-            episode, traj = run_episode(env, actor, explore=False, version=learner.updates, options={"target_index": index})
+            options = {"target_index": index, "hide_occluder": hide_occluder}
+            episode, traj = run_episode(env, actor, explore=False, version=learner.updates, options=options)
             m = episode_metrics(learner, episode)
             for key in EPISODE_METRICS:
                 rec[key].append(m[key])
@@ -134,6 +138,7 @@ def evaluate_learner(
     env: LookAtEnv | None = None,
     targets: tuple[str, ...] | None = None,
     progress: bool = False,
+    hide_occluder: bool = False,
 ) -> dict[str, Any]:
     """:func:`evaluate_policy` of ``learner`` (its predictor, and its policy, its weight
     average ``ema``, its policy told the wrong target ``swapped``, or ``random`` /
@@ -142,7 +147,8 @@ def evaluate_learner(
     :func:`evaluate_policy_vector`), so its predictor sees the images it learned from.
     ``env``: a CPU environment of ``cfg.env`` to use (and close) instead of building one.
     ``targets``: evaluate only these targets (the CPU backend; default all). ``progress``: a
-    bar over the CPU backend's episodes."""
+    bar over the CPU backend's episodes. ``hide_occluder``: the same episodes with each
+    board moved away (the CPU backend, a run trained with ``EnvConfig.occluder``)."""
     import torch
 
     unknown = set(targets or ()) - set(cfg.env.target_sensors)
@@ -150,6 +156,10 @@ def evaluate_learner(
         raise ValueError(f"targets {sorted(unknown)} are not the run's; allowed {', '.join(cfg.env.target_sensors)}")
     if targets is not None and cfg.backend == "warp":
         raise ValueError("evaluating a subset of targets is not implemented for the warp backend")
+    if hide_occluder and not cfg.env.occluder:
+        raise ValueError("hide_occluder: this run's environment has no occluding board (EnvConfig.occluder is off)")
+    if hide_occluder and cfg.backend == "warp":
+        raise ValueError("hide_occluder is not implemented for the warp backend")
 
     net, acting = acting_net(learner, policy)
     with torch.no_grad():
@@ -165,7 +175,7 @@ def evaluate_learner(
         else:
             env = env or LookAtEnv(cfg.env)
             actor = Actor(net, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=acting)
-            result = evaluate_policy(learner, env, actor, episodes_per_target, seed, targets, progress=progress)
+            result = evaluate_policy(learner, env, actor, episodes_per_target, seed, targets, progress=progress, hide_occluder=hide_occluder)
     env.close()
     return result
 
@@ -178,11 +188,12 @@ def evaluate_run(
     checkpoint: Path | None = None,
     targets: tuple[str, ...] | None = None,
     progress: bool = False,
+    hide_occluder: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a run's latest checkpoint (or ``checkpoint``: a milestone) with
     :func:`evaluate_learner`: its predictor, with its policy (no exploration noise) or with a
     ``random`` / ``zero`` camera policy; ``targets``: only these; ``progress``: a bar over
-    the episodes."""
+    the episodes; ``hide_occluder``: each episode's board moved away (recorded in the result)."""
     import torch
 
     from looking.analysis.episodes import load_run
@@ -192,7 +203,9 @@ def evaluate_run(
     saved = load_run_config(Path(run_dir))
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
     cfg, learner, state, checkpoint, env = load_run(run_dir, device=device, checkpoint=checkpoint)
-    result = evaluate_learner(cfg, learner, policy, episodes_per_target, seed, env=env, targets=targets, progress=progress)
+    result = evaluate_learner(
+        cfg, learner, policy, episodes_per_target, seed, env=env, targets=targets, progress=progress, hide_occluder=hide_occluder
+    )
     result.update(
         method=method_of(cfg),
         camera=cfg.env.camera.kind,
@@ -205,6 +218,7 @@ def evaluate_run(
         wall_s=float(state["wall_s"]),
         updates=int(state["learner"]["updates"]),
         policy=policy,
+        hide_occluder=hide_occluder,
     )
     return result
 
@@ -231,14 +245,16 @@ def write_evaluation(
     out: Path | None = None,
     checkpoint: Path | None = None,
     progress: bool = False,
+    hide_occluder: bool = False,
 ) -> tuple[Path, dict[str, Any]]:
     """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``,
     where ``looking report`` and ``looking experiment demo`` look; for a ``checkpoint`` other
-    than the latest, ``RUN_DIR/eval/POLICY-CHECKPOINT.json``); returns (path, result)."""
+    than the latest, ``RUN_DIR/eval/POLICY-CHECKPOINT.json``; with ``hide_occluder`` the
+    name gains ``-hidden``); returns (path, result)."""
     from looking.training.checkpoint import write_atomic_text
 
-    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint, progress=progress)
-    name = f"{policy}.json" if checkpoint is None else f"{policy}-{Path(checkpoint).name}.json"
+    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint, progress=progress, hide_occluder=hide_occluder)
+    name = policy + ("" if checkpoint is None else f"-{Path(checkpoint).name}") + ("-hidden" if hide_occluder else "") + ".json"
     path = Path(out) if out is not None else Path(run_dir) / "eval" / name
     write_atomic_text(path, json.dumps(result))
     return path, result
