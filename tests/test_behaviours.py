@@ -186,6 +186,11 @@ def test_run_behaviours_reports_what_old_records_cannot_show():
     boarded = bh.run_behaviours(results)["per_target"]["wrist_deviation"]["sidestepping"]
     assert not boarded["holds"] and "'occluded'" in boarded["reason"]  # evaluated before the board was tested
     assert "Sidestepping the board, wrist_deviation" in "\n".join(behaviours_markdown(bh.run_behaviours(results), "B"))
+    assert "board_detour" not in bh.run_behaviours(results)["per_target"]["wrist_deviation"]  # no hidden-board evaluation
+    results["hidden"] = results["swapped"]
+    detour = bh.run_behaviours(results)["per_target"]["wrist_deviation"]["board_detour"]
+    assert not detour["holds"] and "'hand_digest'" in detour["reason"]
+    assert "The board moves the path, wrist_deviation" in "\n".join(behaviours_markdown(bh.run_behaviours(results), "B"))
 
 
 class _EchoAgent(torch.nn.Module):

@@ -258,18 +258,22 @@ def run_experiment(
 def _evaluate_demo_policies(out: Path, seeds: list[int], episodes_per_target: int) -> None:
     """Ours' predictor with a random-action policy, a still camera and its own policy told
     the next target's one-hot (the swapped-target test), on the very episodes its agent was
-    evaluated on (``ours-sK/eval/{random,zero,swapped}.json``; done ones are kept)."""
+    evaluated on (``ours-sK/eval/{random,zero,swapped}.json``; done ones are kept); for a run
+    with the occluding board also its agent with the board hidden (``agent-hidden.json``)."""
     from looking.evaluation.baselines import EVAL_SEED_OFFSET
     from looking.evaluation.rollouts import write_evaluation
     from looking.training.checkpoint import load_run_config
 
     for seed in seeds:
         run = out / f"ours-s{seed}"
-        several = len(load_run_config(run).env.target_sensors) > 1
-        for policy in ("random", "zero", "swapped") if several else ("random", "zero"):
+        cfg = load_run_config(run)
+        for policy in ("random", "zero", "swapped") if len(cfg.env.target_sensors) > 1 else ("random", "zero"):
             if not (run / "eval" / f"{policy}.json").exists():
                 log.info("evaluating %s with the %s camera policy", run, policy)
                 write_evaluation(run, episodes_per_target, policy, seed + EVAL_SEED_OFFSET)
+        if cfg.env.occluder and not (run / "eval" / "agent-hidden.json").exists():
+            log.info("evaluating %s with the board hidden", run)
+            write_evaluation(run, episodes_per_target, "agent", seed + EVAL_SEED_OFFSET, hide_occluder=True)
 
 
 def _demo_time_to_effect(out: Path, seeds: list[int], episodes_per_target: int, progress: bool, targets: tuple[str, ...] | None = None) -> None:

@@ -265,9 +265,10 @@ def run_behaviours(
     results: dict[str, dict[str, Any]], fovea_u: float | None = None, pairs: list[tuple[str, str]] | None = None, alpha: float = 0.05
 ) -> dict[str, Any]:
     """Every single-run behaviour of one run's evaluations: ``results`` maps a role
-    (``agent``, ``random_policy`` and optionally ``swapped``) to an evaluation result.
-    Per target: finding the hand and framing; sidestepping the board where the agent's run
-    had one (``config.env.occluder``); the swapped-target test where ``swapped`` is given; viewpoints for each pair of targets in ``pairs`` (default: the last two, the
+    (``agent``, ``random_policy`` and optionally ``swapped`` and ``hidden``) to an evaluation
+    result. Per target: finding the hand and framing; sidestepping the board where the agent's
+    run had one (``config.env.occluder``), and with ``hidden`` (the agent on the same episodes
+    with the board hidden) whether the board moves its path; the swapped-target test where ``swapped`` is given; viewpoints for each pair of targets in ``pairs`` (default: the last two, the
     paper's wrist flexion and deviation). A behaviour the records cannot show (an old
     evaluation without per-step visibility) is reported with its reason."""
     agent, random = results["agent"]["per_target"], results["random_policy"]["per_target"]
@@ -281,6 +282,8 @@ def run_behaviours(
         }
         if board:
             entry["sidestepping"] = _shown(sidestepping, agent[name], random[name], alpha)
+            if "hidden" in results:
+                entry["board_detour"] = _shown(board_detour, agent[name], results["hidden"]["per_target"][name], alpha)
         if "swapped" in results and len(targets) > 1:
             entry["swapped_target"] = _shown(swapped_target, agent[name], results["swapped"]["per_target"][name], alpha)
         out["per_target"][name] = entry

@@ -38,8 +38,9 @@ ROLES: dict[str, tuple[str, str]] = {
 }
 
 
-#: Evaluations a demo seed may also hold: the swapped-target test's (section 4.6).
-OPTIONAL_ROLES: dict[str, tuple[str, str]] = {"swapped": ("ours", "swapped.json")}
+#: Evaluations a demo seed may also hold: the swapped-target test's (section 4.6) and, for a
+#: run with the occluding board, its agent on the same episodes with the board hidden (4.7).
+OPTIONAL_ROLES: dict[str, tuple[str, str]] = {"swapped": ("ours", "swapped.json"), "hidden": ("ours", "agent-hidden.json")}
 
 
 def load_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
@@ -207,6 +208,21 @@ def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
             f"Sidestepping the board, {name}: {st['start_behind_board']} of {st['episodes']} episodes start with the target "
             f"behind it; {st['end_seen']['agent']:.2f} / {st['end_seen']['random_policy']:.2f} (agent / random) end with it seen "
             f"(McNemar p = {st['p']:.2g}); steps until first seen {steps}: holds: {_yes(st)}.",
+        ]
+    for name, t in b["per_target"].items():
+        bd = t.get("board_detour")
+        if bd is None:
+            continue
+        if "end_separation_m" not in bd:
+            lines += ["", f"The board moves the path, {name}: {_yes(bd)}."]
+            continue
+        sep, length = bd["end_separation_m"], bd["path_length_m"]
+        lines += [
+            "",
+            f"The board moves the path, {name} (the same episodes with the board hidden): the paths end "
+            f"{sep['start_behind']:.3f} m apart where the target starts behind it, {sep['others']:.3f} m elsewhere "
+            f"(Mann-Whitney p = {sep['p']:.2g}); path {length['board']:.2f} m with it, {length['hidden']:.2f} m without "
+            f"(paired p = {length['p']:.2g}); end seen {bd['end_seen']['board']:.2f} / {bd['end_seen']['hidden']:.2f}: holds: {_yes(bd)}.",
         ]
     for pair, v in b["viewpoints"].items():
         if "mean_pos" not in v:
