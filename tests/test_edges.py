@@ -264,3 +264,17 @@ def test_hiding_the_board_of_a_run_without_one_is_a_clear_error_that_writes_noth
         main(["evaluate", str(trained), "--episodes-per-target", "1", "--out", str(out), "--hide-occluder", "--no-progress"])
     assert exc.value.code == 2 and "no occluding board" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_evaluate_a_subset_of_targets(trained, tmp_path, capsys):
+    """--targets evaluates only those sensors, written beside the full evaluation under its own
+    name; an unknown sensor is a clear error that writes nothing."""
+    from looking.training.checkpoint import load_run_config
+
+    first = load_run_config(trained).env.target_sensors[0]
+    main(["evaluate", str(trained), "--episodes-per-target", "1", "--targets", first, "--no-progress"])
+    written = json.loads((trained / "eval" / f"agent-{first}.json").read_text())
+    assert list(written["per_target"]) == [first]
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", str(trained), "--targets", "no_such_sensor", "--out", str(tmp_path / "x.json"), "--no-progress"])
+    assert exc.value.code == 2 and "no_such_sensor" in capsys.readouterr().err and not (tmp_path / "x.json").exists()

@@ -259,6 +259,7 @@ def evaluate(
     milestone: int | None = None,
     no_progress: bool = False,
     hide_occluder: bool = False,
+    targets: tuple[str, ...] = (),
 ) -> None:
     """Evaluate a run's latest checkpoint (or a milestone) without exploration noise; write JSON.
 
@@ -284,6 +285,9 @@ def evaluate(
         hide_occluder: for a run trained with --env.occluder: the same episodes (same
             --seed) with each board drawn and then moved out of the scene, to compare the
             policy's paths with and without it (figure 9; default out gains -hidden).
+        targets: evaluate only these target sensors (default: all of the run's); two
+            evaluations with the same --targets and --seed play the same episodes (not
+            those of an evaluation of all targets). The default out gains -TARGET+TARGET.
     """
     from looking.evaluation.rollouts import milestone_at, write_evaluation
 
@@ -291,7 +295,15 @@ def evaluate(
     _at_least("--episodes-per-target", episodes_per_target, 1)
     checkpoint = milestone_at(run_dir, milestone) if milestone is not None else None
     path, result = write_evaluation(
-        run_dir, episodes_per_target, policy, seed, out, checkpoint=checkpoint, progress=not no_progress, hide_occluder=hide_occluder
+        run_dir,
+        episodes_per_target,
+        policy,
+        seed,
+        out,
+        checkpoint=checkpoint,
+        progress=not no_progress,
+        hide_occluder=hide_occluder,
+        targets=targets or None,
     )
     print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 

@@ -158,6 +158,31 @@ def _mean_steps(steps: dict[str, Any]) -> str:
     return " / ".join("-" if steps[k]["mean_steps"] is None else f"{steps[k]['mean_steps']:.1f}" for k in ("agent", "random_policy"))
 
 
+def _sidestepping_line(st: dict[str, Any]) -> str:
+    return (
+        f"{st['start_behind_board']} of {st['episodes']} episodes start with the target behind it; "
+        f"{st['end_seen']['agent']:.2f} / {st['end_seen']['random_policy']:.2f} (agent / random) end with it seen "
+        f"(McNemar p = {st['p']:.2g}); steps until first seen {_mean_steps(st['steps_to_seen'])}: "
+    )
+
+
+def _detour_line(bd: dict[str, Any]) -> str:
+    sep, length = bd["end_separation_m"], bd["path_length_m"]
+    return (
+        f"on the same episodes with the board hidden, the paths end {sep['start_behind']:.3f} m apart where the target "
+        f"starts behind it, {sep['others']:.3f} m elsewhere (Mann-Whitney p = {sep['p']:.2g}); path {length['board']:.2f} m "
+        f"with it, {length['hidden']:.2f} m without (paired p = {length['p']:.2g}); end seen "
+        f"{bd['end_seen']['board']:.2f} / {bd['end_seen']['hidden']:.2f}: "
+    )
+
+
+#: The occluder's lines of the behaviours section: (key, title, a key present when measured, its text).
+_BOARD_LINES = (
+    ("sidestepping", "Sidestepping the board", "end_seen", _sidestepping_line),
+    ("board_detour", "The board moves the path", "end_separation_m", _detour_line),
+)
+
+
 def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
     """Lines of a markdown section for :func:`looking.analysis.behaviours.run_behaviours`."""
     lines = [
@@ -195,35 +220,10 @@ def behaviours_markdown(b: dict[str, Any], title: str) -> list[str]:
             f"| {name} | {start} | {ends} | {p} | {steps} | {box} | {spread} | {swapped} "
             f"| {_yes(f)} / {_yes(fr)} / {_yes(sw) if sw else '-'} |"
         )
-    for name, t in b["per_target"].items():
-        st = t.get("sidestepping")
-        if st is None:
-            continue
-        if "end_seen" not in st:
-            lines += ["", f"Sidestepping the board, {name}: {_yes(st)}."]
-            continue
-        steps = _mean_steps(st["steps_to_seen"])
-        lines += [
-            "",
-            f"Sidestepping the board, {name}: {st['start_behind_board']} of {st['episodes']} episodes start with the target "
-            f"behind it; {st['end_seen']['agent']:.2f} / {st['end_seen']['random_policy']:.2f} (agent / random) end with it seen "
-            f"(McNemar p = {st['p']:.2g}); steps until first seen {steps}: holds: {_yes(st)}.",
-        ]
-    for name, t in b["per_target"].items():
-        bd = t.get("board_detour")
-        if bd is None:
-            continue
-        if "end_separation_m" not in bd:
-            lines += ["", f"The board moves the path, {name}: {_yes(bd)}."]
-            continue
-        sep, length = bd["end_separation_m"], bd["path_length_m"]
-        lines += [
-            "",
-            f"The board moves the path, {name} (the same episodes with the board hidden): the paths end "
-            f"{sep['start_behind']:.3f} m apart where the target starts behind it, {sep['others']:.3f} m elsewhere "
-            f"(Mann-Whitney p = {sep['p']:.2g}); path {length['board']:.2f} m with it, {length['hidden']:.2f} m without "
-            f"(paired p = {length['p']:.2g}); end seen {bd['end_seen']['board']:.2f} / {bd['end_seen']['hidden']:.2f}: holds: {_yes(bd)}.",
-        ]
+    for key, title, measured, line in _BOARD_LINES:
+        for name, t in b["per_target"].items():
+            if key in t:
+                lines += ["", f"{title}, {name}: " + (line(t[key]) if measured in t[key] else "") + f"holds: {_yes(t[key])}."]
     for pair, v in b["viewpoints"].items():
         if "mean_pos" not in v:
             lines += ["", f"Viewpoints, {pair}: {_yes(v)}."]

@@ -246,15 +246,24 @@ def write_evaluation(
     checkpoint: Path | None = None,
     progress: bool = False,
     hide_occluder: bool = False,
+    targets: tuple[str, ...] | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``,
     where ``looking report`` and ``looking experiment demo`` look; for a ``checkpoint`` other
     than the latest, ``RUN_DIR/eval/POLICY-CHECKPOINT.json``; with ``hide_occluder`` the
-    name gains ``-hidden``); returns (path, result)."""
+    name gains ``-hidden``, with ``targets`` ``-NAME+NAME``); returns (path, result)."""
     from looking.training.checkpoint import write_atomic_text
 
-    result = evaluate_run(str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint, progress=progress, hide_occluder=hide_occluder)
-    name = policy + ("" if checkpoint is None else f"-{Path(checkpoint).name}") + ("-hidden" if hide_occluder else "") + ".json"
+    result = evaluate_run(
+        str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint, targets=targets, progress=progress, hide_occluder=hide_occluder
+    )
+    name = (
+        policy
+        + ("" if checkpoint is None else f"-{Path(checkpoint).name}")
+        + ("-hidden" if hide_occluder else "")
+        + ("" if not targets else "-" + "+".join(targets))
+        + ".json"
+    )
     path = Path(out) if out is not None else Path(run_dir) / "eval" / name
     write_atomic_text(path, json.dumps(result))
     return path, result
