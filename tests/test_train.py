@@ -39,6 +39,9 @@ def test_cli_train_leaves_checkpoint_logs_and_plot(tmp_path):
     assert (run / "curves.png").stat().st_size > 10_000
     summary = json.loads((run / "summary.json").read_text())
     assert summary["env_steps"] == 240 and summary["updates"] > 0
+    # the run's own rate is over its wall time; the parts' rates are over their own seconds
+    assert summary["env_steps_per_wall_s"] == pytest.approx(240 / summary["wall_s"], rel=1e-3)
+    assert summary["env_steps_per_s"] >= summary["env_steps_per_wall_s"]
     import mujoco
 
     assert summary["software"]["mujoco"] == mujoco.__version__ and summary["software"]["torch"] == torch.__version__

@@ -291,8 +291,11 @@ class RunBase:
             "acting_share": self.acting_s / max(self.logger.wall_s, 1e-9),
             "learning_share": self.learning_s / max(self.logger.wall_s, 1e-9),
             "overlap_share": self.overlap_s / max(self.logger.wall_s, 1e-9),
+            # each part's own rate (per second spent acting, per second spent learning) ...
             "env_steps_per_s": self.env_steps / max(self.acting_s, 1e-9),
             "updates_per_s": self.learner.updates / max(self.learning_s, 1e-9) if self.learner.updates else 0.0,
+            # ... and the run's, over its wall time (counted across resumes)
+            "env_steps_per_wall_s": self.env_steps / max(self.logger.wall_s, 1e-9),
             "device": str(self.device),
             "stopped_early": self._stop,
             # a seed repeats a run bit for bit only on the same versions and vector units
