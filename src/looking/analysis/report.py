@@ -342,12 +342,33 @@ def figure6a(r: dict[str, Any], sensors: tuple[str, ...], path: Path, seed: int)
 
 
 def _figure9(r: dict[str, Any], path: Path, seed: int) -> Path:
-    recs = record_run_episodes(r["run_dir"], [{"seed": seed, "target": 0, "hide_occluder": hide} for hide in (False, True)])
+    """Figure 9 of a result's run for its last target (the paper's set ends with the wrists,
+    which the agent learns to serve): see :func:`figure9`."""
+    return figure9(r["run_dir"], path, len(r["config"]["env"]["target_sensors"]) - 1, seed)
+
+
+def figure9(run_dir: str | Path, path: Path, target: int, seed: int, search: int = 500) -> Path:
+    """Figure 9 of a run trained with the occluding board: the camera's path from the same
+    initial conditions with the board and with it hidden, for target index ``target``, on the
+    first reset seed from ``seed`` on (within ``search``) whose episode starts with the
+    target behind the board, so the figure shows the case the paper's does."""
+    from looking.env.gym import LookAtEnv
+
+    raw = json.loads((Path(run_dir) / "config.json").read_text())
+    cfg = run_config_from_dict(raw)
+    env = LookAtEnv(cfg.env)
+    try:
+        start = next((s for s in range(seed, seed + search) if env.reset(seed=s, options={"target_index": target})[1]["target_occluded"]), None)
+    finally:
+        env.close()
+    if start is None:
+        raise ValueError(f"no reset seed in [{seed}, {seed + search}) starts with the target behind the board")
+    recs = record_run_episodes(run_dir, [{"seed": start, "target": target, "hide_occluder": hide} for hide in (False, True)])
     runs = [
         {"label": label, "trajectory": np.array(rec.camera_pos), "occluder": rec.occluder}
         for label, rec in zip(("with the occluder", "occluder removed"), recs)
     ]
-    target = r["config"]["env"]["target_sensors"][0]
+    name = cfg.env.target_sensors[target]
     return pf.occluder_trajectories(
-        runs, hand_center(r), path, f"Figure 9: camera trajectories from the same initial conditions (target {target})"
+        runs, hand_center({"config": raw}), path, f"Figure 9: camera paths from the same start, target {name} behind the board (reset seed {start})"
     )
