@@ -100,6 +100,11 @@ def _paired_flags(agent: dict[str, Any], random: dict[str, Any], key: str) -> tu
     return a, r
 
 
+def _seen(rec: dict[str, Any]) -> np.ndarray:
+    """(E, T+1) flags: the target is seen, inside the widest scale and not behind the board."""
+    return np.asarray(rec["visible"], bool) & ~np.asarray(rec["occluded"], bool)
+
+
 def sidestepping(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0.05) -> dict[str, Any]:
     """Figure 9's claim, as a test: of the episodes whose target starts behind the occluding
     board (the board crosses the line of sight at the first step), how many end with the
@@ -114,7 +119,7 @@ def sidestepping(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0
     out: dict[str, Any] = {"episodes": int(len(va)), "start_behind_board": int(start.sum())}
     if not start.any():
         return {**out, "holds": False, "reason": "no episode starts with the target behind the board"}
-    seen_a, seen_r = (va & ~oa)[start], (vr & ~orr)[start]
+    seen_a, seen_r = _seen(agent)[start], _seen(random)[start]
     test = _end_state_test(seen_a, seen_r, alpha)
     return {
         **out,
@@ -146,17 +151,15 @@ def board_detour(with_board: dict[str, Any], hidden: dict[str, Any], alpha: floa
     separation = np.linalg.norm(tw[:, END] - th[:, END], axis=1)
     test = stats.mannwhitneyu(separation[start], separation[~start], alternative="greater")
 
-    def length(t: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(np.diff(t, axis=1), axis=2).sum(axis=1)
-
-    seen = np.asarray(with_board["visible"], bool)[:, END] & ~np.asarray(with_board["occluded"], bool)[:, END]
-    seen_hidden = np.asarray(hidden["visible"], bool)[:, END]
+    # path lengths of the episodes starting behind the board, with it and hidden
+    lw, lh = (np.linalg.norm(np.diff(t[start], axis=1), axis=2).sum(axis=1) for t in (tw, th))
+    seen, seen_hidden = _seen(with_board)[start, END], _seen(hidden)[start, END]
     return {
         **out,
         "end_separation_m": {"start_behind": float(separation[start].mean()), "others": float(separation[~start].mean()), "p": float(test.pvalue)},
-        "path_length_m": {"board": float(length(tw[start]).mean()), "hidden": float(length(th[start]).mean()), **paired_t(length(tw[start]), length(th[start]))},
+        "path_length_m": {"board": float(lw.mean()), "hidden": float(lh.mean()), **paired_t(lw, lh)},
         "end_L": {"board": float(np.mean(np.asarray(with_board["end_L"])[start])), "hidden": float(np.mean(np.asarray(hidden["end_L"])[start]))},
-        "end_seen": {"board": float(seen[start].mean()), "hidden": float(seen_hidden[start].mean())},
+        "end_seen": {"board": float(seen.mean()), "hidden": float(seen_hidden.mean())},
         "holds": bool(separation[start].mean() > separation[~start].mean() and test.pvalue < alpha),
     }
 

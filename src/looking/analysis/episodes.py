@@ -66,8 +66,9 @@ def record_episode(
     overview_size: tuple[int, int] | None = None,
     hide_occluder: bool = False,
 ) -> Recording:
-    """Play one noise-free episode from ``env.reset(seed=seed)``; ``hide_occluder`` moves
-    the board far away after the reset (same initial conditions, no occlusion)."""
+    """Play one noise-free episode from ``env.reset(seed=seed)``; ``hide_occluder``: the
+    reset draws the board and moves it out of the scene (same initial conditions, no
+    occlusion; the environment's ``"hide_occluder"`` reset option)."""
     obs, info = env.reset(seed=seed, options={"target_index": target_index, "hide_occluder": hide_occluder})
     rec = Recording()
     if env.task.ids.occluder_mocap >= 0 and not hide_occluder:
