@@ -210,3 +210,23 @@ def test_an_oracle_sweep_stopped_before_its_result_gets_one(tmp_path, monkeypatc
     assert not any(job.done(tmp_path) for job in jobs)
     experiment_module._run_job(jobs[0], tmp_path / jobs[0].directory, 1, False)
     assert len(computed) == 2 and jobs[1].done(tmp_path)
+
+
+def test_the_demo_evaluates_an_occluder_run_with_its_board_hidden_too(tmp_path):
+    """For a run trained with the board, the demo's extra evaluations include its agent on the
+    same episodes with each board hidden (the board-detour test's second half)."""
+    import dataclasses
+
+    from looking.config import PRESETS
+    from looking.training import train
+
+    smoke = PRESETS["smoke"]
+    cfg = dataclasses.replace(smoke, env=smoke.env.replace(occluder=True), total_env_steps=40)
+    train(cfg, tmp_path / "ours-s0", progress=False)
+    experiment_module._evaluate_demo_policies(tmp_path, [0], episodes_per_target=1)
+    hidden = json.loads((tmp_path / "ours-s0" / "eval" / "agent-hidden.json").read_text())
+    random = json.loads((tmp_path / "ours-s0" / "eval" / "random.json").read_text())
+    assert hidden["hide_occluder"] and hidden["policy"] == "agent"
+    for name, rec in hidden["per_target"].items():
+        assert not any(map(any, rec["occluded"]))
+        assert rec["hand_digest"] == random["per_target"][name]["hand_digest"]  # the same episodes
