@@ -422,6 +422,31 @@ def test_hand_writhes_and_touches():
     task.close()
 
 
+def test_a_coarser_physics_step_keeps_the_episode_that_the_same_controls_drive():
+    """At 4 ms the hand and the camera follow the 2 ms trajectory (the wrist angles are
+    position-servoed on the same Perlin targets, the camera on the same velocity commands),
+    in half the mj_step calls: the premise of ``EnvConfig.physics_timestep``."""
+    cfg = EnvConfig(target_sensors=("wrist_flexion", "wrist_deviation"), camera=CameraConfig(kind="conventional"))
+    paths = {}
+    for timestep in (None, 0.004):
+        task = LookAtTask(dataclasses.replace(cfg, physics_timestep=timestep))
+        assert task.model.opt.timestep == (0.002 if timestep is None else timestep)
+        assert task.substeps_per_control * task.controls_per_step * task.model.opt.timestep == pytest.approx(cfg.control_dt)
+        task.reset(np.random.default_rng(3))
+        actions = np.random.default_rng(4).uniform(-1.0, 1.0, (60, 4))
+        wrists, cams = [], []
+        for a in actions:
+            task.step(a)
+            wrists.append(task.sensor_values())
+            cams.append(task.data.cam_xpos[task.ids.camera].copy())
+        paths[timestep] = np.array(wrists), np.array(cams)
+        task.close()
+    (w2, c2), (w4, c4) = paths[None], paths[0.004]
+    assert np.ptp(w2, axis=0).min() > 0.2 and np.linalg.norm(np.diff(c2, axis=0), axis=1).sum() > 0.5  # both move
+    assert np.abs(w4 - w2).max() < 0.05  # rad
+    assert np.linalg.norm(c4 - c2, axis=1).max() < 0.03  # m
+
+
 def test_perlin_driver_interpolates_keypoints():
     rng = np.random.default_rng(0)
     drv = PerlinDriver(np.array([[-1.0, 1.0], [0.0, 2.0]]), speed=1.0, keypoint_dt=1.0, duration=5.0)
@@ -448,6 +473,8 @@ def test_perlin_driver_interpolates_keypoints():
         (dict(sensor_noise_alpha=-0.1), "sensor_noise_alpha"),
         (dict(control_dt=0.0), "control_dt"),
         (dict(target_sensors=()), "target_sensors"),
+        (dict(physics_timestep=0.003), "physics_timestep"),
+        (dict(physics_timestep=0.0), "physics_timestep"),
     ],
 )
 def test_invalid_config_names_field(kwargs, field):

@@ -144,6 +144,7 @@ def bench(
     precision: tuple[Literal["fp32", "bf16"], ...] = ("fp32",),
     torso_blocks: tuple[int, ...] = (),
     extra_updates: tuple[int, ...] = (),
+    physics_timestep: tuple[float, ...] = (),
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
@@ -187,6 +188,9 @@ def bench(
         extra_updates: extra predictor-only updates per joint update to time
             (``PredictorConfig.extra_updates``; train, each crossed with the rest, reported as
             ``NAME-extraK`` where K is not the preset's). Empty: the preset's only.
+        physics_timestep: MuJoCo integration steps to time, in seconds
+            (``EnvConfig.physics_timestep``; train, each crossed with the rest, reported as
+            ``NAME-tsS`` with S in ms where it is not the preset's). Empty: the preset's only.
     """
     _setup_logging()
     for b in torso_blocks:
@@ -231,6 +235,7 @@ def bench(
             precisions=tuple(dict.fromkeys(precision)),
             torso_blocks=tuple(dict.fromkeys(torso_blocks)),
             extra_updates=tuple(dict.fromkeys(extra_updates)),
+            physics_timesteps=tuple(dict.fromkeys(physics_timestep)),
         )
     elif which == "replay":
         from looking.bench.replay import run as run_replay

@@ -142,6 +142,12 @@ class EnvConfig:
     """Seconds between two agent actions (the agent's frame period)."""
     hand_control_dt: float = 0.02
     """Seconds between two updates of the hand's Perlin-noise position targets."""
+    physics_timestep: float | None = None
+    """MuJoCo's integration step in seconds; it must divide ``hand_control_dt``. None: the
+    hand model's own (2 ms). Not in the paper, which does not give its step. Why: physics is
+    about a quarter of a ``cpu-demo`` step's wall time, and at 4 ms the hand's wrist angles
+    stay within 0.016 rad and the camera within 8 mm of the 2 ms trajectory over an episode
+    of the same controls (docs/benchmarks.md, "The physics step")."""
     hand_keypoint_dt: float = 1.0
     """Seconds between the Perlin noise's random velocity keypoints."""
     hand_speed: float = 1.0
@@ -212,6 +218,14 @@ class EnvConfig:
                 f"EnvConfig.episode_seconds={self.episode_seconds} is shorter than control_dt={self.control_dt}; allowed [control_dt, 3600]"
             )
         _check_range(self, "hand_control_dt", 0.0, self.control_dt, lo_open=True)
+        if self.physics_timestep is not None:
+            _check_range(self, "physics_timestep", 0.0, 0.02, lo_open=True)
+            ratio = self.hand_control_dt / self.physics_timestep
+            if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+                raise ValueError(
+                    f"EnvConfig.physics_timestep={self.physics_timestep} does not divide hand_control_dt={self.hand_control_dt}; "
+                    "allowed a step that fits a whole number of times into it (e.g. 0.002, 0.004, 0.005)"
+                )
         _check_range(self, "hand_keypoint_dt", 0.0, 100.0, lo_open=True)
         _check_range(self, "hand_speed", 0.0, 100.0)
         if len(self.cambot_max_velocity) != 4 or not all(isinstance(v, (int, float)) and 0 < v <= 10 for v in self.cambot_max_velocity):

@@ -30,6 +30,7 @@ def run(
     precisions: tuple[str, ...] = ("fp32",),
     torso_blocks: tuple[int, ...] = (),
     extra_updates: tuple[int, ...] = (),
+    physics_timesteps: tuple[float, ...] = (),
 ) -> dict[str, Any]:
     """Train ``steps`` env steps per variant; return their shares and rates.
 
@@ -47,6 +48,9 @@ def run(
         extra_updates: values of ``PredictorConfig.extra_updates``, each crossed with the
             rest; a value other than the preset's is reported as ``...-extraK``. Empty: the
             preset's.
+        physics_timesteps: values of ``EnvConfig.physics_timestep`` in seconds, each crossed
+            with the rest; a value other than the preset's is reported as ``...-tsS`` (S in
+            ms). Empty: the preset's.
     """
     from looking.training import train
 
@@ -54,28 +58,33 @@ def run(
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
     own_blocks, own_extra = base.predictor.torso_blocks, base.predictor.extra_updates
-    # (key in the results, acting, precision, torso blocks, extra predictor updates); an fp32
-    # run with the preset's torsos and updates keeps the variant's own name
+    own_ts = base.env.physics_timestep
+    # (key in the results, acting, precision, torso blocks, extra predictor updates, physics
+    # step); an fp32 run with the preset's torsos, updates and step keeps the variant's own name
     runs = [
         (
             name
             + ("" if precision == "fp32" else f"-{precision}")
             + ("" if blocks == own_blocks else f"-blocks{blocks}")
-            + ("" if extra == own_extra else f"-extra{extra}"),
+            + ("" if extra == own_extra else f"-extra{extra}")
+            + ("" if ts == own_ts else f"-ts{1000 * ts:g}"),
             name,
             precision,
             blocks,
             extra,
+            ts,
         )
+        for ts in physics_timesteps or (own_ts,)
         for extra in extra_updates or (own_extra,)
         for blocks in torso_blocks or (own_blocks,)
         for precision in precisions
         for name in variants
     ]
-    for key, name, precision, blocks, extra in runs:
+    for key, name, precision, blocks, extra, ts in runs:
         shaped = with_torso_blocks(base, blocks)
         cfg = dataclasses.replace(
             shaped,
+            env=shaped.env.replace(physics_timestep=ts),
             predictor=dataclasses.replace(shaped.predictor, extra_updates=extra),
             acting=name,
             precision=precision,

@@ -271,6 +271,8 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
         if geom.group == COLLISION_GROUP and geom.name.startswith("robot0:C_"):
             geom.rgba = [0.55, 0.6, 0.68, 1.0]
 
+    if cfg.physics_timestep is not None:
+        spec.option.timestep = cfg.physics_timestep
     _add_cambot(spec, cfg, center)
 
     for name, direction in (("light:key", (0.3, 0.3, -1.0)), ("light:fill", (-0.4, -0.2, -1.0))):
