@@ -145,6 +145,14 @@ def clip_grads(params: object, max_norm: float | None) -> float:
     return float(torch.nn.utils.clip_grad_norm_(params, max_norm))
 
 
+def adam(params: object, lr: float) -> torch.optim.Adam:
+    """Adam over ``params`` with the multi-tensor (``foreach``) loop. Why not torch's CPU
+    default, the per-tensor loop: at the demo's sizes (34 to 42 small tensors) that loop's
+    Python overhead is most of an optimizer step, and the multi-tensor one takes about 2/3 of
+    its time with the same parameters bit for bit (docs/benchmarks.md, "Adam's loop")."""
+    return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
 @torch.no_grad()
 def polyak_(average: nn.Module, online: nn.Module, rate: float) -> None:
     """Move every parameter of ``average`` toward ``online``'s by ``rate`` (in place):
@@ -192,8 +200,8 @@ class D4PG:
         self.tau, self.grad_clip, self.fused = tau, grad_clip, fused
         self.critic_params = [*agent.torso.parameters(), *agent.critic.parameters()]
         self.policy_params = list(agent.policy.parameters())
-        self.critic_opt = torch.optim.Adam(self.critic_params, lr=lr_critic)
-        self.policy_opt = torch.optim.Adam(self.policy_params, lr=lr_policy)
+        self.critic_opt = adam(self.critic_params, lr_critic)
+        self.policy_opt = adam(self.policy_params, lr_policy)
 
     def losses(
         self,
@@ -332,7 +340,7 @@ class Learner:
         self.agent_target = self.d4pg.agent_target
         # Evaluation only: never acts while training, trains nothing (AgentConfig.eval_ema_rate).
         self.agent_ema = None if a.eval_ema_rate is None else copy.deepcopy(self.agent).requires_grad_(False)
-        self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=cfg.predictor.learning_rate)
+        self.predictor_opt = adam(self.predictor.parameters(), cfg.predictor.learning_rate)
         self.updates = 0
         self.sensor_names = cfg.env.target_sensors
         self.reward_kind = cfg.agent.reward
