@@ -87,6 +87,13 @@ def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
     result = json.loads(capsys.readouterr().out)
     assert {"sequential", "sequential-extra1", "speedup_sequential-extra1_over_sequential"} <= set(result)
     assert result["sequential-extra1"]["updates"] == result["sequential"]["updates"] > 0
+    # physics steps: the hand model's own 2 ms is the preset's, so it keeps the plain name
+    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--physics-timestep", "0.002", "0.004", "--threads", "1"])
+    result = json.loads(capsys.readouterr().out)
+    assert {"sequential", "sequential-ts4", "speedup_sequential-ts4_over_sequential"} <= set(result)
+    assert result["sequential-ts4"]["updates"] == result["sequential"]["updates"] > 0
+    with pytest.raises(SystemExit):
+        main(["bench", "train", "--physics-timestep", "0.003"])
     with pytest.raises(SystemExit):
         main(["bench", "train", "--extra-updates", "-1"])
     with pytest.raises(SystemExit):

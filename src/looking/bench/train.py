@@ -19,6 +19,7 @@ from typing import Any
 import torch
 
 from looking.config import preset_config, with_torso_blocks
+from looking.env.scene import hand_model_timestep
 
 
 def run(
@@ -50,7 +51,7 @@ def run(
             preset's.
         physics_timesteps: values of ``EnvConfig.physics_timestep`` in seconds, each crossed
             with the rest; a value other than the preset's is reported as ``...-tsS`` (S in
-            ms). Empty: the preset's.
+            ms; the preset's own, None, is the hand model's 2 ms). Empty: the preset's.
     """
     from looking.training import train
 
@@ -58,7 +59,7 @@ def run(
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
     own_blocks, own_extra = base.predictor.torso_blocks, base.predictor.extra_updates
-    own_ts = base.env.physics_timestep
+    own_ts = base.env.physics_timestep or hand_model_timestep()
     # (key in the results, acting, precision, torso blocks, extra predictor updates, physics
     # step); an fp32 run with the preset's torsos, updates and step keeps the variant's own name
     runs = [
@@ -84,7 +85,7 @@ def run(
         shaped = with_torso_blocks(base, blocks)
         cfg = dataclasses.replace(
             shaped,
-            env=shaped.env.replace(physics_timestep=ts),
+            env=shaped.env if ts == own_ts else shaped.env.replace(physics_timestep=ts),
             predictor=dataclasses.replace(shaped.predictor, extra_updates=extra),
             acting=name,
             precision=precision,

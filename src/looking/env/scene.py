@@ -129,6 +129,12 @@ def _load_hand_spec() -> mujoco.MjSpec:
     return spec
 
 
+def hand_model_timestep() -> float:
+    """The physics step, in seconds, that the installed hand model ships with (the scene's
+    unless ``EnvConfig.physics_timestep`` sets another)."""
+    return float(_load_hand_spec().option.timestep)
+
+
 def _hand_center(spec: mujoco.MjSpec) -> np.ndarray:
     """The hand's centre at its default pose: midway between palm and middle knuckle."""
     model = spec.compile()
