@@ -632,7 +632,7 @@ class RunConfig:
         if contrast and len(contrast) != len(targets):
             raise ValueError(
                 f"AgentConfig.reward_contrast has {len(contrast)} factors for {len(targets)} target sensors {targets}; "
-                "give one per target, in that order, or none"
+                "give one per target, in that order (--agent.reward-contrast C1 C2 ...), or none (--agent.reward-contrast with no value)"
             )
         if self.backend == "warp" and self.curriculum.enabled:
             raise ValueError("RunConfig.curriculum is not implemented for backend='warp'; use the mujoco backend")
@@ -707,6 +707,14 @@ def _cpu_demo() -> RunConfig:
       the budget is 1.25x its slowest seed's 80,000-step milestone. Not yet run on seeds 11 and
       12, where the own policy fails at the budget.
 
+    - wrist deviation's learned reward stretched twice about a uniform guess's
+      (``reward_contrast`` (1, 2); its views differ half as much in their returns as
+      flexion's, and one policy network serves both). Registered before its runs, on four
+      fresh seeds (7, 41, 42, 43) the averaged policy first passes at 40,020 to 60,000 steps
+      and passes at every later milestone to 80,040 from 40,020 (two seeds), 60,000 and
+      80,040: a median of 50,000 against the preset's 60,000 before, the same worst (80,040),
+      so the budget keeps its 1.25x margin (docs/results-cpu-demo.md, session 28).
+
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
     training windows by 2 px (DrQ; not in the paper), which on tuning seed 1 brought the
@@ -726,7 +734,16 @@ def _cpu_demo() -> RunConfig:
             reset_yaw=(-math.pi / 8, math.pi / 8),
         ),
         predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=1e-3, augment_shift=2),
-        agent=AgentConfig(torso_channels=(8, 16, 16), policy_mlp=(64, 64), critic_mlp=(128, 128), policy_lr=3e-4, critic_lr=3e-4, n_step=3, eval_ema_rate=4e-4),
+        agent=AgentConfig(
+            torso_channels=(8, 16, 16),
+            policy_mlp=(64, 64),
+            critic_mlp=(128, 128),
+            policy_lr=3e-4,
+            critic_lr=3e-4,
+            n_step=3,
+            eval_ema_rate=4e-4,
+            reward_contrast=(1.0, 2.0),
+        ),
         replay=ReplayConfig(capacity=20_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
         total_env_steps=100_000,
         milestone_every_steps=10_000,
@@ -768,7 +785,8 @@ def _cpu_paper() -> RunConfig:
         base,
         env=EnvConfig(camera=CameraConfig(kind="foveal")),
         predictor=dataclasses.replace(base.predictor, learning_rate=1e-3),
-        agent=dataclasses.replace(base.agent, critic_lr=3e-4, augment_shift=2, relabel_targets=True),
+        # (cpu-demo's reward contrast is per wrist target and was not measured in this world)
+        agent=dataclasses.replace(base.agent, critic_lr=3e-4, augment_shift=2, relabel_targets=True, reward_contrast=()),
         # Measured with a 100k replay; cpu-demo's 20k replay is not yet measured in this world.
         replay=dataclasses.replace(base.replay, capacity=100_000),
         curriculum=CurriculumConfig(widen_from_updates=2_500, widen_until_updates=20_000),
