@@ -187,7 +187,8 @@ def test_inertia_not_a_dead_band_keeps_brownian_and_untrained_actions_small():
     env = LookAtEnv(cfg)
     task = env.task
     torch.manual_seed(0)
-    _, agent = build_networks(dataclasses.replace(PRESETS["cpu-demo"], env=cfg))  # the demo's small networks
+    demo = PRESETS["cpu-demo"]  # its small networks, for the paper's five targets (so no per-wrist contrast)
+    _, agent = build_networks(dataclasses.replace(demo, env=cfg, agent=dataclasses.replace(demo.agent, reward_contrast=())))
     actor = Actor(agent, len(cfg.target_sensors), 0.0, np.random.default_rng(0))
     rng = np.random.default_rng(0)
     q0 = np.array([0.0, 1.5, 1.0, 0.0])
