@@ -147,7 +147,9 @@ class EnvConfig:
     hand model's own (2 ms). Not in the paper, which does not give its step. Why: physics is
     about a quarter of a ``cpu-demo`` step's wall time, and at 4 ms the hand's wrist angles
     stay within 0.016 rad and the camera within 8 mm of the 2 ms trajectory over an episode
-    of the same controls (docs/benchmarks.md, "The physics step")."""
+    of the same controls (docs/benchmarks.md, "The physics step"): 1.18x the agent steps/s
+    of real ``cpu-demo`` training. In no preset yet: on seed 18 of its registered learning
+    check the predictor started two 5,000-step bins later (docs/results-cpu-demo.md, session 28)."""
     hand_keypoint_dt: float = 1.0
     """Seconds between the Perlin noise's random velocity keypoints."""
     hand_speed: float = 1.0
