@@ -712,10 +712,11 @@ def _cpu_demo() -> RunConfig:
     - wrist deviation's learned reward stretched twice about a uniform guess's
       (``reward_contrast`` (1, 2); its views differ half as much in their returns as
       flexion's, and one policy network serves both). Registered before its runs, on four
-      fresh seeds (7, 41, 42, 43) the averaged policy first passes at 40,020 to 60,000 steps
-      and passes at every later milestone to 80,040 from 40,020 (two seeds), 60,000 and
-      80,040: a median of 50,000 against the preset's 60,000 before, the same worst (80,040),
-      so the budget keeps its 1.25x margin (docs/results-cpu-demo.md, session 28).
+      fresh seeds (7, 41, 42, 43) the averaged policy passes at every milestone to 80,040
+      from 40,020 (two seeds), 60,000 and 80,040: a median of 50,000 against the preset's
+      60,000 before, the same worst (80,040), so the budget keeps its 1.25x margin; with
+      fresh seeds 44 to 46 (40,020, 70,020, 40,020) the median of seven is 40,020
+      (docs/results-cpu-demo.md, session 28).
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
