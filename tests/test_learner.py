@@ -485,12 +485,9 @@ def test_multi_tensor_adam_learns_the_same_bit_for_bit_as_the_per_tensor_loop():
     """The learner's optimizers use Adam's foreach loop for speed (learner.adam); that is a
     change of speed only: the same updates give the same networks as torch's per-tensor loop."""
     fast, slow, batches = _twin_learners(4)
-    for name in ("predictor_opt",):
-        opt = getattr(slow, name)
-        setattr(slow, name, torch.optim.Adam(opt.param_groups[0]["params"], lr=opt.param_groups[0]["lr"], foreach=False))
-    for name in ("critic_opt", "policy_opt"):
-        opt = getattr(slow.d4pg, name)
-        setattr(slow.d4pg, name, torch.optim.Adam(opt.param_groups[0]["params"], lr=opt.param_groups[0]["lr"], foreach=False))
+    for owner, name in ((slow, "predictor_opt"), (slow.d4pg, "critic_opt"), (slow.d4pg, "policy_opt")):
+        group = getattr(owner, name).param_groups[0]
+        setattr(owner, name, torch.optim.Adam(group["params"], lr=group["lr"], foreach=False))
     assert all(g["foreach"] for o in (fast.predictor_opt, fast.d4pg.critic_opt, fast.d4pg.policy_opt) for g in o.param_groups)
     before = _snapshot(fast.agent) + _snapshot(fast.predictor)
     for batch in batches:
