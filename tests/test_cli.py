@@ -68,7 +68,9 @@ def test_bench_learner_and_replay_json(capsys):
 def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
     """bench train runs each asked variant once (a repeat is one run), with the shares and
     rates that docs/benchmarks.md reports, and its ratio to sequential."""
-    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "thread", "sequential", "thread", "--threads", "1"])
+    # (the hand model's own 2 ms is the preset's step, so asking for it keeps the plain names)
+    smoke = ["bench", "train", "--preset", "smoke", "--steps", "40", "--threads", "1"]
+    main([*smoke, "--acting", "thread", "sequential", "thread", "--physics-timestep", "0.002"])
     result = json.loads(capsys.readouterr().out)
     assert set(result) == {"preset", "steps", "seed", "threads", "thread", "sequential", "speedup_thread_over_sequential", "machine"}
     assert result["threads"] == 1
@@ -76,22 +78,15 @@ def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
         r = result[name]
         assert r["agent_steps_per_s"] > 0 and r["updates"] > 0 and 0 < r["learning_share"] <= 1
     assert result["sequential"]["overlap_share"] == 0  # one thing at a time
-    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--precision", "fp32", "bf16", "--torso-blocks", "2", "0", "--threads", "1"])
+    # every other axis crossed in one call (4 runs): each departure from the preset names itself
+    crossed = ["--precision", "fp32", "bf16", "--torso-blocks", "0", "--extra-updates", "0", "1", "--physics-timestep", "0.004"]
+    main([*smoke, "--acting", "sequential", *crossed])
     result = json.loads(capsys.readouterr().out)
-    assert {"sequential", "sequential-bf16", "speedup_sequential-bf16_over_sequential"} <= set(result)
-    assert {"sequential-blocks0", "sequential-bf16-blocks0", "speedup_sequential-blocks0_over_sequential"} <= set(result)
-    # the same run with another precision or torso
-    assert result["sequential-bf16"]["updates"] == result["sequential-blocks0"]["updates"] == result["sequential"]["updates"]
-    # extra predictor updates: the same joint updates (the limiter does not count their batches)
-    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--extra-updates", "0", "1", "--threads", "1"])
-    result = json.loads(capsys.readouterr().out)
-    assert {"sequential", "sequential-extra1", "speedup_sequential-extra1_over_sequential"} <= set(result)
-    assert result["sequential-extra1"]["updates"] == result["sequential"]["updates"] > 0
-    # physics steps: the hand model's own 2 ms is the preset's, so it keeps the plain name
-    main(["bench", "train", "--preset", "smoke", "--steps", "40", "--acting", "sequential", "--physics-timestep", "0.002", "0.004", "--threads", "1"])
-    result = json.loads(capsys.readouterr().out)
-    assert {"sequential", "sequential-ts4", "speedup_sequential-ts4_over_sequential"} <= set(result)
-    assert result["sequential-ts4"]["updates"] == result["sequential"]["updates"] > 0
+    keys = {"sequential-blocks0-ts4", "sequential-bf16-blocks0-ts4", "sequential-blocks0-extra1-ts4", "sequential-bf16-blocks0-extra1-ts4"}
+    assert keys <= set(result) and "sequential" not in result
+    # the same joint updates whatever the precision, torso, step or extra predictor updates
+    # (the limiter does not count the extra updates' batches)
+    assert len({result[k]["updates"] for k in keys}) == 1 and result["sequential-blocks0-ts4"]["updates"] > 0
     with pytest.raises(SystemExit):
         main(["bench", "train", "--physics-timestep", "0.003"])
     with pytest.raises(SystemExit):
