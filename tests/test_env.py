@@ -446,6 +446,10 @@ def test_a_coarser_physics_step_keeps_the_episode_that_the_same_controls_drive()
     assert np.ptp(w2, axis=0).min() > 0.2 and np.linalg.norm(np.diff(c2, axis=0), axis=1).sum() > 0.5  # both move
     assert np.abs(w4 - w2).max() < 0.05  # rad
     assert np.linalg.norm(c4 - c2, axis=1).max() < 0.03  # m
+    # cpu-demo steps at 4 ms (measured on six fresh seeds, docs/results-cpu-demo.md); the paper's
+    # preset and the paper's world keep the hand model's own step
+    assert PRESETS["cpu-demo"].env.physics_timestep == 0.004
+    assert PRESETS["paper"].env.physics_timestep is None and PRESETS["cpu-paper"].env.physics_timestep is None
 
 
 def test_perlin_driver_interpolates_keypoints():

@@ -148,8 +148,9 @@ class EnvConfig:
     about a quarter of a ``cpu-demo`` step's wall time, and at 4 ms the hand's wrist angles
     stay within 0.016 rad and the camera within 8 mm of the 2 ms trajectory over an episode
     of the same controls (docs/benchmarks.md, "The physics step"): 1.18x the agent steps/s
-    of real ``cpu-demo`` training. In no preset yet: on seed 18 of its registered learning
-    check the predictor started two 5,000-step bins later (docs/results-cpu-demo.md, session 28)."""
+    of real ``cpu-demo`` training (1.24x on session 29's host). ``cpu-demo``'s since session 29:
+    on six fresh seeds its lasting passes were at 40,020 to 50,040 steps (docs/results-cpu-demo.md,
+    "The 4 ms physics step on fresh seeds"); no other preset has it (none was measured)."""
     hand_keypoint_dt: float = 1.0
     """Seconds between the Perlin noise's random velocity keypoints."""
     hand_speed: float = 1.0
@@ -695,7 +696,7 @@ def _cpu_demo() -> RunConfig:
       deviation within 2,000 updates, but trained on every view since the start it sat 1.2
       nats worse at the policy's views; the small replay keeps its data on the views the
       policy now visits (docs/results-cpu-demo.md, "A smaller replay");
-    - 100,000 agent steps (about 24,500 updates), 1.25x the 80,000 by which the five report
+    - (until session 29) 100,000 agent steps, 1.25x the 80,000 by which the five report
       seeds (7, 11, 12, 13, 14, none tuned on) had all passed the demo's tests; run on to the
       budget, seeds 7, 13 and 14 pass there and seeds 11 and 12 fail wrist deviation again
       (its policy has not settled on a view); fresh seeds 15 to 22 pass there. So the run's own
@@ -716,7 +717,15 @@ def _cpu_demo() -> RunConfig:
       from 40,020 (two seeds), 60,000 and 80,040: a median of 50,000 against the preset's
       60,000 before, the same worst (80,040), so the budget keeps its 1.25x margin; with
       fresh seeds 44 to 46 (40,020, 70,020, 40,020) the median of seven is 40,020
-      (docs/results-cpu-demo.md, session 28).
+      (docs/results-cpu-demo.md, session 28);
+    - a 4 ms physics step (``EnvConfig.physics_timestep`` 0.004; the hand model's is 2 ms),
+      1.24x the agent steps/s alone; the wrist angles stay within 0.016 rad of the 2 ms path.
+      Registered before its runs, on six fresh seeds (7, 47 to 51) the averaged policy passes
+      at every milestone to 80,040 from 40,020 on one and from 50,040 on five: the worst
+      seed at 50,040 (about 12 minutes alone), the median in wall time level with the 2 ms
+      step's (docs/results-cpu-demo.md, session 29);
+    - 70,000 agent steps (about 17,000 updates), 1.4x the slowest of those six seeds' lasting
+      passes; every one of them passes at 70,020.
 
     Added for speed (docs/results-cpu-demo.md, "What each means gave"): 3-step returns (as
     Acme's D4PG; the paper does not say) and random-shift augmentation of the predictor's
@@ -735,6 +744,7 @@ def _cpu_demo() -> RunConfig:
             reset_elevation=(0.3, 1.4),
             reset_distance=(0.3, 0.6),
             reset_yaw=(-math.pi / 8, math.pi / 8),
+            physics_timestep=0.004,
         ),
         predictor=PredictorConfig(torso_channels=(8, 16, 16), mlp=(128,), learning_rate=1e-3, augment_shift=2),
         agent=AgentConfig(
@@ -748,7 +758,7 @@ def _cpu_demo() -> RunConfig:
             reward_contrast=(1.0, 2.0),
         ),
         replay=ReplayConfig(capacity=20_000, batch_size=32, samples_per_insert=8.0, min_size=2_000),
-        total_env_steps=100_000,
+        total_env_steps=70_000,
         milestone_every_steps=10_000,
         checkpoint_every_s=300.0,
         log_every_updates=100,
