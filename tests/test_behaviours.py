@@ -222,37 +222,3 @@ def test_swapped_policy_tells_the_next_targets_one_hot():
     assert batched.act(vec, explore=False).tolist() == [[0, 0, 1, 0]]
     with pytest.raises(ValueError, match="'swapped'"):
         Actor(_EchoAgent(), 5, 0.0, np.random.default_rng(0), policy="other")
-
-
-def test_correlated_exploration_noise_has_its_rho_and_sigma_and_restarts_each_episode():
-    """AgentConfig.noise_correlation: AR(1) noise of std sigma whose lag-1 correlation within
-    an episode is rho; rho = 0 is the independent noise, draw for draw; each episode restarts."""
-    from looking.training.actor import Actor, BatchedActor
-
-    obs = {"image": np.zeros((1, 4, 4, 3), np.uint8), "target": np.zeros(5, np.float32)}  # the echo agent acts 0
-
-    def noise(rho: float, episodes: int = 40, steps: int = 50) -> np.ndarray:
-        actor = Actor(_EchoAgent(), 5, 0.1, np.random.default_rng(3), noise_correlation=rho)
-        out = []
-        for _ in range(episodes):
-            actor.begin_episode(obs)
-            out.append([actor.act(obs) for _ in range(steps)])
-        return np.asarray(out, np.float64)  # [episodes, steps, 4]
-
-    plain = noise(0.0)
-    draws = np.random.default_rng(3).normal(0.0, 0.1, (40 * 50, 4)).reshape(40, 50, 4)
-    np.testing.assert_allclose(plain, np.clip(draws, -1, 1).astype(np.float32), rtol=0, atol=0)
-    for rho in (0.0, 0.8):
-        e = noise(rho)
-        lag1 = np.corrcoef(e[:, 1:].ravel(), e[:, :-1].ravel())[0, 1]
-        assert abs(lag1 - rho) < 0.05, (rho, lag1)
-        assert abs(e.std() / 0.1 - 1.0) < 0.1, e.std()
-        # Across an episode boundary the process restarts: last step of one, first of the next.
-        across = np.corrcoef(e[1:, 0].ravel(), e[:-1, -1].ravel())[0, 1]
-        assert abs(across) < 0.15, across
-    batched = BatchedActor(_EchoAgent(), 0.1, torch.Generator().manual_seed(0), noise_correlation=0.8)
-    vec = {"image": obs["image"][None].repeat(64, 0), "target": obs["target"][None].repeat(64, 0)}
-    batched.begin_episode(vec)
-    steps = torch.stack([batched.act(vec) for _ in range(50)])  # [steps, worlds, 4]
-    lag1 = np.corrcoef(steps[1:].ravel().numpy(), steps[:-1].ravel().numpy())[0, 1]
-    assert abs(lag1 - 0.8) < 0.05 and abs(float(steps.std()) / 0.1 - 1.0) < 0.1

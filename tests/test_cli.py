@@ -49,15 +49,13 @@ def test_bad_flag_fails_cleanly():
 
 
 def test_bench_learner_and_replay_json(capsys):
-    main(["bench", "learner", "--preset", "smoke", "--batch-size", "4", "--updates", "2", "--torso-blocks", "0"])
+    main(["bench", "learner", "--preset", "smoke", "--batch-size", "4", "--updates", "2"])
     result = json.loads(capsys.readouterr().out)
     for camera in ("conventional", "foveal"):
-        assert result[camera]["updates_per_s"] > 0 and result[camera]["plain_updates_per_s"] > 0
-        assert result[camera]["blocks0_updates_per_s"] > 0 and result[camera]["blocks0_speedup"] > 0
+        assert result[camera]["updates_per_s"] > 0 and result[camera]["bf16_updates_per_s"] > 0
         assert result[camera]["relabel_updates_per_s"] > 0 and result[camera]["relabel_cost"] > 0
         assert result[camera]["ema_updates_per_s"] > 0 and result[camera]["ema_cost"] > 0
-        assert result[camera]["projection_speedup"] > 0 and result[camera]["predictor_only_updates_per_s"] > 0
-        assert result[camera]["predictor_only_projection_speedup"] > 0
+        assert result[camera]["predictor_only_updates_per_s"] > 0
         assert result[camera]["shift_slices_ms"] > 0 and result[camera]["shift_gather_ms"] > 0
     assert result["machine"]["cpus_usable"] >= 1 and isinstance(result["machine"]["cpu_bf16"], bool)  # where it ran
     main(["bench", "replay", "--capacity", "2000", "--batch-size", "16"])
@@ -65,36 +63,22 @@ def test_bench_learner_and_replay_json(capsys):
     assert result["bytes_per_transition_over_frame"] <= 1.1 and result["sample_ms"] > 0
 
 
-def test_bench_train_times_the_ways_of_acting_asked_for(capsys):
+def test_bench_train_times_each_variant_asked_for_once_and_names_its_departures(capsys):
     """bench train runs each asked variant once (a repeat is one run), with the shares and
-    rates that docs/benchmarks.md reports, and its ratio to sequential."""
-    # (the hand model's own 2 ms is the preset's step, so asking for it keeps the plain names)
+    rates that docs/benchmarks.md reports, and each variant's ratio to the preset's own run."""
     smoke = ["bench", "train", "--preset", "smoke", "--steps", "40", "--threads", "1"]
-    main([*smoke, "--acting", "thread", "sequential", "thread", "--physics-timestep", "0.002"])
+    # (the hand model's own 2 ms is the smoke preset's step, so asking for it keeps the plain name)
+    main([*smoke, "--physics-timestep", "0.002", "0.004", "0.002"])
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"preset", "steps", "seed", "threads", "thread", "sequential", "speedup_thread_over_sequential", "machine"}
+    assert set(result) == {"preset", "steps", "seed", "threads", "machine", "smoke", "smoke-ts4", "speedup_smoke-ts4_over_smoke"}
     assert result["threads"] == 1
-    for name in ("thread", "sequential"):
+    for name in ("smoke", "smoke-ts4"):
         r = result[name]
-        assert r["agent_steps_per_s"] > 0 and r["updates"] > 0 and 0 < r["learning_share"] <= 1
-    assert result["sequential"]["overlap_share"] == 0  # one thing at a time
-    # every other axis crossed in one call (4 runs): each departure from the preset names itself
-    crossed = ["--precision", "fp32", "bf16", "--torso-blocks", "0", "--extra-updates", "0", "1", "--physics-timestep", "0.004"]
-    main([*smoke, "--acting", "sequential", *crossed])
-    result = json.loads(capsys.readouterr().out)
-    keys = {"sequential-blocks0-ts4", "sequential-bf16-blocks0-ts4", "sequential-blocks0-extra1-ts4", "sequential-bf16-blocks0-extra1-ts4"}
-    assert keys <= set(result) and "sequential" not in result
-    # the same joint updates whatever the precision, torso, step or extra predictor updates
-    # (the limiter does not count the extra updates' batches)
-    assert len({result[k]["updates"] for k in keys}) == 1 and result["sequential-blocks0-ts4"]["updates"] > 0
+        assert r["agent_steps_per_s"] > 0 and r["updates"] > 0 and 0 < r["learning_share"] <= 1 and 0 < r["acting_share"] < 1
+    # the same updates whatever the physics step (the limiter counts env steps)
+    assert result["smoke"]["updates"] == result["smoke-ts4"]["updates"]
     with pytest.raises(SystemExit):
         main(["bench", "train", "--physics-timestep", "0.003"])
-    with pytest.raises(SystemExit):
-        main(["bench", "train", "--extra-updates", "-1"])
-    with pytest.raises(SystemExit):
-        main(["bench", "train", "--torso-blocks", "-1"])
-    with pytest.raises(SystemExit):
-        main(["bench", "train", "--threads", "-1"])
 
 
 def test_experiment_passes_the_warp_backend_to_every_run(monkeypatch, tmp_path, capsys):

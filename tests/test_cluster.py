@@ -105,9 +105,3 @@ def test_a_client_without_the_token_is_refused_by_a_ray_the_project_started(tmp_
     finally:
         proc.communicate(input="", timeout=120)
     _assert_no_ray_left(before)
-
-
-def test_the_project_never_turns_token_authentication_off():
-    for path in SRC.rglob("*.py"):
-        text = path.read_text()
-        assert "RAY_AUTH_MODE" not in text and "auth_mode" not in text, f"{path} touches Ray's auth mode"

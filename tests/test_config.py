@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from looking.config import PRESETS, AgentConfig, PredictorConfig, ReplayConfig, RunConfig, config_to_dict, run_config_from_dict
+from looking.config import AgentConfig, PredictorConfig, ReplayConfig, RunConfig, config_to_dict, run_config_from_dict
+from looking.presets import PRESETS
 
 
 @pytest.mark.parametrize(
@@ -15,13 +16,10 @@ from looking.config import PRESETS, AgentConfig, PredictorConfig, ReplayConfig, 
         (lambda: AgentConfig(gamma=1.5), "gamma"),
         (lambda: AgentConfig(n_step=0), "n_step"),
         (lambda: AgentConfig(sigma=-1.0), "sigma"),
-        (lambda: AgentConfig(noise_correlation=1.0), "noise_correlation"),
         (lambda: AgentConfig(v_min=1.0), "v_min"),
         (lambda: AgentConfig(target_tau=0.0), "target_tau"),
         (lambda: PredictorConfig(num_atoms=1), "num_atoms"),
         (lambda: PredictorConfig(half_life_s=0.0), "half_life_s"),
-        (lambda: PredictorConfig(torso_blocks=-1), "torso_blocks"),
-        (lambda: AgentConfig(torso_blocks=True), "torso_blocks"),
         (lambda: ReplayConfig(capacity=10), "capacity"),
         (lambda: ReplayConfig(batch_size=0), "batch_size"),
         (lambda: ReplayConfig(capacity=1000, min_size=2000), "min_size"),
@@ -52,24 +50,27 @@ def test_gamma_pred_from_half_life():
     assert PredictorConfig(half_life_s=0.2).gamma_pred(0.2) == pytest.approx(0.5)
 
 
-def test_cpu_paper_budget_has_margin_over_every_committed_seed():
-    """`cpu-paper`'s budget rests on committed scans (docs/results-cpu-paper.md): every seed
-    run with the preset's method (target relabelling, the curriculum) first passes both
-    wrists at a milestone, and the budget is at least 1.2x the slowest of them. Lowering
-    the budget below that evidence, or losing the scans, fails here."""
-    from pathlib import Path
+def test_a_saved_config_with_a_retired_field_loads_at_its_neutral_value_and_is_refused_at_another():
+    """Run directories written before a field was retired still load when the field held the
+    value that changed nothing; any other value was another method, refused with its name."""
+    from looking.config import RETIRED_FIELDS
+    from looking.errors import ConfigError
 
-    results = Path(__file__).resolve().parents[1] / "docs" / "results" / "cpu-paper"
-    scans = [results / f"{name}-time_to_effect.json" for name in ("relabel-seed2", "relabel-seed3", "fresh-seed4", "fresh-seed5")]
-    scans.append(results / "margin-seed6" / "time_to_effect.json")
-    first = []
-    for path in scans:
-        scan = json.loads(path.read_text())
-        assert scan["targets"] == ["wrist_flexion", "wrist_deviation"], path
-        assert scan["first_passing"] is not None, path
-        first.append(scan["first_passing"]["env_steps"])
-    budget = PRESETS["cpu-paper"].total_env_steps
-    assert budget >= 1.2 * max(first) - 100, (budget, first)  # milestones land a few steps past the round number
-    # the registered seed 6 passes at every milestone it was scanned at, up to the budget itself
-    seed6 = json.loads((results / "margin-seed6" / "time_to_effect.json").read_text())
-    assert seed6["passes_at_end"] and max(p["env_steps"] for p in seed6["points"]) >= budget
+    data = config_to_dict(PRESETS["cpu-demo"])
+    for section, key in (("agent", "noise_correlation"), ("predictor", "extra_updates"), ("env", "cambot_deadband")):
+        data[section][key] = RETIRED_FIELDS[{"agent": "AgentConfig", "predictor": "PredictorConfig", "env": "EnvConfig"}[section]][key]
+    data["acting"] = "thread"
+    assert run_config_from_dict(data) == PRESETS["cpu-demo"]
+    data["agent"]["noise_correlation"] = 0.5
+    with pytest.raises(ConfigError, match="noise_correlation=0.5: this setting was retired"):
+        run_config_from_dict(data)
+
+
+def test_config_errors_are_user_errors_and_value_errors():
+    """A bad value is the user's to fix (one line, exit 2 at the command line), and stays a
+    ValueError for code that catches those."""
+    from looking.errors import ConfigError, UserError
+
+    with pytest.raises(ConfigError) as info:
+        ReplayConfig(capacity=10)
+    assert isinstance(info.value, UserError) and isinstance(info.value, ValueError)

@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from looking.config import FRONTAL_RESET_RANGES, PRESETS, CurriculumConfig, EnvConfig, RunConfig, config_to_dict, run_config_from_dict
-from looking.curriculum import reset_options, reset_ranges, widening
+from looking.config import FRONTAL_RESET_RANGES, CurriculumConfig, EnvConfig, RunConfig, config_to_dict, run_config_from_dict
 from looking.env.gym import LookAtEnv
+from looking.env.reset import reset_options, reset_ranges, widening
+from looking.presets import PRESETS
 
 
 def _approx(ranges):

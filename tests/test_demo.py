@@ -95,8 +95,8 @@ def test_unpaired_episodes_are_detected():
 def test_demo_experiment_end_to_end(tmp_path):
     """The whole command at smoke scale: every job, the two extra policies on the agent's
     episodes (paired), the report with its figures; a rerun does nothing again."""
-    from looking.config import preset_config
     from looking.experiment import plan, run_experiment
+    from looking.presets import preset_config
 
     jobs = plan("demo", preset_config("cpu-demo"), 2)
     assert [j.name for j in jobs] == ["ours-s0", "random-s0", "blind-s0", "ours-s1", "random-s1", "blind-s1"]

@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from looking.config import PRESETS
+from looking.presets import PRESETS
 from looking.replay import Episode
 from looking.training.checkpoint import latest_checkpoint, load_state
 from looking.training.distributed import ReplayService
@@ -79,9 +79,7 @@ def _limiter_gap(rec: dict) -> float:
 def test_two_actor_run_limits_its_ratio_resumes_and_leaves_no_processes(tmp_path):
     before = _ray_pids()
     run = tmp_path / "run"
-    # (with one extra predictor update per joint update: its batches, drawn from the replay
-    # actor, must not count against the limiter checked below)
-    first = _train("--run-dir", str(run), "--total-env-steps", "300", "--eval-every-s", "5", "--predictor.extra-updates", "1")
+    first = _train("--run-dir", str(run), "--total-env-steps", "300", "--eval-every-s", "5")
     assert first.returncode == 0, first.stderr[-3000:]
     _assert_no_ray_left(before)
 
@@ -115,7 +113,7 @@ def test_two_actor_run_limits_its_ratio_resumes_and_leaves_no_processes(tmp_path
     # Resume the distributed run with a larger budget.
     state = load_state(latest_checkpoint(run))
     predictor_steps = {int(v["step"]) for v in state["learner"]["predictor_opt"]["state"].values()}
-    assert predictor_steps == {2 * state["learner"]["updates"]}
+    assert predictor_steps == {state["learner"]["updates"]}  # one predictor step per learner update
     second = _train("--resume", str(run), "--total-env-steps", "500")
     assert second.returncode == 0, second.stderr[-3000:]
     _assert_no_ray_left(before)

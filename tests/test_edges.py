@@ -17,8 +17,8 @@ import torch
 
 import looking
 from looking.cli import main
-from looking.config import PRESETS
 from looking.errors import CheckpointError, DiskFull, RunDirError, RunLocked
+from looking.presets import PRESETS
 from looking.training import train
 from looking.training.checkpoint import RunLock, checkpoints, latest_checkpoint, load_state
 

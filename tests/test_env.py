@@ -13,13 +13,14 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import looking
-from looking.config import PRESETS, CameraConfig, EnvConfig
+from looking.config import CameraConfig, EnvConfig
 from looking.env.camera import CameraGeometry
 from looking.env.driver import PerlinDriver
 from looking.env.gym import ENV_ID, LookAtEnv
 from looking.env.scene import CAMBOT_RANGES, PROP_GROUP
 from looking.env.sensors import SensorNoise
 from looking.env.task import LookAtTask
+from looking.presets import PRESETS
 
 CAMERAS = ["foveal", "conventional"]
 
@@ -183,7 +184,6 @@ def test_inertia_not_a_dead_band_keeps_brownian_and_untrained_actions_small():
     from looking.training.actor import Actor
 
     cfg = EnvConfig()
-    assert cfg.cambot_deadband == 0.0
     env = LookAtEnv(cfg)
     task = env.task
     torch.manual_seed(0)

@@ -19,7 +19,7 @@ OVERRIDES = {"total_env_steps": 120}
 
 
 def test_plan_lists_every_run_the_table_and_figures_need():
-    from looking.config import PRESETS
+    from looking.presets import PRESETS
 
     base = PRESETS["smoke"]
     jobs = plan("table1", base, seeds=2)
@@ -152,15 +152,18 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
 
 @pytest.mark.timeout(900)  # Ray's workers run at low priority: on a loaded machine this takes minutes
 @pytest.mark.xdist_group("ray")  # it starts Ray (conftest.py)
-def test_a_parallel_sweep_that_fails_reruns_only_its_unfinished_jobs(tmp_path):
+def test_a_parallel_sweep_that_fails_reruns_only_its_unfinished_jobs(tmp_path, capsys):
     """The occluder sweep's two seeds as parallel Ray tasks: the first attempt's s1 cannot
-    write its directory, so the sweep raises after s0 finishes; the rerun does only s1."""
+    write its directory, so the sweep fails after s0 finishes (with the traceback, as a
+    failure it did not classify, and the advice to rerun); the rerun does only s1."""
     occ = tmp_path / "occluder"
     occ.mkdir()
     (occ / "occluder-s1").write_text("in the way")
     parallel = ["experiment", "occluder", "--out", str(occ), "--seeds", "2", "--parallel-jobs", "2", "--no-report", *TINY]
-    with pytest.raises(RuntimeError, match="rerun the same command"):
+    with pytest.raises(SystemExit) as exc:
         main(parallel)
+    err = capsys.readouterr().err
+    assert exc.value.code == 1 and "rerun the same command" in err and "Traceback" in err and "this is a bug" in err
     first = json.loads((occ / "experiment.json").read_text())
     assert first["jobs"] == {"occluder-s0": "done", "occluder-s1": "pending"}
     s0_done = (occ / "occluder-s0" / "eval" / "agent.json").stat().st_mtime_ns
@@ -176,8 +179,8 @@ def test_a_parallel_sweep_that_fails_reruns_only_its_unfinished_jobs(tmp_path):
 def test_a_parallel_sweep_shows_where_its_running_jobs_are(tmp_path):
     """The line a parallel sweep shows: each job's last recorded env steps of its budget, read
     from its metrics even while a record is half written; a job without metrics is running."""
-    from looking.config import PRESETS
     from looking.experiment import Job, jobs_progress, last_env_steps
+    from looking.presets import PRESETS
 
     run = tmp_path / "a-s0"
     run.mkdir()
@@ -192,7 +195,7 @@ def test_a_parallel_sweep_shows_where_its_running_jobs_are(tmp_path):
 def test_an_oracle_sweep_stopped_before_its_result_gets_one(tmp_path, monkeypatch):
     """Every pose file written but no result (stopped in between): rerunning the experiment
     writes the result from the pose files without computing a pose again."""
-    from looking.config import PRESETS
+    from looking.presets import PRESETS
 
     computed = []
 
@@ -217,7 +220,7 @@ def test_the_demo_evaluates_an_occluder_run_with_its_board_hidden_too(tmp_path):
     same episodes with each board hidden (the board-detour test's second half)."""
     import dataclasses
 
-    from looking.config import PRESETS
+    from looking.presets import PRESETS
     from looking.training import train
 
     smoke = PRESETS["smoke"]

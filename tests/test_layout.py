@@ -1,4 +1,5 @@
-"""The package's layering: no import cycles between its modules (function-level imports included)."""
+"""The package's layering: arrows only downward through the layers of :data:`LAYERS`, and no
+import cycles between its modules (function-level imports included)."""
 
 from __future__ import annotations
 
@@ -66,10 +67,55 @@ def test_the_cycle_finder_finds_a_cycle():
     assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
+#: The package's layers, bottom first: a module may import modules of its own layer or of
+#: layers below it, never above. A module belongs to the layer of its longest matching prefix.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("looking.errors", "looking.config", "looking.machine"),
+    ("looking.presets",),
+    ("looking.env",),
+    ("looking.nets", "looking.losses", "looking.optim", "looking.augment", "looking.reward", "looking.replay"),
+    ("looking.d4pg",),
+    ("looking.learner",),
+    ("looking.evaluation.metrics",),
+    ("looking.training",),
+    ("looking.evaluation",),
+    ("looking.analysis",),
+    ("looking.experiment",),
+    ("looking.bench", "looking.cli", "looking"),
+)
+
+
+def layer_of(module: str) -> int:
+    """The index in :data:`LAYERS` of ``module``'s longest matching prefix."""
+    best, depth = None, -1
+    for i, prefixes in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > depth:
+                best, depth = i, len(prefix)
+    assert best is not None, f"{module} is in no layer of LAYERS"
+    return best
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """Every (module, dependency) where the dependency sits in a higher layer."""
+    return sorted((m, d) for m, deps in graph.items() for d in deps if d in graph and layer_of(d) > layer_of(m))
+
+
+def test_imports_only_run_downward():
+    assert upward_imports(_graph()) == []
+
+
+def test_the_layer_check_finds_an_upward_import():
+    assert layer_of("looking.evaluation.metrics") < layer_of("looking.training.loop") < layer_of("looking.evaluation.rollouts")
+    assert upward_imports({"looking.training.loop": {"looking.analysis.report"}, "looking.analysis.report": set()}) == [
+        ("looking.training.loop", "looking.analysis.report")
+    ]
+
+
 def test_environment_imports_no_training_or_analysis_code():
     for module, deps in _graph().items():
         if module.startswith("looking.env"):
-            bad = {d for d in deps if not d.startswith(("looking.env", "looking.config"))}
+            bad = {d for d in deps if not d.startswith(("looking.env", "looking.config", "looking.errors"))}
             assert not bad, (module, bad)
 
 

@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from looking.config import PRESETS, AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
+from looking.config import AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
 from looking.learner import Learner, TrainingDiverged, prediction_errors
 from looking.losses import categorical_td_loss
 from looking.nets.impala import frames_to_input
+from looking.presets import PRESETS
 from looking.replay import Episode, Replay
 
 BOUNDS = np.array([[0.0, 40.0], [-0.7, 0.5]])
@@ -65,16 +66,15 @@ def _twin_learners(batches: int, **agent: object) -> tuple[Learner, Learner, lis
     return plain, changed, sampled
 
 
-def _learner_with_rates(cfg: RunConfig, predictor: float, critic: float, policy: float, fused: bool) -> Learner:
+def _learner_with_rates(cfg: RunConfig, predictor: float, critic: float, policy: float) -> Learner:
     cfg = dataclasses.replace(
         cfg,
         predictor=dataclasses.replace(cfg.predictor, learning_rate=predictor),
         agent=dataclasses.replace(cfg.agent, critic_lr=critic, policy_lr=policy),
     )
-    return Learner(cfg, BOUNDS, fused=fused)
+    return Learner(cfg, BOUNDS)
 
 
-@pytest.mark.parametrize("fused", [True, False])
 @pytest.mark.parametrize(
     "rates,moves",
     [
@@ -83,11 +83,11 @@ def _learner_with_rates(cfg: RunConfig, predictor: float, critic: float, policy:
         ((0.0, 0.0, 1e-3), {"policy"}),  # DPG goes through the critic but never moves it
     ],
 )
-def test_each_loss_moves_only_its_own_parameters(fused, rates, moves):
+def test_each_loss_moves_only_its_own_parameters(rates, moves):
     torch.manual_seed(0)
     cfg = tiny_config()
     batch = filled_replay(cfg).sample(8)
-    learner = _learner_with_rates(cfg, *rates, fused=fused)
+    learner = _learner_with_rates(cfg, *rates)
     parts = {"predictor": learner.predictor, "policy": learner.agent.policy, "critic": learner.agent.critic, "torso": learner.agent.torso}
     before = {name: _snapshot(module) for name, module in parts.items()}
     learner.step(batch)
@@ -95,11 +95,11 @@ def test_each_loss_moves_only_its_own_parameters(fused, rates, moves):
     assert changed == moves
 
 
-@pytest.mark.parametrize("n_step,reward", [(1, "ce"), (3, "ce"), (1, "kl")])
-def test_reward_time_indexing_on_a_hand_made_sequence(n_step, reward):
-    """r_{t+i} = -L^{target}_{t+i+1}: the error at the view the action led to, in the chosen unit."""
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_reward_time_indexing_on_a_hand_made_sequence(n_step):
+    """r_{t+i} = -L^{target}_{t+i+1}: the error at the view the action led to."""
     torch.manual_seed(0)
-    cfg = tiny_config(n_step=n_step, reward=reward)
+    cfg = tiny_config(n_step=n_step)
     learner = Learner(cfg, BOUNDS)
     rng = np.random.default_rng(1)
     episode = random_episode(rng, steps=10, target=1)
@@ -110,7 +110,7 @@ def test_reward_time_indexing_on_a_hand_made_sequence(n_step, reward):
     prev = torch.cat([frames[:1], frames[:-1]])
     x = frames_to_input(torch.stack([prev, frames], 1), channels_last=True)
     both = prediction_errors(learner.predictor, x, torch.from_numpy(episode.sensors[1:]), learner.sup)
-    errors = (both.L if reward == "ce" else both.KL)[:, 1].numpy()
+    errors = both.L[:, 1].numpy()
     batch = replay.sample(64)
     starts = np.array([np.where((episode.frames == b[1]).all(axis=(1, 2, 3, 4)))[0][0] for b in batch.frames])
     rewards = learner.rewards(batch).numpy()
@@ -173,14 +173,12 @@ def test_L_is_the_td_loss_and_KL_is_L_minus_the_target_entropy():
     assert float(errors.KL.mean()) < float(errors.L.mean()) - 1.0
 
 
-def test_reward_bound_follows_the_reward_unit():
+def test_reward_bound_is_one_and_a_half_uniform_guesses():
     k = 51
-    ce = Learner(tiny_config(), BOUNDS).sup
-    kl = Learner(tiny_config(reward="kl"), BOUNDS).sup
-    assert ce.reward_bound == pytest.approx(1.5 * math.log(k)) and kl.reward_bound == pytest.approx(1.25 * math.log(k))
-    assert float(ce.critic_atoms[0]) == pytest.approx(-1.5 * math.log(k) / (1 - 0.95))
-    with pytest.raises(ValueError, match="AgentConfig.reward"):
-        AgentConfig(reward="mse")
+    sup = Learner(tiny_config(), BOUNDS).sup
+    assert sup.reward_bound == pytest.approx(1.5 * math.log(k))
+    assert float(sup.critic_atoms[0]) == pytest.approx(-1.5 * math.log(k) / (1 - 0.95))
+    assert Learner(tiny_config(reward_bound=2.0), BOUNDS).sup.reward_bound == 2.0
 
 
 def test_random_shift_is_a_crop_of_the_replicate_padded_window_shared_by_its_frames():
@@ -205,15 +203,6 @@ def test_random_shift_is_a_crop_of_the_replicate_padded_window_shared_by_its_fra
     assert torch.equal(crop_by_gather(frames, offsets, 2), shifted) and torch.equal(crop_by_slices(frames, offsets, 2), shifted)
     with pytest.raises(ValueError):
         random_shift(frames, -1)
-    # scales="widest": scale 0 moves exactly as above, the narrow scales are left as they were
-    torch.manual_seed(1)
-    widest = random_shift(frames, 2, scales="widest")
-    assert torch.equal(widest[:, :, 0], shifted[:, :, 0]) and torch.equal(widest[:, :, 1:], frames[:, :, 1:])
-    assert not torch.equal(shifted[:, :, 1:], frames[:, :, 1:])
-    with pytest.raises(ValueError, match="scales"):
-        random_shift(frames, 2, scales="narrowest")
-    with pytest.raises(ValueError, match="augment_scales"):
-        PredictorConfig(augment_scales="narrowest")
 
 
 def test_augmented_learner_updates_and_its_reward_of_a_batch_is_unshifted():
@@ -240,8 +229,7 @@ def test_augmented_learner_updates_and_its_reward_of_a_batch_is_unshifted():
     assert m_aug["predictor_loss"] != m_plain["predictor_loss"]  # the predictor saw shifted windows
 
 
-@pytest.mark.parametrize("fused", [True, False])
-def test_relabelled_losses_are_the_mean_of_each_targets_losses(fused):
+def test_relabelled_losses_are_the_mean_of_each_targets_losses():
     """relabel_targets trains each transition once per target with that target's own reward:
     its critic and policy losses are the means of the losses the plain update computes with
     every transition's target set to sensor 0, then to sensor 1; its predictor loss is the
@@ -250,12 +238,12 @@ def test_relabelled_losses_are_the_mean_of_each_targets_losses(fused):
     relabel = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, relabel_targets=True))
     batch = filled_replay(cfg).sample(8)
     torch.manual_seed(0)
-    learner = Learner(relabel, BOUNDS, fused=fused)
+    learner = Learner(relabel, BOUNDS)
     state = copy.deepcopy(learner.state_dict())  # the step below changes the tensors in place
     both = _losses_of_one_step(learner, batch)
     per_target = []
     for target in (0, 1):
-        plain = Learner(cfg, BOUNDS, fused=fused)
+        plain = Learner(cfg, BOUNDS)
         plain.load_state_dict(state)
         forced = dataclasses.replace(batch, target=np.full_like(batch.target, target))
         per_target.append(_losses_of_one_step(plain, forced))
@@ -276,10 +264,10 @@ def test_an_agent_that_cannot_learn_costs_only_the_predictor_update():
     cfg = tiny_config()
     batch = filled_replay(cfg).sample(8)
     torch.manual_seed(0)
-    frozen = _learner_with_rates(cfg, 1e-3, 0.0, 0.0, fused=True)
+    frozen = _learner_with_rates(cfg, 1e-3, 0.0, 0.0)
     torch.manual_seed(0)
-    alone = _learner_with_rates(cfg, 1e-3, 0.0, 0.0, fused=True)
-    assert not frozen.agent_learns and _learner_with_rates(cfg, 1e-3, 1e-4, 0.0, fused=True).agent_learns
+    alone = _learner_with_rates(cfg, 1e-3, 0.0, 0.0)
+    assert not frozen.agent_learns and _learner_with_rates(cfg, 1e-3, 1e-4, 0.0).agent_learns
     agent_before = _snapshot(frozen.agent)
     torch.manual_seed(1)
     metrics = frozen.step(batch)
@@ -342,115 +330,6 @@ def test_evaluating_the_average_of_a_run_that_keeps_none_is_a_clear_error():
     assert acting_net(kept, "ema") == (kept.agent_ema, "agent")
     with pytest.raises(ValueError, match="eval_ema_rate"):
         AgentConfig(eval_ema_rate=0.0)
-
-
-def test_policy_waits_its_start_update_while_predictor_and_critic_learn():
-    """AgentConfig.policy_start_updates: before it the policy head and its Adam state are
-    untouched while the predictor and the critic learn; from it on the policy learns; with
-    the default 0 it learns from the first update."""
-    cfg = tiny_config()
-    wait_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, policy_start_updates=2))
-    replay = filled_replay(cfg)
-    batches = [replay.sample(8) for _ in range(3)]
-    torch.manual_seed(0)
-    waiting = Learner(wait_cfg, BOUNDS)
-    policy0, critic0, predictor0 = _snapshot(waiting.agent.policy), _snapshot(waiting.agent.critic), _snapshot(waiting.predictor)
-    for batch in batches[:2]:
-        metrics = waiting.step(batch)
-        assert metrics["grad_norm_policy"] == 0.0
-    assert not _changed(policy0, waiting.agent.policy) and not waiting.d4pg.policy_opt.state
-    assert _changed(critic0, waiting.agent.critic) and _changed(predictor0, waiting.predictor)
-    assert waiting.step(batches[2])["grad_norm_policy"] > 0 and _changed(policy0, waiting.agent.policy)
-
-    torch.manual_seed(0)
-    at_once = Learner(cfg, BOUNDS)  # the default, 0: the policy learns from the first update
-    policy0 = _snapshot(at_once.agent.policy)
-    assert at_once.step(batches[0])["grad_norm_policy"] > 0 and _changed(policy0, at_once.agent.policy)
-
-    with pytest.raises(ValueError, match="policy_start_updates"):
-        AgentConfig(policy_start_updates=-1)
-
-
-@pytest.mark.parametrize("blocks", [0, 1])
-def test_torso_blocks_set_each_torsos_residual_blocks_and_the_learner_still_learns(blocks):
-    """``torso_blocks`` builds that many residual blocks per group in the predictor's and the
-    agent's torsos (2, IMPALA's, by default), with the same features out, and a learner on it
-    still fits the predictor to a fixed batch."""
-    from looking.nets.impala import ResidualBlock
-
-    base = tiny_config()
-    cfg = dataclasses.replace(
-        base,
-        predictor=dataclasses.replace(base.predictor, torso_blocks=blocks, learning_rate=3e-3),
-        agent=dataclasses.replace(base.agent, torso_blocks=blocks),
-    )
-    torch.manual_seed(0)
-    learner, default = Learner(cfg, BOUNDS), Learner(base, BOUNDS)
-    for net, ref in ((learner.predictor.torso, default.predictor.torso), (learner.agent.torso, default.agent.torso)):
-        groups = len(cfg.predictor.torso_channels)
-        assert sum(isinstance(m, ResidualBlock) for m in net.modules()) == blocks * groups
-        assert sum(isinstance(m, ResidualBlock) for m in ref.modules()) == 2 * groups
-        assert net.out_features == ref.out_features
-    batch = filled_replay(cfg).sample(cfg.replay.batch_size)
-    first = learner.step(batch)["predictor_loss"]
-    for _ in range(40):
-        last = learner.step(batch)["predictor_loss"]
-    assert last < first - 0.3
-
-
-def test_action_penalty_adds_the_mean_squared_action_and_waits_for_its_start_update():
-    """AgentConfig.action_penalty: the policy loss grows by exactly the weight times the mean
-    squared action; its gradient alone shrinks the actions; and in a Learner it is absent
-    before ``action_penalty_start_updates`` (the same update as without it) and present from it."""
-    from looking.learner import D4PG
-    from looking.losses import uniform_support
-    from looking.nets.heads import Agent
-
-    torch.manual_seed(0)
-    agent = Agent(in_channels=6, resolution=4, num_targets=2, num_atoms=11, torso_channels=(4,), policy_hidden=(16,), critic_hidden=(16,))
-    d4pg = D4PG(agent, uniform_support(-10.0, 0.0, 11), lr_policy=1e-2, lr_critic=0.0, tau=0.0, grad_clip=None)
-    x_t, x_tn = torch.rand(16, 6, 4, 4), torch.rand(16, 6, 4, 4)
-    onehot = torch.eye(2)[torch.arange(16) % 2]
-    args = (x_t, x_tn, onehot, torch.rand(16, 4) * 2 - 1, -torch.rand(16), torch.full((16,), 0.9))
-    _, plain, _ = d4pg.losses(*args)
-    _, penalized, _ = d4pg.losses(*args, action_penalty=0.5)
-    with torch.no_grad():
-        mean_sq = agent.act(x_t, onehot).square().mean()
-    torch.testing.assert_close(penalized - plain, 0.5 * mean_sq)
-    # a penalty that dominates the critic's gradient pulls every action towards zero
-    _, strong, _ = d4pg.losses(*args, action_penalty=1e3)
-    grads = torch.autograd.grad(strong, d4pg.policy_params)
-    with torch.no_grad():
-        for p, g in zip(d4pg.policy_params, grads):
-            p -= 1e-4 * g
-        assert agent.act(x_t, onehot).square().mean() < mean_sq
-
-    plain_l, pen_l, batches = _twin_learners(3, action_penalty=0.5, action_penalty_start_updates=1, action_penalty_stop_updates=2)
-    for i, batch in enumerate(batches[:2]):
-        torch.manual_seed(1)
-        m_plain = plain_l.step(batch)
-        torch.manual_seed(1)
-        m_pen = pen_l.step(batch)
-        if i == 0:  # before its start: the same update
-            assert m_pen["policy_loss"] == m_plain["policy_loss"]
-            assert all(torch.equal(a, b) for a, b in zip(plain_l.agent.parameters(), pen_l.agent.parameters()))
-        else:  # from it: the policy's gradient differs (the untrained actions are small, so the loss barely moves)
-            assert m_pen["grad_norm_policy"] != m_plain["grad_norm_policy"]
-            assert _changed(_snapshot(plain_l.agent.policy), pen_l.agent.policy)
-            assert all(torch.equal(a, b) for a, b in zip(plain_l.predictor.parameters(), pen_l.predictor.parameters()))
-    # from its stop update on, the policy's gradient is the plain one again (the networks have
-    # diverged, so compare copies of the penalized learner, configured three ways, on one batch)
-    def grad_at_update_2(**changes: object) -> float:
-        learner = copy.deepcopy(pen_l)
-        learner.cfg = dataclasses.replace(learner.cfg, agent=dataclasses.replace(learner.cfg.agent, **changes))
-        torch.manual_seed(1)
-        return learner.step(batches[2])["grad_norm_policy"]
-
-    assert grad_at_update_2() == grad_at_update_2(action_penalty=0.0, action_penalty_stop_updates=None)
-    assert grad_at_update_2() != grad_at_update_2(action_penalty_stop_updates=None)  # (without a stop it still pulls)
-    for bad in (dict(action_penalty=-1.0), dict(action_penalty_start_updates=-1), dict(action_penalty_stop_updates=0)):
-        with pytest.raises(ValueError, match=next(iter(bad))):
-            AgentConfig(**bad)
 
 
 def test_reward_contrast_stretches_each_targets_rewards_about_a_uniform_guess():

@@ -26,9 +26,10 @@ def test_oracle_beats_random_beats_blind_on_wrist_flexion():
     on wrist flexion. The views are cpu-demo's frontal reset: at this budget a predictor
     generalizes across those views, not across the whole sphere (docs/evaluation.md,
     "Random against Blind at CPU scale")."""
-    from looking.config import PRESETS, AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
+    from looking.config import AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
     from looking.evaluation.baselines import BLIND_POSE, ORACLE_POSES
     from looking.evaluation.predictor_only import compare_views
+    from looking.presets import PRESETS
 
     demo = PRESETS["cpu-demo"].env
     cfg = RunConfig(

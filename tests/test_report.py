@@ -12,7 +12,6 @@ import shutil
 import numpy as np
 import pytest
 
-from looking.analysis.curves import episode_series
 from looking.analysis.paper_figures import binned_band
 from looking.analysis.table import (
     build_table,
@@ -25,9 +24,10 @@ from looking.analysis.table import (
     to_markdown,
     welch_p,
 )
-from looking.config import PRESETS
 from looking.evaluation.baselines import predictor_updates
 from looking.evaluation.methods import method_config, method_of
+from looking.presets import PRESETS
+from looking.training.curves import episode_series
 
 SENSORS = ("a", "b")
 
@@ -302,13 +302,13 @@ def test_a_predictor_job_started_before_a_new_config_field_still_continues(tmp_p
 
     cfg = _fixed_smoke()
     config = po.config_to_dict(cfg)
-    del config["agent"]["action_penalty_stop_updates"]  # as a job from before that field
+    del config["agent"]["eval_ema_rate"]  # as a job from before that field
     state = tmp_path / "partial"
     state.mkdir()
     fingerprint = {"config": config, "episodes": 3, "updates": 6, "seed": 4, "camera_policy": "zero"}
     (state / "job.json").write_text(json.dumps(fingerprint))
     po._Resumable(state, {**fingerprint, "config": po.config_to_dict(cfg)}, 1e9).claim()  # accepted
-    changed = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, action_penalty_stop_updates=7))
+    changed = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, eval_ema_rate=1e-3))
     with pytest.raises(Exception, match="other settings"):
         po._Resumable(state, {**fingerprint, "config": po.config_to_dict(changed)}, 1e9).claim()
 
@@ -376,7 +376,7 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     import dataclasses
 
     from looking.analysis.effect import effect_at, effect_markdown, time_to_effect
-    from looking.config import PRESETS
+    from looking.presets import PRESETS
     from looking.training import train
     from looking.training.checkpoint import milestones
 
@@ -417,9 +417,10 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     # looking evaluate --milestone: the first milestone at or after the steps asked for
     from looking.cli import main
 
+    # (by default with the policy the run is judged by: its weight average, named in the file and the result)
     main(["evaluate", str(run), "--milestone", "30", "--episodes-per-target", "1", "--seed", "5"])
-    kept = json.loads((run / "eval" / "agent-step_0000000040.json").read_text())
-    assert kept["checkpoint"] == "step_0000000040" and kept["env_steps"] == 40
+    kept = json.loads((run / "eval" / "ema-step_0000000040.json").read_text())
+    assert kept["checkpoint"] == "step_0000000040" and kept["env_steps"] == 40 and kept["policy"] == "ema"
     # the same policy as time_to_effect's at that milestone: its first episode of the same seed
     cached = json.loads((run / "eval" / "effect" / "milestones-step_0000000040-agent-e2-s5.json").read_text())
     assert kept["per_target"]["wrist_flexion"]["end_L"] == cached["per_target"]["wrist_flexion"]["end_L"][:1]

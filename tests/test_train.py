@@ -15,9 +15,9 @@ import pytest
 import torch
 
 from looking.cli import main
-from looking.config import PRESETS
 from looking.errors import RunLocked
 from looking.learner import Learner, TrainingDiverged
+from looking.presets import PRESETS
 from looking.training import train
 from looking.training.checkpoint import latest_checkpoint, load_state
 from looking.training.logger import read_metrics
@@ -87,73 +87,6 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
     # the resumed run's curve does not double back
     steps = [r["env_steps"] for r in read_metrics(tmp_path / "a") if r["kind"] == "episode"]
     assert steps == sorted(steps) and len(steps) == len(set(steps))
-
-
-class _InlineExecutor:
-    """A ThreadPoolExecutor stand-in that runs each submitted call at once, in this thread."""
-
-    def __init__(self, *args, **kwargs):
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def submit(self, fn, *args):
-        from concurrent.futures import Future
-
-        future = Future()
-        future.set_result(fn(*args))
-        return future
-
-
-def test_acting_beside_learning_changes_when_not_what_is_learned(tmp_path, monkeypatch):
-    """acting="thread" and "process" play the next episode beside the updates; the same
-    schedule run in one thread gives bit-identical weights, the summary records the overlap,
-    and a run acting in a process resumes exactly."""
-    torch.set_num_threads(1)
-    cfg = small(total=160, acting="thread")
-    threaded = train(cfg, tmp_path / "threaded", progress=False)
-    process = train(dataclasses.replace(cfg, acting="process", total_env_steps=80), tmp_path / "process", progress=False)
-    train(None, tmp_path / "process", resume=True, progress=False, total_env_steps=160)
-    monkeypatch.setattr("looking.training.loop.ThreadPoolExecutor", _InlineExecutor)
-    inline = train(cfg, tmp_path / "inline", progress=False)
-    a, b, c = (_params(tmp_path / r) for r in ("threaded", "inline", "process"))
-    for key in a:
-        assert torch.equal(a[key], b[key]) and torch.equal(a[key], c[key]), key
-    assert threaded["updates"] == inline["updates"] > 0 and process["overlap_s"] > 0.0
-    assert threaded["overlap_s"] > 0.0 and inline["overlap_s"] < threaded["overlap_s"]
-    for key in ("acting_share", "learning_share", "overlap_share"):
-        assert 0.0 <= threaded[key] <= 1.0
-    with pytest.raises(ValueError, match="acting"):
-        small(acting="fork")
-
-
-def _adam_steps(opt_state: dict) -> set[int]:
-    return {int(v["step"]) for v in opt_state["state"].values()}
-
-
-def test_extra_predictor_updates_train_the_predictor_alone_and_leave_the_limiter_as_it_is(tmp_path):
-    """``PredictorConfig.extra_updates`` k: after each joint update, k predictor-only updates
-    on their own batches. The joint updates per env step and the limiter's count are those
-    of the run without them; the predictor's optimizer takes (1 + k) steps per joint update,
-    the critic's one; and the runs differ, since the rewards come from the predictor."""
-    torch.set_num_threads(1)
-    plain = train(small(total=240), tmp_path / "plain", progress=False)
-    cfg = small(total=240, predictor=dataclasses.replace(SMOKE.predictor, extra_updates=2))
-    extra = train(cfg, tmp_path / "extra", progress=False)
-    assert extra["updates"] == plain["updates"] > 0
-    assert extra["samples_per_insert"] == plain["samples_per_insert"]
-    state = load_state(latest_checkpoint(tmp_path / "extra"))["learner"]
-    assert state["updates"] == extra["updates"]
-    assert _adam_steps(state["predictor_opt"]) == {3 * extra["updates"]}
-    assert _adam_steps(state["critic_opt"]) == {extra["updates"]}
-    a, b = _params(tmp_path / "plain"), _params(tmp_path / "extra")
-    assert any(not torch.equal(a[k], b[k]) for k in a if k.startswith("predictor."))
-    with pytest.raises(ValueError, match="extra_updates"):
-        dataclasses.replace(SMOKE.predictor, extra_updates=9)
 
 
 def test_kill_dash_nine_then_resume(tmp_path):

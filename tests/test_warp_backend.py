@@ -270,7 +270,8 @@ def test_batched_actor_acts_for_every_world_as_the_single_actor_does():
 
 
 def test_warp_config_is_validated():
-    from looking.config import PRESETS, ReplayConfig, preset_config
+    from looking.config import ReplayConfig
+    from looking.presets import PRESETS, preset_config
 
     with pytest.raises(ValueError, match="actors"):
         preset_config("smoke", backend="warp", actors=2)

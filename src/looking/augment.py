@@ -3,10 +3,8 @@
 Each window of a batch is padded by ``pad`` pixels (edge pixels repeated) and cropped back
 to its size at one random offset, the same offset for every frame, position and scale of
 that window: the pair x_j = (f_{j-1}, f_j) keeps its motion and the TD pair (x_j, x_{j+1})
-stays one view. A foveal camera's scales either all move by the same number of pixels (so by
-different angles: scale k's pixel is 2**-k of the widest one's), or only the widest scale
-moves and the narrow ones stay put (``scales="widest"``); docs/learning.md says which the
-presets use and what the measurement showed.
+stays one view. A foveal camera's scales all move by the same number of pixels (so by
+different angles: scale k's pixel is 2**-k of the widest one's).
 
 The learner applies it to the windows it trains on only; acting, evaluation and the
 per-episode metrics never see shifted frames.
@@ -17,7 +15,7 @@ from __future__ import annotations
 import torch
 
 
-def random_shift(frames: torch.Tensor, pad: int, generator: torch.Generator | None = None, scales: str = "all") -> torch.Tensor:
+def random_shift(frames: torch.Tensor, pad: int, generator: torch.Generator | None = None) -> torch.Tensor:
     """Shift every window of ``frames`` by up to ``pad`` pixels in each image axis.
 
     Args:
@@ -25,8 +23,6 @@ def random_shift(frames: torch.Tensor, pad: int, generator: torch.Generator | No
         pad: largest shift in pixels (0 returns ``frames`` itself).
         generator: source of the offsets (None: torch's global generator, which runs
             checkpoint and restore).
-        scales: ``"all"``: every scale of a window moves by its offset; ``"widest"``: only
-            scale 0 (the widest) moves, the others are returned as they are.
 
     Returns:
         A new tensor of the same shape and dtype; window b is
@@ -34,14 +30,8 @@ def random_shift(frames: torch.Tensor, pad: int, generator: torch.Generator | No
     """
     if pad < 0:
         raise ValueError(f"pad={pad} must be >= 0")
-    if scales not in ("all", "widest"):
-        raise ValueError(f"scales={scales!r} is invalid; allowed 'all' or 'widest'")
     if pad == 0:
         return frames
-    if scales == "widest" and frames.shape[2] > 1:
-        out = frames.clone()
-        out[:, :, :1] = random_shift(frames[:, :, :1], pad, generator)
-        return out
     offsets = torch.randint(0, 2 * pad + 1, (frames.shape[0], 2), generator=generator, device="cpu")
     # Two exact ways to the same crops: on a CPU, slices of one padded copy (2.3x to 3.5x
     # faster than the gathers at cpu-paper sizes; docs/benchmarks.md); elsewhere the gathers,

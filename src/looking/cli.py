@@ -12,6 +12,7 @@ import json
 import logging
 import os
 import sys
+import traceback
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -21,6 +22,60 @@ import tyro
 import looking  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from looking.config import EnvConfig
 from looking.errors import UserError
+
+
+def _reflow_field_help() -> None:
+    """Let tyro join a field docstring's wrapped lines. tyro keeps a line break before every
+    line that does not start with a letter, and it sees the docstring's indentation first, so
+    each wrapped line of help would start a new line of ``--help``: here the lines of a
+    paragraph are joined first, and only blank lines and ``- `` items break them."""
+    import inspect
+
+    from tyro import _strings
+
+    if getattr(_strings.remove_single_line_breaks, "_looking", False):
+        return
+    original = _strings.remove_single_line_breaks
+
+    def reflow(helptext: str) -> str:
+        lines = inspect.cleandoc(helptext).split("\n")
+        out: list[str] = []
+        for line in lines:
+            starts_item = line.lstrip().startswith(("- ", "* "))
+            if out and line.strip() and out[-1].strip() and not starts_item:
+                out[-1] += " " + line.strip()
+            else:
+                out.append(line)
+        return original("\n".join(out))
+
+    reflow._looking = True  # type: ignore[attr-defined]
+    _strings.remove_single_line_breaks = reflow
+
+
+_reflow_field_help()
+
+
+def _join_arg_lines(doc: str | None) -> str | None:
+    """A function docstring with each ``Args:`` entry on one line, so that tyro (which keeps
+    an argument's line breaks) wraps its help to the terminal instead of at the source's breaks."""
+    if not doc:
+        return doc
+    out: list[str] = []
+    in_args, indent_of_name = False, None
+    for line in doc.split("\n"):
+        stripped = line.strip()
+        if stripped == "Args:":
+            in_args, indent_of_name = True, None
+        elif in_args and not stripped:
+            in_args = False
+        elif in_args:
+            indent = len(line) - len(line.lstrip())
+            indent_of_name = indent if indent_of_name is None else indent_of_name
+            if indent > indent_of_name and out:
+                out[-1] += " " + stripped
+                continue
+        out.append(line)
+    return "\n".join(out)
 
 
 class _ParseErrors(io.StringIO):
@@ -139,32 +194,29 @@ def bench(
     backend: Literal["mujoco", "warp"] = "mujoco",
     num_worlds: int = 4,
     camera: Literal["conventional", "foveal"] = "foveal",
-    acting: tuple[Literal["process", "thread", "sequential"], ...] = ("process", "thread", "sequential"),
     threads: int = 0,
     precision: tuple[Literal["fp32", "bf16"], ...] = ("fp32",),
-    torso_blocks: tuple[int, ...] = (),
-    extra_updates: tuple[int, ...] = (),
     physics_timestep: tuple[float, ...] = (),
 ) -> None:
     """Run a benchmark and print its JSON (compare ratios, not absolute rates).
 
     Args:
         which: ``env``: agent steps/s of the foveal and conventional environments against
-            physics alone and a naive renderer. ``learner``: updates/s, fused against
-            plain, both cameras. ``replay``: bytes per transition and batch sampling time.
+            physics alone and a naive renderer. ``learner``: updates/s of the preset's
+            update and its variants (bf16, relabelling, weight average, predictor only), both cameras. ``replay``: bytes per transition and batch sampling time.
             ``nstep``: D4PG on the toy problem for n = 1, 3, 5 (the n-step measurement).
             ``actors``: env steps/s with 1 and 2 Ray actors feeding one replay service,
             learner paused, and their ratio. ``train``: real training of ``--preset``
-            (default there: cpu-demo) for ``--steps`` env steps (default there: 6000), acting
-            ahead in a thread against sequential: acting, learning and overlapped shares,
-            agent steps/s and updates/s.
+            (default there: cpu-demo) for ``--steps`` env steps (default there: 6000) in each
+            ``--precision`` and ``--physics-timestep``: acting and learning shares, agent
+            steps/s and updates/s.
         steps: agent steps timed per variant (env, train).
         naive_steps: agent steps timed for the slow naive variant (env).
         batch_size: batch size (learner, replay).
         updates: updates timed per variant (learner); hundreds of updates per toy run (nstep).
         device: torch device for the learner benchmark (auto: cuda when available).
         capacity: replay capacity to fill (replay).
-        compile: also time the fused update under torch.compile (learner; compiling takes minutes on a CPU).
+        compile: also time the update under torch.compile (learner; compiling takes minutes on a CPU).
         preset: the networks and n-step of which preset to time (learner), whose
             environment and agent to act with (actors; default there: cpu-small).
         seed: seed of everything.
@@ -176,30 +228,17 @@ def bench(
             (auto: cuda when available, else warp's CPU device).
         num_worlds: worlds stepped together (env with --backend warp).
         camera: the camera (env with --backend warp).
-        acting: the ways of acting to time, one run each (train; e.g. ``sequential`` alone
-            for a preset's steps/s alone on this machine).
         threads: torch intra-op threads of every variant (train; 0: torch's default).
-        precision: the learner precisions to time, each with every ``--acting`` (train; a
-            bf16 run is reported as ``NAME-bf16``; bf16 pays only on CPUs with bf16 units).
-        torso_blocks: residual blocks per torso group to time, both torsos together (train,
-            each crossed with ``--acting`` and ``--precision``, reported as ``NAME-blocksB``
-            where B is not the preset's; learner, as ``fused_blocksB`` with its
-            ``blocksB_speedup`` over the preset's fused update). Empty: the preset's only.
-        extra_updates: extra predictor-only updates per joint update to time
-            (``PredictorConfig.extra_updates``; train, each crossed with the rest, reported as
-            ``NAME-extraK`` where K is not the preset's). Empty: the preset's only.
+        precision: the learner precisions to time (train; a bf16 run is reported as
+            ``PRESET-bf16``; bf16 pays only on CPUs with bf16 units).
         physics_timestep: MuJoCo integration steps to time, in seconds
             (``EnvConfig.physics_timestep``; train, each crossed with the rest, reported as
-            ``NAME-tsS`` with S in ms where it is not the preset's). Empty: the preset's only.
+            ``PRESET-tsS`` with S in ms where it is not the preset's). Empty: the preset's only.
     """
     _setup_logging()
-    for b in torso_blocks:
-        _at_least("--torso-blocks", b, 0)
-    for k in extra_updates:
-        _at_least("--extra-updates", k, 0)
     if which == "env" and backend == "warp":
         from looking.bench.env import run_warp
-        from looking.training.loop import resolve_device
+        from looking.machine import resolve_device
 
         result = run_warp(num_worlds=num_worlds, steps=steps, device=str(resolve_device(device)), camera=camera, seed=seed)
     elif which == "env":
@@ -210,7 +249,7 @@ def bench(
         from looking.bench.learner import run as run_learner
 
         result = run_learner(
-            batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile, preset=preset, torso_blocks=tuple(dict.fromkeys(torso_blocks))
+            batch_size=batch_size, updates=updates, device=device, seed=seed, compile=compile, preset=preset
         )
     elif which == "actors":
         from looking.bench.actors import run as run_actors
@@ -231,10 +270,7 @@ def bench(
             steps=6000 if steps == 240 else steps,
             seed=seed,
             threads=threads,
-            variants=tuple(dict.fromkeys(acting)),
             precisions=tuple(dict.fromkeys(precision)),
-            torso_blocks=tuple(dict.fromkeys(torso_blocks)),
-            extra_updates=tuple(dict.fromkeys(extra_updates)),
             physics_timesteps=tuple(dict.fromkeys(physics_timestep)),
         )
     elif which == "replay":
@@ -258,7 +294,7 @@ def bench(
 def evaluate(
     run_dir: Annotated[Path, tyro.conf.Positional],
     episodes_per_target: int = 5,
-    policy: Literal["agent", "ema", "swapped", "random", "zero"] = "agent",
+    policy: Literal["agent", "ema", "swapped", "random", "zero"] | None = None,
     out: Path | None = None,
     seed: int = 10_000,
     milestone: int | None = None,
@@ -275,11 +311,12 @@ def evaluate(
     Args:
         run_dir: the run directory.
         episodes_per_target: episodes for each target sensor.
-        policy: ``agent`` (the trained policy), ``ema`` (the average of its weights, kept
-            by runs trained with --agent.eval-ema-rate), ``swapped`` (the trained policy told the
-            next target's one-hot, scored on the episode's own target: the swapped-target
-            test), ``random`` (uniform actions) or ``zero`` (the camera holds still), each
-            with the run's predictor.
+        policy: default: the policy the run is judged by (``ema`` where it keeps an average
+            of its agent's weights, --agent.eval-ema-rate, else ``agent``). ``agent``: the
+            trained policy's own weights; ``ema``: that average; ``swapped``: the run's
+            policy told the next target's one-hot, scored on the episode's own target (the
+            swapped-target test); ``random`` (uniform actions) or ``zero`` (the camera holds
+            still); each with the run's predictor. The output names the policy evaluated.
         out: JSON file (default: RUN_DIR/eval/POLICY.json; with --milestone
             RUN_DIR/eval/POLICY-step_N.json).
         seed: seed of the evaluation episodes.
@@ -310,7 +347,7 @@ def evaluate(
         hide_occluder=hide_occluder,
         targets=targets or None,
     )
-    print(json.dumps({"out": str(path), "policy": policy, "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
+    print(json.dumps({"out": str(path), "policy": result["policy"], "env_steps": result["env_steps"], "summary": result["summary"]}, indent=2))
 
 
 def time_to_effect(
@@ -321,7 +358,7 @@ def time_to_effect(
     from_steps: int = 0,
     targets: tuple[str, ...] = (),
     milestones_only: bool = False,
-    policy: Literal["agent", "ema"] = "agent",
+    policy: Literal["agent", "ema"] | None = None,
     no_progress: bool = False,
 ) -> None:
     """The earliest point of a run at which its policy passes the demo's improvement test:
@@ -345,12 +382,15 @@ def time_to_effect(
             the run's).
         milestones_only: leave out the latest checkpoint (follow a run that is still
             training: each call evaluates only the milestones that are new since the last).
-        policy: ``agent`` (the run's policy) or ``ema`` (its weight average, kept by runs
-            trained with --agent.eval-ema-rate; written to RUN_DIR/eval/time_to_effect-ema.json).
+        policy: default: the policy each run is judged by (``ema`` where it keeps a weight
+            average, --agent.eval-ema-rate, else ``agent``). ``agent``: the run's own policy;
+            ``ema``: its weight average (written to RUN_DIR/eval/time_to_effect-ema.json).
         no_progress: no progress bar.
     """
     from looking.analysis.effect import effect_markdown, runs_markdown
     from looking.analysis.effect import time_to_effect as scan
+    from looking.evaluation.rollouts import evaluation_policy
+    from looking.training.checkpoint import load_run_config
 
     _setup_logging()
     _at_least("--episodes-per-target", episodes_per_target, 2)  # a paired t-test needs two episodes
@@ -360,10 +400,8 @@ def time_to_effect(
         raise UserError("time-to-effect needs at least one run directory")
     summaries = {}
     for run_dir in run_dirs:
-        try:
-            summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None, milestones_only=milestones_only, policy=policy)
-        except ValueError as error:
-            raise UserError(str(error)) from None
+        chosen = policy or evaluation_policy(load_run_config(run_dir))
+        summary = scan(run_dir, episodes_per_target, seed, alpha, progress=not no_progress, from_steps=from_steps, targets=targets or None, milestones_only=milestones_only, policy=chosen)
         if len(run_dirs) > 1:
             print(f"## {run_dir}\n")
         print(effect_markdown(summary) + "\n")
@@ -405,8 +443,8 @@ def baseline(
             same OUT; the one that finds every pose done writes the result (default: all).
         no_progress: no progress bars.
     """
-    from looking.config import PRESETS, preset_config
     from looking.evaluation.baselines import ORACLE_POSES, oracle_poses_left, run_baseline
+    from looking.presets import PRESETS, preset_config
 
     _setup_logging()
     if preset not in PRESETS:
@@ -506,8 +544,8 @@ def experiment(
         no_report: skip the report at the end.
         no_progress: no progress bars.
     """
-    from looking.config import PRESETS
     from looking.experiment import experiment_default, run_experiment
+    from looking.presets import PRESETS
 
     _setup_logging()
     preset = preset or experiment_default(name, "preset")  # it names the default directory
@@ -545,6 +583,7 @@ def video(
     target: str | None = None,
     out: Path | None = None,
     seed: int = 0,
+    policy: Literal["agent", "ema"] | None = None,
 ) -> None:
     """An episode of a trained run as MP4 (or GIF): the third-person view above the agent's
     scales, without exploration noise.
@@ -554,8 +593,11 @@ def video(
         target: target sensor name (default: the first of the run's targets).
         out: .mp4 or .gif file (default RUN_DIR/videos/episode_TARGET_sSEED.mp4).
         seed: reset seed of the episode.
+        policy: default: the policy the run is judged by (``ema`` where it keeps a weight
+            average, else ``agent``); ``agent``: its policy's own weights; ``ema``: the average.
     """
     from looking.analysis.episodes import record_run_episodes, write_video
+    from looking.evaluation.rollouts import evaluation_policy
     from looking.training.checkpoint import load_run_config
 
     _setup_logging()
@@ -564,9 +606,10 @@ def video(
     name = target or names[0]
     if name not in names:
         raise UserError(f"--target {name!r} is not one of the run's targets {', '.join(names)}")
-    (rec,) = record_run_episodes(run_dir, [{"seed": seed, "target": names.index(name)}], overview=True)
+    chosen = policy or evaluation_policy(cfg)
+    (rec,) = record_run_episodes(run_dir, [{"seed": seed, "target": names.index(name)}], overview=True, policy=chosen)
     path = write_video(rec, out or run_dir / "videos" / f"episode_{name}_s{seed}.mp4")
-    print(path)
+    print(json.dumps({"out": str(path), "policy": chosen}))
 
 
 TRAIN_HELP = """usage: looking train [--preset {presets}] [--run-dir DIR] [--resume RUN_DIR] [--no-progress] [CONFIG FLAGS]
@@ -598,7 +641,8 @@ def train_cli(argv: list[str]) -> dict:
     import argparse
     import time
 
-    from looking.config import PRESETS, RunConfig
+    from looking.config import RunConfig
+    from looking.presets import PRESETS
     from looking.training import train
     from looking.training.loop import RESUME_OVERRIDES
 
@@ -633,18 +677,6 @@ def train_cli(argv: list[str]) -> dict:
     return summary
 
 
-#: Exceptions that report a user's mistake or a damaged input, printed as one line (exit 2).
-USER_ERRORS: tuple[type[BaseException], ...] = (
-    UserError,
-    FileNotFoundError,
-    FileExistsError,
-    NotADirectoryError,
-    IsADirectoryError,
-    PermissionError,
-    ValueError,
-)
-
-
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     if isinstance(exc, OSError) and exc.filename and exc.strerror and not isinstance(exc, UserError):
@@ -653,10 +685,19 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _is_user_error(exc: BaseException) -> bool:
+    """A mistake the user can fix, as classified where it was raised (:mod:`looking.errors`),
+    or the machine's own state: a full disk, a permission, a missing optional extra."""
     from looking.env.warp_backend import MissingBackend
 
-    disk_full = isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
-    return isinstance(exc, (*USER_ERRORS, MissingBackend)) or disk_full
+    environment = isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM)
+    return isinstance(exc, (UserError, MissingBackend)) or environment
+
+
+#: What the command prints under the traceback of an exception that is not a user's mistake.
+BUG_REPORT = (
+    "{prefix}: this is a bug in looking, not a mistake in the command. Please report it with the command line, "
+    "the traceback above, `pip show looking mujoco torch` and, for a run, its config.json."
+)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -665,7 +706,8 @@ def main(argv: list[str] | None = None) -> None:
     A user's mistake or a damaged input (a missing or damaged run directory or checkpoint,
     an unknown sensor, an invalid value, a locked run, a full disk, a missing extra) ends
     with one line on stderr and exit status 2, and writes nothing; ``--debug`` (anywhere on
-    the command line) or ``LOOKING_DEBUG=1`` shows the traceback instead.
+    the command line) or ``LOOKING_DEBUG=1`` shows the traceback instead. Any other exception
+    is a bug: its traceback is printed, then one line saying what to include in a report.
     """
     args = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in args or os.environ.get("LOOKING_DEBUG", "") not in ("", "0")
@@ -682,8 +724,14 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(2) from None
         raise
     except Exception as exc:
-        if debug or not _is_user_error(exc):
+        if debug:
             raise
+        if not _is_user_error(exc):
+            if sys.stderr is parsing:
+                sys.stderr = parsing.real
+            traceback.print_exc()
+            print(BUG_REPORT.format(prefix=prefix), file=sys.stderr)
+            raise SystemExit(1) from None
         print(f"{prefix}: {_one_line(exc)} (--debug shows the traceback)", file=sys.stderr)
         raise SystemExit(2) from None
     finally:
@@ -696,20 +744,23 @@ def _main(args: list[str]) -> None:
     if args and args[0] == "train":
         train_cli(args[1:])
         return
+    commands = {
+        "view": view,
+        "sensors": sensors,
+        "calibrate": calibrate,
+        "bench": bench,
+        "evaluate": evaluate,
+        "time-to-effect": time_to_effect,
+        "train": _train_placeholder,
+        "baseline": baseline,
+        "report": report,
+        "experiment": experiment,
+        "video": video,
+    }
+    for command in commands.values():
+        command.__doc__ = _join_arg_lines(command.__doc__)
     tyro.extras.subcommand_cli_from_dict(
-        {
-            "view": view,
-            "sensors": sensors,
-            "calibrate": calibrate,
-            "bench": bench,
-            "evaluate": evaluate,
-            "time-to-effect": time_to_effect,
-            "train": _train_placeholder,
-            "baseline": baseline,
-            "report": report,
-            "experiment": experiment,
-            "video": video,
-        },
+        commands,
         args=args,
         description="looking: a camera robot that learns where to look by self-prediction.",
     )

@@ -42,10 +42,12 @@ from typing import Any
 
 from tqdm import tqdm
 
-from looking.config import RunConfig, preset_config
+from looking.config import RunConfig
+from looking.errors import ConfigError
 from looking.evaluation import baselines
 from looking.evaluation.baselines import run_baseline
 from looking.evaluation.methods import TRAINED_METHODS
+from looking.presets import preset_config
 from looking.training.checkpoint import latest_checkpoint, write_atomic_text
 
 log = logging.getLogger(__name__)
@@ -106,11 +108,11 @@ def plan(
 ) -> list[Job]:
     """The jobs of ``experiment`` for seeds ``first_seed`` .. ``first_seed + seeds - 1``."""
     if experiment not in EXPERIMENTS:
-        raise ValueError(f"experiment={experiment!r} is unknown; allowed {', '.join(EXPERIMENTS)}")
+        raise ConfigError(f"experiment={experiment!r} is unknown; allowed {', '.join(EXPERIMENTS)}")
     if seeds < 1:
-        raise ValueError(f"seeds={seeds} is out of range; allowed >= 1")
+        raise ConfigError(f"seeds={seeds} is out of range; allowed >= 1")
     if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
-        raise ValueError(f"first_seed={first_seed!r} is out of range; allowed integers >= 0")
+        raise ConfigError(f"first_seed={first_seed!r} is out of range; allowed integers >= 0")
     env = base.env
     jobs: list[Job] = []
     for seed in seed_range(first_seed, seeds):
@@ -196,9 +198,9 @@ def run_experiment(
     if episodes_per_target is None:
         episodes_per_target = experiment_default(experiment, "episodes_per_target")
     if parallel_jobs < 1:
-        raise ValueError(f"parallel_jobs={parallel_jobs} is out of range; allowed >= 1")
+        raise ConfigError(f"parallel_jobs={parallel_jobs} is out of range; allowed >= 1")
     if cpus_per_job <= 0:
-        raise ValueError(f"cpus_per_job={cpus_per_job} is out of range; allowed > 0")
+        raise ConfigError(f"cpus_per_job={cpus_per_job} is out of range; allowed > 0")
     # ray_address also reaches the runs, for their actors when the jobs run one by one here.
     base = preset_config(preset, actors=actors, ray_address=ray_address, **(overrides or {}))
     jobs = plan(experiment, base, seeds, first_seed=first_seed, **plan_kwargs)
@@ -358,7 +360,7 @@ def _run_parallel(
         need = at_once * (cpus_per_job + actors)
         have = ray.cluster_resources().get("CPU", 0.0)
         if need > have:
-            raise ValueError(
+            raise ConfigError(
                 f"{at_once} parallel jobs x ({cpus_per_job:g} CPUs + {actors} actors) need {need:g} CPUs; "
                 f"the Ray cluster has {have:g}: lower --parallel-jobs, --cpus-per-job or --actors"
             )

@@ -7,8 +7,6 @@ atoms. The formulation follows C51 / D4PG (Bellemare et al. 2017; Barth-Maron et
 
 from __future__ import annotations
 
-import math
-
 import torch
 import torch.nn.functional as F
 
@@ -110,15 +108,19 @@ def categorical_td_loss(
     logits_t: torch.Tensor,
     atoms_t: torch.Tensor,
     evenly_spaced: bool = False,
-) -> torch.Tensor:
-    """Distributional TD loss: cross-entropy of softmax(logits_tm1) against the projected target.
+    return_target: bool = False,
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+    """Distributional TD loss: the cross-entropy of softmax(logits_tm1) against the projection
+    of r_t + discount_t * atoms_t (probabilities softmax(logits_t)) onto atoms_tm1, which
+    carries no gradient. The one TD loss of this package: the predictor's update, the learned
+    reward, evaluation's L and the critic all compute it here.
 
-    The target (r_t + discount_t * atoms_t with the probabilities of logits_t, projected
-    onto atoms_tm1) carries no gradient. ``evenly_spaced``: as :func:`categorical_td_target`.
-    Returns the per-element loss, shape [...].
+    ``evenly_spaced``: as :func:`categorical_td_target`. Returns the per-element loss [...],
+    and with ``return_target`` also the projected target [..., K] (for its entropy: KL).
     """
     target = categorical_td_target(r_t, discount_t, logits_t, atoms_t, atoms_tm1, evenly_spaced)
-    return -(target * F.log_softmax(logits_tm1, dim=-1)).sum(dim=-1)
+    loss = -(target * F.log_softmax(logits_tm1, dim=-1)).sum(dim=-1)
+    return (loss, target) if return_target else loss
 
 
 def categorical_kl(target: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
@@ -163,16 +165,3 @@ def sensor_supports(bounds: torch.Tensor, gamma_pred: float, num_atoms: int) -> 
     lo, hi = bounds[:, 0] * scale, bounds[:, 1] * scale
     steps = torch.linspace(0.0, 1.0, num_atoms, dtype=bounds.dtype)
     return lo[:, None] + (hi - lo)[:, None] * steps[None, :]
-
-
-def default_reward_bound(num_atoms: int, reward: str = "ce") -> float:
-    """Largest |reward| the critic's support is sized for.
-
-    ``ce``: 1.5 ln K; a uniform prediction scores ln K and a prior-level (Blind) one about
-    0.97 ln K on the joints, so per-step rewards lie in about [-1.2 ln K, 0] and the clip
-    only cuts confidently wrong predictions. ``kl``: 1.25 ln K, slightly above the KL of a
-    point target against a uniform prediction.
-    """
-    if reward not in ("ce", "kl"):
-        raise ValueError(f"reward={reward!r} is invalid; allowed 'ce' or 'kl'")
-    return (1.5 if reward == "ce" else 1.25) * math.log(num_atoms)

@@ -10,6 +10,10 @@ from __future__ import annotations
 import os
 import platform
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import torch
 
 #: The CPU flags that :func:`machine` reports: the vector extensions kernels are chosen by.
 VECTOR_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile", "amx_bf16")
@@ -57,3 +61,16 @@ def software() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             versions[name] = None
     return versions
+
+
+def resolve_device(name: str) -> torch.device:
+    """The torch device ``RunConfig.device`` names: ``auto`` means CUDA when available, else CPU."""
+    import torch
+
+    from looking.errors import ConfigError
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"RunConfig.device={name!r} but CUDA is not available here; use --device cpu")
+    return torch.device(name)

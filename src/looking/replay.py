@@ -30,6 +30,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from looking.errors import CheckpointError
+
 
 @dataclass
 class Episode:
@@ -205,10 +207,9 @@ class Replay:
         """Slots that currently start a valid window."""
         return int(self._valid(self._arange(self.size)).sum()) if self.size else 0
 
-    def sample(self, batch_size: int, counted: bool = True) -> Batch:
-        """Uniformly sample ``batch_size`` valid windows (with replacement). ``counted`` False
-        leaves :attr:`sampled`, the samples-per-insert limiter's count, as it is (the
-        predictor's extra batches)."""
+    def sample(self, batch_size: int) -> Batch:
+        """Uniformly sample ``batch_size`` valid windows (with replacement); the
+        samples-per-insert limiter counts them in :attr:`sampled`."""
         if self.size == 0 or self.num_episodes == 0:
             raise RuntimeError("cannot sample from an empty replay")
         found = []
@@ -225,8 +226,7 @@ class Replay:
         offsets = self._arange(self.n_step + 3) - 1
         slots = (idx[:, None] + offsets[None, :]) % self.capacity
         slots[:, 0] = self._where(self.step[idx] == 0, idx, slots[:, 0])  # f_{-1} := f_0
-        if counted:
-            self.sampled += batch_size
+        self.sampled += batch_size
         return Batch(
             frames=self.frames[slots],
             sensors=self.sensors[slots[:, 1:]],
@@ -253,7 +253,7 @@ class Replay:
         with np.load(path) as data:
             head, num_slots, num_episodes, inserted, sampled, capacity = (int(x) for x in data["counters"])
             if capacity != self.capacity:
-                raise ValueError(f"replay checkpoint has capacity {capacity}, this run {self.capacity}")
+                raise CheckpointError(f"replay checkpoint has capacity {capacity}, this run {self.capacity}")
             for name in self._ARRAYS:
                 getattr(self, name)[:num_slots] = self._as(data[name], data[name].dtype)
             state = json.loads(bytes(data["rng_state"]).decode())
@@ -330,7 +330,7 @@ class DeviceReplay(Replay):
 
     def _set_rng_state(self, state: Any) -> None:
         if "torch_generator" not in state:
-            raise ValueError("replay checkpoint holds a numpy sampler state; a device replay needs its own (resume with the same backend)")
+            raise CheckpointError("replay checkpoint holds a numpy sampler state; a device replay needs its own (resume with the same backend)")
         self.generator.set_state(torch.tensor(state["torch_generator"], dtype=torch.uint8))
 
 

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from looking.analysis.stats import energy_distance_test, mcnemar_exact, paired_t
+from looking.errors import ConfigError, InputError
 
 #: Steps counted as "the episode's end" when asking where the target is framed: the last one.
 END = -1
@@ -59,7 +60,7 @@ def finding_the_hand(agent: dict[str, Any], random: dict[str, Any], alpha: float
     va, vr = _paired_flags(agent, random, "visible")
     start_out = ~va[:, 0]
     if not np.array_equal(start_out, ~vr[:, 0]):
-        raise ValueError("the two evaluations are not paired: the target starts in view in different episodes")
+        raise InputError("the two evaluations are not paired: the target starts in view in different episodes")
     out: dict[str, Any] = {"episodes": int(len(va)), "start_out_of_view": int(start_out.sum())}
     if not start_out.any():
         return {**out, "holds": False, "reason": "no episode starts with the target out of view"}
@@ -96,7 +97,7 @@ def _end_state_test(a: np.ndarray, r: np.ndarray, alpha: float) -> dict[str, Any
 def _paired_flags(agent: dict[str, Any], random: dict[str, Any], key: str) -> tuple[np.ndarray, np.ndarray]:
     a, r = np.asarray(agent[key], dtype=bool), np.asarray(random[key], dtype=bool)
     if a.shape != r.shape:
-        raise ValueError(f"the two evaluations are not paired: {key} of shape {a.shape} and {r.shape}")
+        raise InputError(f"the two evaluations are not paired: {key} of shape {a.shape} and {r.shape}")
     return a, r
 
 
@@ -115,7 +116,7 @@ def sidestepping(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0
     oa, orr = _paired_flags(agent, random, "occluded")
     start = oa[:, 0]
     if not np.array_equal(start, orr[:, 0]):
-        raise ValueError("the two evaluations are not paired: the target starts behind the board in different episodes")
+        raise InputError("the two evaluations are not paired: the target starts behind the board in different episodes")
     out: dict[str, Any] = {"episodes": int(len(va)), "start_behind_board": int(start.sum())}
     if not start.any():
         return {**out, "holds": False, "reason": "no episode starts with the target behind the board"}
@@ -140,9 +141,9 @@ def board_detour(with_board: dict[str, Any], hidden: dict[str, Any], alpha: floa
     from scipy import stats
 
     if not np.array_equal(np.asarray(with_board["hand_digest"]), np.asarray(hidden["hand_digest"])):
-        raise ValueError("the two evaluations are not paired: their hands moved differently (evaluate both with one --seed)")
+        raise InputError("the two evaluations are not paired: their hands moved differently (evaluate both with one --seed)")
     if np.asarray(hidden["occluded"], bool).any():
-        raise ValueError("the second evaluation has a board in the way: evaluate it with --hide-occluder")
+        raise InputError("the second evaluation has a board in the way: evaluate it with --hide-occluder")
     tw, th = np.asarray(with_board["trajectories"], float), np.asarray(hidden["trajectories"], float)
     start = np.asarray(with_board["occluded"], bool)[:, 0]
     out: dict[str, Any] = {"episodes": int(len(tw)), "start_behind_board": int(start.sum())}
@@ -219,7 +220,7 @@ def fovea_pull(left: dict[str, Any], right: dict[str, Any], left_offset: float, 
     from scipy import stats
 
     if not left_offset < right_offset:
-        raise ValueError(f"left_offset {left_offset} must be below right_offset {right_offset}")
+        raise ConfigError(f"left_offset {left_offset} must be below right_offset {right_offset}")
     uv_l, uv_r = _end_uv_in_view(left), _end_uv_in_view(right)
     ul, ur = uv_l[:, 0], uv_r[:, 0]
     out: dict[str, Any] = {"offsets": [left_offset, right_offset], "in_view": [int(len(ul)), int(len(ur))]}

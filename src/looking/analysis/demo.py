@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from looking.analysis.stats import paired_t
+from looking.errors import MissingInput
 from looking.training.checkpoint import write_atomic_text
 
 #: Evaluation files of a demo seed, by role: (job directory prefix, file under its eval/).
@@ -50,7 +51,7 @@ def load_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
     for role, (prefix, name) in ROLES.items():
         path = Path(out) / f"{prefix}-s{seed}" / "eval" / name
         if not path.exists():
-            raise FileNotFoundError(f"{path} is missing: run looking experiment demo (it continues where it stopped)")
+            raise MissingInput(f"{path} is missing: run looking experiment demo (it continues where it stopped)")
         results[role] = json.loads(path.read_text())
     for role, (prefix, name) in OPTIONAL_ROLES.items():
         path = Path(out) / f"{prefix}-s{seed}" / "eval" / name

@@ -24,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from looking.analysis.stats import paired_t
+from looking.errors import ConfigError, MissingInput
 from looking.evaluation.rollouts import evaluate_run
 from looking.training.checkpoint import latest_checkpoint, milestones, step_of, write_atomic_text
 
@@ -49,7 +50,7 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
     agent = results["agent"]
     unknown = set(targets or ()) - set(agent["per_target"])
     if unknown:
-        raise ValueError(f"targets {sorted(unknown)} are not the run's; allowed {', '.join(agent['per_target'])}")
+        raise ConfigError(f"targets {sorted(unknown)} are not the run's; allowed {', '.join(agent['per_target'])}")
     per_target = {}
     for name, rec in agent["per_target"].items():
         imp = rec["improvement"]
@@ -143,14 +144,14 @@ def time_to_effect(
     ``policy``: ``agent``, the run's own policy, or ``ema``, its weight average, tested in
     its place against the same baselines (written to ``RUN_DIR/eval/time_to_effect-ema.json``)."""
     if policy not in AGENT_POLICIES:
-        raise ValueError(f"policy={policy!r} is invalid; allowed {', '.join(repr(p) for p in AGENT_POLICIES)}")
+        raise ConfigError(f"policy={policy!r} is invalid; allowed {', '.join(repr(p) for p in AGENT_POLICIES)}")
     run = Path(run_dir)
     points = [p for p in milestones(run) if step_of(p) >= from_steps]
     latest = None if milestones_only else latest_checkpoint(run)
     if latest is not None and latest.name not in {p.name for p in points}:
         points.append(latest)
     if not points:
-        raise FileNotFoundError(f"{run} has no milestones or checkpoints to evaluate")
+        raise MissingInput(f"{run} has no milestones or checkpoints to evaluate")
     scanned = []
     for point in tqdm(points, desc="time to effect", unit="point", disable=not progress):
         results = {}

@@ -10,30 +10,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from looking.config import RunConfig
 from looking.env.frames import composite_frame
 from looking.env.gym import LookAtEnv
-from looking.learner import Learner
+from looking.errors import ConfigError, make_parent
+from looking.evaluation.rollouts import acting_net, evaluation_policy, load_run
 from looking.training.actor import Actor
-from looking.training.checkpoint import first_readable, load_run_config, load_state
-
-
-def load_run(
-    run_dir: str | Path, device: str | torch.device = "cpu", checkpoint: Path | None = None
-) -> tuple[RunConfig, Learner, dict[str, Any], Path, LookAtEnv]:
-    """A run's config, a learner on ``device`` holding its latest checkpoint (or
-    ``checkpoint``, e.g. a milestone), that state and checkpoint, and an environment of the
-    run's config (the caller closes it)."""
-    run = Path(run_dir)
-    cfg = load_run_config(run)
-    if checkpoint is None:
-        checkpoint, state = first_readable(run)  # the newest readable one, with a warning for each skipped
-    else:
-        state = load_state(checkpoint)
-    env = LookAtEnv(cfg.env)
-    learner = Learner(cfg, env.task.sensors.bounds, device=device)
-    learner.load_state_dict(state["learner"])
-    return cfg, learner, state, checkpoint, env
 
 
 @dataclass
@@ -100,8 +81,8 @@ def write_video(rec: Recording, path: str | Path, fps: int = 5) -> Path:
         raise ValueError("the recording has no third-person frames; record it with overview_size")
     out = Path(path)
     if out.suffix.lower() not in (".mp4", ".gif"):
-        raise ValueError(f"video path {out} must end in .mp4 or .gif")
-    out.parent.mkdir(parents=True, exist_ok=True)
+        raise ConfigError(f"video path {out} must end in .mp4 or .gif")
+    make_parent(out)
     frames = [composite_frame(o, f) for o, f in zip(rec.overview, rec.frames)]
     tmp = out.with_name(out.stem + ".tmp" + out.suffix)
     if out.suffix.lower() == ".mp4":
@@ -114,15 +95,19 @@ def write_video(rec: Recording, path: str | Path, fps: int = 5) -> Path:
     return out
 
 
-def record_run_episodes(run_dir: str | Path, episodes: list[dict[str, Any]], overview: bool = False) -> list[Recording]:
+def record_run_episodes(
+    run_dir: str | Path, episodes: list[dict[str, Any]], overview: bool = False, policy: str | None = None
+) -> list[Recording]:
     """:func:`record_episode` for each of ``episodes`` (dicts of ``seed``, ``target`` and
-    optionally ``hide_occluder``) with a run's latest policy, loading the run once."""
+    optionally ``hide_occluder``) with a run's latest policy, loading the run once.
+    ``policy``: ``agent`` or ``ema`` (None: the run's evaluation policy, :func:`evaluation_policy`)."""
     cfg, learner, _, _, env = load_run(run_dir)
+    net, acting = acting_net(learner, policy or evaluation_policy(cfg))
     try:
         return [
             record_episode(
                 env,
-                Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(e["seed"])),
+                Actor(net, len(cfg.env.target_sensors), 0.0, np.random.default_rng(e["seed"]), policy=acting),
                 e["seed"],
                 e["target"],
                 overview_size=(480, 360) if overview else None,

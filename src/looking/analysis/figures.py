@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 
 from looking.env.camera import CameraGeometry  # noqa: E402
 from looking.env.frames import nested, upsample  # noqa: E402
+from looking.errors import make_parent  # noqa: E402
 
 
 def figure1(
@@ -52,7 +53,7 @@ def figure1(
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_parent(out)
     tmp = out.with_name(out.name + ".tmp.png")
     fig.savefig(tmp)
     plt.close(fig)

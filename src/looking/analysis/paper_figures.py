@@ -18,11 +18,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from looking.env.frames import upsample  # noqa: E402
+from looking.errors import make_parent  # noqa: E402
 
 
 def _save(fig: Any, path: str | Path) -> Path:
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_parent(out)
     tmp = out.with_name(out.name + ".tmp.png")
     fig.savefig(tmp, dpi=90)
     plt.close(fig)

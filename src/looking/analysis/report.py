@@ -29,6 +29,7 @@ from looking.analysis.table import (
     to_markdown,
 )
 from looking.config import run_config_from_dict
+from looking.errors import InputError, MissingInput
 from looking.training.checkpoint import write_atomic_text
 from looking.training.logger import read_metrics
 
@@ -96,10 +97,10 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
     out = Path(out)
     missing = [str(p) for p in paths if not Path(p).exists()]
     if missing:
-        raise FileNotFoundError(f"{', '.join(missing)} does not exist; give run, baseline or experiment directories (or result JSON files)")
+        raise MissingInput(f"{', '.join(missing)} does not exist; give run, baseline or experiment directories (or result JSON files)")
     results = find_results(paths)
     if not results:
-        raise FileNotFoundError(f"no eval/agent.json under {', '.join(map(str, paths))}: run looking evaluate or looking baseline first")
+        raise MissingInput(f"no eval/agent.json under {', '.join(map(str, paths))}: run looking evaluate or looking baseline first")
     out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     skipped: dict[str, str] = {}
@@ -112,7 +113,7 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
     else:
         sensors = tuple(results[0]["per_target"])
         if any(tuple(r["per_target"]) != sensors for r in results):
-            raise ValueError("results disagree on target sensors: report them separately")
+            raise InputError("results disagree on target sensors: report them separately")
         why = "no result under Table 1's conditions (no sensor noise, centred fovea, no occluder)"
         skipped["table1"] = why
         table_md, rows = f"({why})\n", []
@@ -362,7 +363,7 @@ def figure9(run_dir: str | Path, path: Path, target: int, seed: int, search: int
     finally:
         env.close()
     if start is None:
-        raise ValueError(f"no reset seed in [{seed}, {seed + search}) starts with the target behind the board")
+        raise InputError(f"no reset seed in [{seed}, {seed + search}) starts with the target behind the board")
     recs = record_run_episodes(run_dir, [{"seed": start, "target": target, "hide_occluder": hide} for hide in (False, True)])
     runs = [
         {"label": label, "trajectory": np.array(rec.camera_pos), "occluder": rec.occluder}

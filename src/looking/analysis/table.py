@@ -24,6 +24,7 @@ from scipy import stats
 
 from looking.analysis.stats import paired_t
 from looking.config import PAPER_TARGETS
+from looking.errors import InputError, MissingInput
 
 #: Row order of the paper's Table 1.
 ROW_ORDER = ("blind", "random", "geometric", "ours", "oracle")
@@ -113,16 +114,16 @@ class Table:
 def build_table(results: list[dict[str, Any]], alpha: float = 0.05) -> Table:
     """Aggregate evaluation results (each with method, camera, seed, per_target)."""
     if not results:
-        raise ValueError("no evaluation results to tabulate")
+        raise InputError("no evaluation results to tabulate")
     sensors = tuple(results[0]["per_target"])
     table = Table(sensors, alpha=alpha)
     grouped: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in results:
         for key in ("method", "camera", "per_target"):
             if key not in r:
-                raise ValueError(f"evaluation result {r.get('path', '?')} has no {key!r}; was it written by looking evaluate/baseline?")
+                raise InputError(f"evaluation result {r.get('path', '?')} has no {key!r}; was it written by looking evaluate/baseline?")
         if tuple(r["per_target"]) != sensors:
-            raise ValueError(f"results disagree on target sensors: {tuple(r['per_target'])} vs {sensors}")
+            raise InputError(f"results disagree on target sensors: {tuple(r['per_target'])} vs {sensors}")
         grouped.setdefault((r["method"], camera_label(r)), []).append(r)
     for key, runs in grouped.items():
         row = {}
@@ -211,7 +212,7 @@ def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[
     for r in results:
         key = (r["method"], camera_label(r), int(r.get("seed", 0)))
         if key in by_key:
-            raise ValueError(f"two results for {key[0]} ({key[1]}), seed {key[2]}: {by_key[key].get('path', '?')} and {r.get('path', '?')}")
+            raise InputError(f"two results for {key[0]} ({key[1]}), seed {key[2]}: {by_key[key].get('path', '?')} and {r.get('path', '?')}")
         by_key[key] = r
     cameras = sorted({k[1] for k in by_key})
     sensors = tuple(results[0]["per_target"]) if results else ()
@@ -227,7 +228,7 @@ def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[
                 for seed in seeds:
                     (a, da), (b, db) = _episodes(by_key[(upper, camera, seed)], sensor), _episodes(by_key[(lower, camera, seed)], sensor)
                     if a.shape != b.shape or (da is not None and db is not None and not same_episodes(da, db)):
-                        raise ValueError(
+                        raise InputError(
                             f"{upper} and {lower} ({camera}), seed {seed}, {sensor}: not the same evaluation episodes "
                             "(evaluate every method of a seed with the same --seed and --episodes-per-target)"
                         )
@@ -335,25 +336,38 @@ def to_csv(table: Table) -> str:
     return buf.getvalue()
 
 
+def _method_result(eval_dir: Path) -> Path | None:
+    """A run's row in the table: ``eval/agent.json`` (what ``looking baseline`` and ``looking
+    evaluate`` write), or ``eval/ema.json`` where the run keeps a weight average and was
+    evaluated with it (``looking evaluate``'s default for such a run)."""
+    agent, ema = eval_dir / "agent.json", eval_dir / "ema.json"
+    config = eval_dir.parent / "config.json"
+    if ema.exists() and (not agent.exists() or (config.exists() and (json.loads(config.read_text()).get("agent") or {}).get("eval_ema_rate"))):
+        return ema
+    return agent if agent.exists() else None
+
+
 def find_results(paths: list[Path]) -> list[dict[str, Any]]:
-    """Every ``eval/agent.json`` under ``paths`` (run, baseline or experiment directories,
-    or the JSON files themselves), each with its ``path`` added."""
+    """Every run's result (``eval/agent.json``, or ``eval/ema.json`` for a run judged by its
+    weight average) under ``paths`` (run, baseline or experiment directories, or the JSON files
+    themselves), each with its ``path`` added."""
     files: list[Path] = []
     for p in map(Path, paths):
         if p.is_file():
             files.append(p)
         elif p.is_dir():
-            files.extend(sorted(p.rglob("eval/agent.json")))
+            dirs = sorted({f.parent for f in (*p.rglob("eval/agent.json"), *p.rglob("eval/ema.json"))})
+            files.extend(f for f in map(_method_result, dirs) if f is not None)
         else:
-            raise FileNotFoundError(f"{p} does not exist")
+            raise MissingInput(f"{p} does not exist")
     out = []
     for f in files:
         try:
             data = json.loads(f.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{f} is not an evaluation result (not valid JSON: {exc}); give run directories or eval/*.json files") from exc
+            raise InputError(f"{f} is not an evaluation result (not valid JSON: {exc}); give run directories or eval/*.json files") from exc
         if not isinstance(data, dict) or "per_target" not in data:
-            raise ValueError(f"{f} is not an evaluation result (no per_target); give run directories or eval/*.json files")
+            raise InputError(f"{f} is not an evaluation result (no per_target); give run directories or eval/*.json files")
         data["path"] = str(f)
         out.append(data)
     return out

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import ray
 
-from looking.config import PRESETS
+from looking.presets import PRESETS
 from looking.training.distributed import CALLS_IN_FLIGHT, ActorWorker, init_ray, start_replay_service
 
 

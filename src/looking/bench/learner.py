@@ -1,23 +1,14 @@
-"""``looking bench learner``: learner updates/s, fused against plain, in one run.
+"""``looking bench learner``: learner updates/s of a preset's update and its variants, in one run.
 
-"Plain" is the same update written as one first would: every network computes its own
-torso (the policy loss recomputes the online torso, policy and critic targets each run
-the target torso, the predictor runs once per window position) in contiguous NCHW, and
-every categorical projection takes the general [K, K] form.
-"Fused" computes each torso once per batch, runs convolutions channels-last and projects
-in O(K) (evenly spaced supports); "fused_bf16"
-adds bf16 autocast of the networks (``RunConfig.precision``), which pays where the hardware has
-bf16 units (AMX or AVX512-BF16 CPUs, any recent GPU); "fused_relabel" is the fused update with
-``AgentConfig.relabel_targets`` (its ``relabel_cost`` is the time ratio against "fused"),
-"fused_ema_on" (or, where the preset keeps one, "fused_ema_off") is "fused" with (without) the
-evaluation-only weight average (``AgentConfig.eval_ema_rate``; ``ema_cost``, the time ratio
-with over without);
-"fused_general_projection" is "fused" with the general [K, K] projection
-(``projection_speedup``), "predictor_only" the update of an agent that cannot learn (the
-Random and Geometric baselines), with and without the O(K) projection; ``shift_*_ms`` time
-the random shift's two ways to the crops. All
-see the same batches (random frames: speed does not depend on content) and are timed in
-alternating blocks so machine noise hits them alike.
+"update" is the preset's own update (each torso once per batch, channels-last convolutions,
+O(K) projections); "bf16" adds bf16 autocast of the networks (``RunConfig.precision``), which
+pays where the hardware has bf16 units; "relabel" is the update with
+``AgentConfig.relabel_targets`` (``relabel_cost``: the time ratio against "update"); the
+"ema" twin is "update" with (or, where the preset keeps one, without) the evaluation-only
+weight average (``ema_cost``: with over without); "predictor_only" is the update of an agent
+that cannot learn (the Random and Geometric rows); ``shift_*_ms`` time the random shift's two
+ways to the crops. All see the same batches (random frames: speed does not depend on content)
+and are timed in alternating blocks so machine noise hits them alike.
 """
 
 from __future__ import annotations
@@ -30,8 +21,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from looking.config import PRESETS, CameraConfig, RunConfig, with_torso_blocks
+from looking.config import CameraConfig, RunConfig
 from looking.learner import Learner
+from looking.presets import PRESETS
 from looking.replay import Episode, Replay
 
 
@@ -96,10 +88,8 @@ def run(
     seed: int = 0,
     preset: str = "paper",
     compile: bool = False,
-    torso_blocks: tuple[int, ...] = (),
 ) -> dict[str, Any]:
-    """Measure fused and plain updates/s for both cameras (and fused + torch.compile, and
-    fused with ``torso_blocks`` residual blocks per torso group in both torsos)."""
+    """Measure the preset's update and its variants (and torch.compile's) in updates/s for both cameras."""
     dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
     base = PRESETS[preset]
     result: dict[str, Any] = {
@@ -113,27 +103,20 @@ def run(
         replay = _replay_for(cfg, seed)
         torch.manual_seed(seed)
         bounds = _bounds(len(cfg.env.target_sensors))
-        learners = {"fused": Learner(cfg, bounds, dev, fused=True), "plain": Learner(cfg, bounds, dev, fused=False)}
-        learners["fused_bf16"] = Learner(dataclasses.replace(cfg, precision="bf16"), bounds, dev, fused=True)
-        relabel_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, relabel_targets=True))
-        learners["fused_relabel"] = Learner(relabel_cfg, bounds, dev, fused=True)
-        learners["fused_general_projection"] = Learner(cfg, bounds, dev, fused=True, even_projection=False)
-        # the evaluation-only weight average: "fused" is the preset's own update, so one twin
-        # that differs from it only in keeping the average (cpu-demo's rate) or not suffices
+        learners = {"update": Learner(cfg, bounds, dev), "bf16": Learner(dataclasses.replace(cfg, precision="bf16"), bounds, dev)}
+        learners["relabel"] = Learner(dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, relabel_targets=True)), bounds, dev)
+        # the evaluation-only weight average: "update" is the preset's own, so one twin that
+        # differs from it only in keeping the average (cpu-demo's rate) or not suffices
         if cfg.agent.eval_ema_rate is not None:
-            ema_on, ema_off, twin, twin_rate = "fused", "fused_ema_off", "fused_ema_off", None
+            ema_on, ema_off, twin, twin_rate = "update", "ema_off", "ema_off", None
         else:
-            ema_on, ema_off, twin, twin_rate = "fused_ema_on", "fused", "fused_ema_on", 4e-4
-        twin_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, eval_ema_rate=twin_rate))
-        learners[twin] = Learner(twin_cfg, bounds, dev, fused=True)
+            ema_on, ema_off, twin, twin_rate = "ema_on", "update", "ema_on", 4e-4
+        learners[twin] = Learner(dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, eval_ema_rate=twin_rate)), bounds, dev)
         # the update of the Random and Geometric baselines (agent rates 0: the predictor's alone)
         still_cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, policy_lr=0.0, critic_lr=0.0))
-        learners["predictor_only"] = Learner(still_cfg, bounds, dev, fused=True)
-        learners["predictor_only_general_projection"] = Learner(still_cfg, bounds, dev, fused=True, even_projection=False)
+        learners["predictor_only"] = Learner(still_cfg, bounds, dev)
         if compile:
-            learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev, fused=True)
-        for b in torso_blocks:
-            learners[f"fused_blocks{b}"] = Learner(with_torso_blocks(cfg, b), bounds, dev, fused=True)
+            learners["compiled"] = Learner(dataclasses.replace(cfg, compile=True), bounds, dev)
         batches = [replay.sample(batch_size) for _ in range(block)]
         elapsed = {name: 0.0 for name in learners}
         warmup = {}
@@ -152,36 +135,22 @@ def run(
 
                 elapsed[name] += _seconds(block_of_updates, dev)
             done += block
-        fused, plain = done / elapsed["fused"], done / elapsed["plain"]
-        bf16 = done / elapsed["fused_bf16"]
-        relabel = done / elapsed["fused_relabel"]
+        rate = done / elapsed["update"]
         result[kind] = {
-            "updates_per_s": fused,
-            "plain_updates_per_s": plain,
-            "speedup": fused / plain,
-            "bf16_updates_per_s": bf16,
-            "bf16_speedup": bf16 / plain,
+            "updates_per_s": rate,
+            "bf16_updates_per_s": done / elapsed["bf16"],
+            "bf16_speedup": elapsed["update"] / elapsed["bf16"],
             # target relabelling's cost: the heads on S copies of each transition
-            "relabel_updates_per_s": relabel,
-            "relabel_cost": fused / relabel,
+            "relabel_updates_per_s": done / elapsed["relabel"],
+            "relabel_cost": elapsed["relabel"] / elapsed["update"],
             # the weight average's cost: one in-place lerp over the agent's parameters per update
             "ema_updates_per_s": done / elapsed[ema_on],
             "ema_cost": elapsed[ema_on] / elapsed[ema_off],
-            # the O(K) projection against the general [K, K] form, in the whole update and in
-            # the predictor's alone (the baselines')
-            "general_projection_updates_per_s": done / elapsed["fused_general_projection"],
-            "projection_speedup": elapsed["fused_general_projection"] / elapsed["fused"],
             "predictor_only_updates_per_s": done / elapsed["predictor_only"],
-            "predictor_only_projection_speedup": elapsed["predictor_only_general_projection"] / elapsed["predictor_only"],
             **_shift_ms(cfg, batches[0], dev),
         }
-        for b in torso_blocks:
-            result[kind][f"blocks{b}_updates_per_s"] = done / elapsed[f"fused_blocks{b}"]
-            result[kind][f"blocks{b}_speedup"] = elapsed["fused"] / elapsed[f"fused_blocks{b}"]
         if compile:
             compiled = done / elapsed["compiled"]
-            result[kind].update(compiled_updates_per_s=compiled, compiled_speedup=compiled / plain, compile_warmup_s=warmup["compiled"])
+            result[kind].update(compiled_updates_per_s=compiled, compiled_speedup=compiled / rate, compile_warmup_s=warmup["compiled"])
     result["updates_per_s"] = result["foveal"]["updates_per_s"]
-    result["plain_updates_per_s"] = result["foveal"]["plain_updates_per_s"]
-    result["target_speedup"] = 2.0
     return result

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from looking.learner import D4PG
+from looking.d4pg import D4PG
 from looking.losses import uniform_support
 from looking.nets.heads import Agent
 from looking.nets.impala import frames_to_input
@@ -36,7 +36,7 @@ def _x(prev: np.ndarray, cur: np.ndarray) -> torch.Tensor:
     return frames_to_input(torch.from_numpy(np.stack([prev, cur], axis=-5)), channels_last=False)
 
 
-def run_toy(n_step: int = 1, updates: int = 2000, seed: int = 0, batch_size: int = 64, action_penalty: float = 0.0) -> dict[str, Any]:
+def run_toy(n_step: int = 1, updates: int = 2000, seed: int = 0, batch_size: int = 64) -> dict[str, Any]:
     """Train D4PG on the toy for ``updates`` updates; returns the greedy policy's final error.
 
     Returns a dict with ``final_error`` (mean |s_T - goal| of 40 greedy episodes),
@@ -105,7 +105,6 @@ def run_toy(n_step: int = 1, updates: int = 2000, seed: int = 0, batch_size: int
             torch.as_tensor(A[rows, t], dtype=torch.float32),
             ret,
             torch.full((batch_size,), gamma**n_step),
-            action_penalty=action_penalty,
         )
         d4pg.apply(critic_loss, policy_loss)
         if (u + 1) % max(1, updates // 4) == 0:

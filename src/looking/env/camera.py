@@ -24,11 +24,13 @@ import logging
 import math
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from looking.config import CameraConfig
+from looking.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -99,7 +101,7 @@ def _gl_context_class() -> type:
     elif backend == "glfw":
         from mujoco.glfw import GLContext
     else:
-        raise ValueError(f"MUJOCO_GL={backend!r} is not supported; use egl, osmesa or glfw")
+        raise ConfigError(f"MUJOCO_GL={backend!r} is not supported; use egl, osmesa or glfw")
     return GLContext
 
 
@@ -117,13 +119,19 @@ def gl_renderer_string() -> str:
         return f"unknown ({type(exc).__name__}: {exc})"
 
 
+def gpu_present() -> bool:
+    """Whether this machine has an NVIDIA GPU driver loaded (``/proc/driver/nvidia/gpus`` lists
+    one, or a ``/dev/nvidia0`` device exists), without importing a GPU library."""
+    gpus = Path("/proc/driver/nvidia/gpus")
+    return Path("/dev/nvidia0").exists() or (gpus.is_dir() and any(gpus.iterdir()))
+
+
 class SceneRenderer:
     """Offscreen renderer for one model: tiled multi-scale views and free views.
 
     Owns a GL context, a MuJoCo render context and a scene. Not thread-safe; create
     one per environment. The context is current only during a call (``as_current``), so
-    successive calls may come from different threads (the in-process run acts in a thread
-    beside the learner: ``RunConfig.acting``).
+    successive calls may come from different threads.
     """
 
     _logged_renderer = False
@@ -141,11 +149,13 @@ class SceneRenderer:
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._pert = mujoco.MjvPerturb()
         self.max_width, self.max_height = width, height
-        if not SceneRenderer._logged_renderer:  # once per process: a software fallback must be visible
+        if not SceneRenderer._logged_renderer:  # once per process
             SceneRenderer._logged_renderer = True
+            # Software rendering is what a CPU machine has; only beside a GPU is it a fallback
+            # the user should see (EGL found no GPU driver, say).
             software = any(name in self.gl_renderer.lower() for name in ("llvmpipe", "softpipe"))
             log.log(
-                logging.WARNING if software else logging.INFO,
+                logging.WARNING if software and gpu_present() else logging.INFO,
                 "MuJoCo renders with MUJOCO_GL=%s, GL_RENDERER=%s",
                 os.environ.get("MUJOCO_GL"),
                 self.gl_renderer,
@@ -169,7 +179,7 @@ class SceneRenderer:
         """
         n, res = geometry.num_scales, geometry.resolution
         if n * res > self.max_width or res > self.max_height:
-            raise ValueError(f"{n} scales of {res} px do not fit the {self.max_width}x{self.max_height} offscreen buffer")
+            raise ConfigError(f"{n} scales of {res} px do not fit the {self.max_width}x{self.max_height} offscreen buffer")
         with self._gl.as_current():
             return self._render_tiles(data, camera_id, geometry, option, out)
 
@@ -198,7 +208,7 @@ class SceneRenderer:
     def render_view(self, data: mujoco.MjData, camera_id: int, width: int, height: int, option: mujoco.MjvOption) -> np.ndarray:
         """Render one ordinary view (e.g. the third-person camera); (H, W, 3) uint8."""
         if width > self.max_width or height > self.max_height:
-            raise ValueError(f"{width}x{height} does not fit the {self.max_width}x{self.max_height} offscreen buffer")
+            raise ConfigError(f"{width}x{height} does not fit the {self.max_width}x{self.max_height} offscreen buffer")
         with self._gl.as_current():
             self._update(data, camera_id, option)
             rect = mujoco.MjrRect(0, 0, width, height)

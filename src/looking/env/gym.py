@@ -71,7 +71,7 @@ class LookAtEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start an episode. ``options={"target_index": i}`` fixes the target sensor;
         ``"reset_ranges"``: the camera bot's four reset ranges for this episode (the reset
-        curriculum, :mod:`looking.curriculum`); ``"hide_occluder": True``: the board is drawn,
+        curriculum, :mod:`looking.env.reset`); ``"hide_occluder": True``: the board is drawn,
         then moved out of the scene (the same episode without it)."""
         super().reset(seed=seed)
         options = options or {}

@@ -25,6 +25,7 @@ import numpy as np
 
 from looking.config import CAMBOT_RANGES, EnvConfig
 from looking.env.camera import CameraGeometry
+from looking.errors import MissingInput
 
 #: Camera bot joint names, in action order.
 CAMBOT_JOINTS: tuple[str, ...] = ("cambot:azimuth", "cambot:elevation", "cambot:distance", "cambot:yaw")
@@ -71,7 +72,7 @@ def hand_asset_dir() -> Path:
         raise ModuleNotFoundError("gymnasium-robotics is not installed; it provides the Shadow hand model (pip install gymnasium-robotics)")
     path = Path(next(iter(spec.submodule_search_locations))) / "envs" / "assets" / "hand"
     if not (path / _HAND_MODEL_FILE).is_file():
-        raise FileNotFoundError(f"the Shadow hand model {_HAND_MODEL_FILE} is missing from {path}")
+        raise MissingInput(f"the Shadow hand model {_HAND_MODEL_FILE} is missing from {path}")
     return path
 
 
@@ -149,17 +150,14 @@ def _add_cambot(spec: mujoco.MjSpec, cfg: EnvConfig, center: np.ndarray) -> None
     """The invisible, non-colliding, velocity-servoed 4-DOF camera arm.
 
     Each joint's inertia is set by its armature so that the bot reaches a commanded
-    velocity with time constant ``cambot_time_constant``; static friction
-    (``frictionloss``) swallows commands below ``cambot_deadband``. Together they
-    make small random actions barely move the camera, as the paper's Random baseline
-    relies on. Bodies carry negligible mass and full gravity compensation, so joint
+    velocity with time constant ``cambot_time_constant``: that inertia makes small random
+    actions barely move the camera, as the paper's Random baseline relies on. Bodies carry negligible mass and full gravity compensation, so joint
     dynamics are decoupled and uniform.
     """
-    kv = 1.0  # servo gain; only the ratios armature/kv and frictionloss/kv matter
+    kv = 1.0  # servo gain; only the ratio armature/kv matters
     parent = spec.worldbody
     axes = ((0, 0, 1), (0, -1, 0), (1, 0, 0), (0, 0, 1))
     kinds = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE)
-    d = cfg.cambot_deadband
     for i, (name, axis, kind, rng) in enumerate(zip(CAMBOT_JOINTS, axes, kinds, CAMBOT_RANGES)):
         body = parent.add_body(name=name, pos=center if i == 0 else [0, 0, 0])
         body.mass = 1e-4
@@ -169,14 +167,12 @@ def _add_cambot(spec: mujoco.MjSpec, cfg: EnvConfig, center: np.ndarray) -> None
         joint = body.add_joint(name=name, type=kind, axis=list(axis), range=list(rng))
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         joint.armature = kv * cfg.cambot_time_constant
-        vmax = cfg.cambot_max_velocity[i]
-        # A command a*vmax/(1-d) minus friction kv*vmax*d/(1-d) gives velocity vmax at a=1.
-        joint.frictionloss = kv * vmax * d / (1.0 - d)
         joint.solref_limit = [0.005, 1.0]  # stiff limits: the bot must not leave its range
         act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_velocity(kv=kv)
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-vmax / (1.0 - d), vmax / (1.0 - d)]
+        vmax = cfg.cambot_max_velocity[i]
+        act.ctrlrange = [-vmax, vmax]
         parent = body
     # parent is now the yaw body at the end of the arm. In its frame x points away from
     # the hand and z is the camera's vertical axis; a MuJoCo camera looks along its -z

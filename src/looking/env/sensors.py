@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from looking.errors import ConfigError
+
 #: Upper bound of a touch reading, newtons. Readings are clamped to it. Measured over
 #: 20 Perlin-driven episodes (docs/environment.md): fingertip sums are non-zero in
 #: 8-24% of steps, with median 5 N and 99% of non-zero values below 37 N.
@@ -125,7 +127,7 @@ def resolve(registry: dict[str, SensorSpec], names: tuple[str, ...]) -> list[Sen
     unknown = [n for n in names if n not in registry]
     if unknown:
         examples = ", ".join(sorted(ALIASES)) + ", joint:<J>, touch:<pad>, tip_touch:<ff|mf|rf|lf|th>"
-        raise ValueError(
+        raise ConfigError(
             f"EnvConfig.target_sensors has unknown sensor name(s) {unknown}; known names are {examples} "
             "(run `looking sensors` for the full list)"
         )

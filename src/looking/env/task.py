@@ -16,6 +16,7 @@ import numpy as np
 from looking.config import EnvConfig
 from looking.env.camera import CameraGeometry, SceneRenderer
 from looking.env.driver import PerlinDriver
+from looking.env.reset import reset_pose
 from looking.env.scene import (
     COLLISION_GROUP,
     FLOOR_GROUP,
@@ -75,8 +76,7 @@ class LookAtTask:
         timestep = self.model.opt.timestep
         self.substeps_per_control = max(1, int(round(cfg.hand_control_dt / timestep)))
         self.controls_per_step = max(1, int(round(cfg.control_dt / (self.substeps_per_control * timestep))))
-        d = cfg.cambot_deadband
-        self._action_scale = np.asarray(cfg.cambot_max_velocity) / (1.0 - d)
+        self._action_scale = np.asarray(cfg.cambot_max_velocity)
         self._renderer: SceneRenderer | None = None
         self.agent_option = mujoco.MjvOption()
         self.agent_option.geomgroup[:] = 0
@@ -132,11 +132,7 @@ class LookAtTask:
         mujoco.mj_resetData(m, d)
         lo, hi = ids.hand_joint_ranges[:, 0], ids.hand_joint_ranges[:, 1]
         d.qpos[ids.hand_qpos] = rng.uniform(lo, hi)
-        ranges = cfg.cambot_reset_ranges if reset_ranges is None else reset_ranges
-        if len(ranges) != 4:
-            raise ValueError(f"reset_ranges must give 4 (min, max) ranges, got {len(ranges)}")
-        random_pose = [rng.uniform(a, b) for a, b in ranges]  # drawn always: same RNG stream
-        d.qpos[ids.cambot_qpos] = random_pose if cfg.camera_pose is None else cfg.camera_pose
+        d.qpos[ids.cambot_qpos] = reset_pose(rng, cfg.cambot_reset_ranges if reset_ranges is None else reset_ranges, cfg.camera_pose)
         # Box: above the palm and fingers, where curling fingers reach it.
         c = ids.hand_center
         box_pos = c + np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.07, 0.02), rng.uniform(0.05, 0.09)])

@@ -19,6 +19,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 
 from looking.config import EnvConfig
 from looking.env.gym import LookAtEnv, config_from_kwargs
+from looking.errors import ConfigError
 
 BACKENDS: tuple[str, ...] = ("mujoco", "warp")
 
@@ -53,13 +54,13 @@ def make_vec_env(
         device: ``cpu`` or ``cuda[:i]``; the mujoco backend runs on the CPU only.
     """
     if backend not in BACKENDS:
-        raise ValueError(f"backend={backend!r} is not supported; allowed {BACKENDS}")
+        raise ConfigError(f"backend={backend!r} is not supported; allowed {BACKENDS}")
     if not isinstance(num_worlds, int) or num_worlds < 1:
-        raise ValueError(f"num_worlds={num_worlds!r} must be a positive integer")
+        raise ConfigError(f"num_worlds={num_worlds!r} must be a positive integer")
     if backend == "warp":
         from looking.env.warp_backend import WarpVecEnv  # imports warp: only when asked for
 
         return WarpVecEnv(config, num_worlds, device=device)
     if device != "cpu":
-        raise ValueError(f"the mujoco backend runs on the CPU; device={device!r} needs backend='warp'")
+        raise ConfigError(f"the mujoco backend runs on the CPU; device={device!r} needs backend='warp'")
     return SyncVectorEnv([lambda: LookAtEnv(config) for _ in range(num_worlds)], autoreset_mode=AutoresetMode.NEXT_STEP)

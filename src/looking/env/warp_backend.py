@@ -235,9 +235,7 @@ class WarpVecEnv(VectorEnv):
         self._cambot_dof = torch.as_tensor(ids.cambot_dof, device=dev)
         self._cambot_act = torch.as_tensor(ids.cambot_actuators, device=dev)
         self._hand_act = torch.as_tensor(ids.hand_actuators, device=dev)
-        self._action_scale = torch.as_tensor(
-            np.asarray(cfg.cambot_max_velocity) / (1.0 - cfg.cambot_deadband), dtype=torch.float32, device=dev
-        )
+        self._action_scale = torch.as_tensor(np.asarray(cfg.cambot_max_velocity), dtype=torch.float32, device=dev)
         self._center = torch.as_tensor(ids.hand_center, dtype=torch.float32, device=dev)
         self._key_bodies = torch.as_tensor(ids.hand_key_bodies, device=dev)
         self._sensor_adr = [torch.as_tensor([m.sensor_adr[i] for i in s.sensor_ids], device=dev) for s in self.sensors.specs]

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from looking.config import RunConfig, config_to_dict
+from looking.errors import ConfigError, RunExists
 from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config
 from looking.training.checkpoint import latest_checkpoint, write_atomic_text
 
@@ -104,9 +105,9 @@ def run_baseline(
     this returns None.
     """
     if method not in METHODS:
-        raise ValueError(f"method={method!r} is unknown; allowed {', '.join(METHODS)}")
+        raise ConfigError(f"method={method!r} is unknown; allowed {', '.join(METHODS)}")
     if camera not in ("conventional", "foveal"):
-        raise ValueError(f"camera={camera!r} is invalid; allowed 'conventional' or 'foveal'")
+        raise ConfigError(f"camera={camera!r} is invalid; allowed 'conventional' or 'foveal'")
     out = Path(out)
     result_path = out / "eval" / "agent.json"
     if result_path.exists():
@@ -120,11 +121,11 @@ def run_baseline(
         cfg = method_config(method, base, camera, seed)
         resume = latest_checkpoint(out) is not None
         if not resume and (out / "config.json").exists():
-            raise FileExistsError(f"{out} holds a run without a checkpoint (killed at its start?); remove it to start again")
+            raise RunExists(f"{out} holds a run without a checkpoint (killed at its start?); remove it to start again")
         summary = train(None if resume else cfg, out, resume=resume, progress=progress)
         if summary["stopped_early"]:  # Ctrl-C: a half-trained run must not be evaluated as done
             raise KeyboardInterrupt(f"{out} was interrupted; run the same command again to continue it")
-        result = evaluate_run(str(out), episodes_per_target, "agent", seed + EVAL_SEED_OFFSET)
+        result = evaluate_run(str(out), episodes_per_target, None, seed + EVAL_SEED_OFFSET)  # the run's evaluation policy
     elif method == "blind":
         cfg = _fixed_pose(base, camera, seed, BLIND_POSE)
         result = evaluate_fixed_pose(cfg, episodes_per_target, seed, progress, desc="blind", state_dir=_partial_dir(out, "blind"))
@@ -182,7 +183,7 @@ def _oracle(
     """The Oracle sweep: per sensor, the pose with the lowest mean end-of-episode error.
     ``only``: compute just these poses; None is returned while others are not done."""
     if only is not None and not set(only) <= set(range(len(poses))):
-        raise ValueError(f"pose indices {sorted(set(only) - set(range(len(poses))))} are out of range; the sweep has poses 0 to {len(poses) - 1}")
+        raise ConfigError(f"pose indices {sorted(set(only) - set(range(len(poses))))} are out of range; the sweep has poses 0 to {len(poses) - 1}")
     for k in oracle_poses_left(out, len(poses)):
         if only is not None and k not in only:
             continue
@@ -202,7 +203,7 @@ def _oracle(
     # Shares computed by other processes must be the same experiment: budget and episodes.
     shapes = {(p["env_steps"], p["updates"], tuple((n, len(r["end_L"])) for n, r in p["per_target"].items())) for p in per_pose}
     if len(shapes) > 1:
-        raise ValueError(
+        raise ConfigError(
             f"the pose files in {out / 'poses'} disagree on budget, targets or episodes per target "
             "(shares run with other settings?); remove the odd ones and run them again"
         )

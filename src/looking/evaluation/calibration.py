@@ -18,8 +18,8 @@ import torch
 
 from looking.config import PAPER_TARGETS, EnvConfig, PredictorConfig
 from looking.env.task import LookAtTask
+from looking.evaluation.metrics import EDGE_STEPS
 from looking.losses import categorical_l2_project, entropy, sensor_supports
-from looking.training.loop import EDGE_STEPS
 
 #: The paper's Table 1, Blind (c): end-of-episode L per target (10 seeds, ±1.96σ omitted).
 PAPER_BLIND_C: dict[str, float] = {

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 from looking.config import RunConfig
+from looking.errors import ConfigError
 
 METHODS = ("blind", "random", "geometric", "ours", "oracle")
 #: Methods that are training runs of the whole system (the rest train a predictor alone).
@@ -18,7 +19,7 @@ TRAINED_METHODS = ("random", "geometric", "ours")
 def method_config(method: str, base: RunConfig, camera: str, seed: int) -> RunConfig:
     """The run configuration of a training-run method (``random``, ``geometric``, ``ours``)."""
     if method not in TRAINED_METHODS:
-        raise ValueError(f"method={method!r} is not a training run; allowed {', '.join(TRAINED_METHODS)}")
+        raise ConfigError(f"method={method!r} is not a training run; allowed {', '.join(TRAINED_METHODS)}")
     env = base.env.replace(camera=dataclasses.replace(base.env.camera, kind=camera))
     agent = base.agent
     if method in ("random", "geometric"):

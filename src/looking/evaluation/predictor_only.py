@@ -24,7 +24,9 @@ from tqdm import trange
 from looking.config import RunConfig, config_to_dict, run_config_from_dict
 from looking.env.gym import LookAtEnv
 from looking.errors import CheckpointError
+from looking.evaluation.metrics import episode_metrics
 from looking.learner import Learner
+from looking.machine import resolve_device
 from looking.replay import DeviceReplay, Replay
 from looking.training.actor import Actor, run_episode
 from looking.training.checkpoint import (
@@ -36,7 +38,6 @@ from looking.training.checkpoint import (
     write_atomic,
     write_atomic_text,
 )
-from looking.training.loop import episode_metrics, resolve_device
 
 log = logging.getLogger(__name__)
 

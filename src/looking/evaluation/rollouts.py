@@ -12,14 +12,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
+from looking.config import RunConfig
 from looking.env.gym import LookAtEnv
-from looking.errors import NoWeightAverage
+from looking.errors import ConfigError, NoWeightAverage
 from looking.evaluation.methods import method_of
+from looking.evaluation.metrics import EPISODE_METRICS, episode_metrics
 from looking.learner import Learner
+from looking.machine import resolve_device
 from looking.training.actor import Actor, run_episode
-from looking.training.loop import EPISODE_METRICS, episode_metrics, resolve_device
+from looking.training.checkpoint import first_readable, load_run_config, load_state
 
 
 def evaluate_policy(
@@ -37,7 +41,7 @@ def evaluate_policy(
     paired as well).
 
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
-    ... (every :data:`~looking.training.loop.EPISODE_METRICS`, L in the paper's cross-entropy unit
+    ... (every :data:`~looking.evaluation.metrics.EPISODE_METRICS`, L in the paper's cross-entropy unit
     and the same with ``_KL``), "end_uv": [...], "end_visible": [...], "end_camera_pos":
     [...], "visible": [...], "occluded": [...], "trajectories": [...], "hand_digest": [...]}},
     "summary": {name: {metric: mean}}}``; ``visible`` is, per episode, whether the target is
@@ -115,10 +119,21 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
     return {"per_target": per_target, "summary": summary}
 
 
+def evaluation_policy(cfg: RunConfig) -> str:
+    """The policy a run is judged by: ``ema``, the average of its agent's weights, where it keeps
+    one (``AgentConfig.eval_ema_rate``), else ``agent``, its policy's own weights. Every command
+    that evaluates a run defaults to it."""
+    return "ema" if cfg.agent.eval_ema_rate is not None else "agent"
+
+
 def acting_net(learner: Learner, policy: str) -> tuple[Any, str]:
     """The network and the actor's policy that evaluating ``policy`` means: ``ema`` is the
-    run's weight average (``AgentConfig.eval_ema_rate``) acting as ``agent``; every other
-    policy acts with the learner's own agent. Raises ``NoWeightAverage`` (a ``ValueError``) for a run that keeps none."""
+    run's weight average (``AgentConfig.eval_ema_rate``) acting as ``agent``; ``swapped`` is the
+    run's evaluation policy (:func:`evaluation_policy`) told another target; every other policy
+    acts with the learner's own agent. Raises ``NoWeightAverage`` (a ``ValueError``) for a run
+    that keeps none."""
+    if policy == "swapped":
+        return (learner.agent if learner.agent_ema is None else learner.agent_ema), policy
     if policy != "ema":
         return learner.agent, policy
     if learner.agent_ema is None:
@@ -153,13 +168,13 @@ def evaluate_learner(
 
     unknown = set(targets or ()) - set(cfg.env.target_sensors)
     if unknown:
-        raise ValueError(f"targets {sorted(unknown)} are not the run's; allowed {', '.join(cfg.env.target_sensors)}")
+        raise ConfigError(f"targets {sorted(unknown)} are not the run's; allowed {', '.join(cfg.env.target_sensors)}")
     if targets is not None and cfg.backend == "warp":
-        raise ValueError("evaluating a subset of targets is not implemented for the warp backend")
+        raise ConfigError("evaluating a subset of targets is not implemented for the warp backend")
     if hide_occluder and not cfg.env.occluder:
-        raise ValueError("hide_occluder: this run's environment has no occluding board (EnvConfig.occluder is off)")
+        raise ConfigError("hide_occluder: this run's environment has no occluding board (EnvConfig.occluder is off)")
     if hide_occluder and cfg.backend == "warp":
-        raise ValueError("hide_occluder is not implemented for the warp backend")
+        raise ConfigError("hide_occluder is not implemented for the warp backend")
 
     net, acting = acting_net(learner, policy)
     with torch.no_grad():
@@ -183,7 +198,7 @@ def evaluate_learner(
 def evaluate_run(
     run_dir: str,
     episodes_per_target: int = 5,
-    policy: str = "agent",
+    policy: str | None = None,
     seed: int = 10_000,
     checkpoint: Path | None = None,
     targets: tuple[str, ...] | None = None,
@@ -191,16 +206,14 @@ def evaluate_run(
     hide_occluder: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a run's latest checkpoint (or ``checkpoint``: a milestone) with
-    :func:`evaluate_learner`: its predictor, with its policy (no exploration noise) or with a
-    ``random`` / ``zero`` camera policy; ``targets``: only these; ``progress``: a bar over
-    the episodes; ``hide_occluder``: each episode's board moved away (recorded in the result)."""
-    import torch
-
-    from looking.analysis.episodes import load_run
+    :func:`evaluate_learner`: its predictor, with its policy (no exploration noise; None: the
+    run's evaluation policy, :func:`evaluation_policy`) or with a ``random`` / ``zero`` camera
+    policy; ``targets``: only these; ``progress``: a bar over the episodes; ``hide_occluder``:
+    each episode's board moved away (recorded in the result). The result names the policy."""
     from looking.config import config_to_dict
-    from looking.training.checkpoint import load_run_config
 
     saved = load_run_config(Path(run_dir))
+    policy = policy or evaluation_policy(saved)
     device = resolve_device(saved.device) if saved.backend == "warp" else torch.device("cpu")
     cfg, learner, state, checkpoint, env = load_run(run_dir, device=device, checkpoint=checkpoint)
     result = evaluate_learner(
@@ -233,14 +246,14 @@ def milestone_at(run_dir: str | Path, env_steps: int) -> Path:
     later = [p for p in kept if int(p.name.removeprefix("step_")) >= env_steps]
     if not later:
         have = ", ".join(str(int(p.name.removeprefix("step_"))) for p in kept) or "none (train with --milestone-every-steps N)"
-        raise ValueError(f"{run_dir} has no milestone at or after {env_steps} env steps; its milestones: {have}")
+        raise ConfigError(f"{run_dir} has no milestone at or after {env_steps} env steps; its milestones: {have}")
     return later[0]
 
 
 def write_evaluation(
     run_dir: str | Path,
     episodes_per_target: int,
-    policy: str,
+    policy: str | None,
     seed: int,
     out: Path | None = None,
     checkpoint: Path | None = None,
@@ -248,7 +261,8 @@ def write_evaluation(
     hide_occluder: bool = False,
     targets: tuple[str, ...] | None = None,
 ) -> tuple[Path, dict[str, Any]]:
-    """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``,
+    """:func:`evaluate_run` written atomically to ``out`` (default ``RUN_DIR/eval/POLICY.json``
+    with POLICY the one evaluated: None is the run's evaluation policy,
     where ``looking report`` and ``looking experiment demo`` look; for a ``checkpoint`` other
     than the latest, ``RUN_DIR/eval/POLICY-CHECKPOINT.json``; with ``hide_occluder`` the
     name gains ``-hidden``, with ``targets`` ``-NAME+NAME``); returns (path, result)."""
@@ -258,7 +272,7 @@ def write_evaluation(
         str(run_dir), episodes_per_target, policy, seed, checkpoint=checkpoint, targets=targets, progress=progress, hide_occluder=hide_occluder
     )
     name = (
-        policy
+        result["policy"]
         + ("" if checkpoint is None else f"-{Path(checkpoint).name}")
         + ("-hidden" if hide_occluder else "")
         + ("" if not targets else "-" + "+".join(targets))
@@ -267,3 +281,21 @@ def write_evaluation(
     path = Path(out) if out is not None else Path(run_dir) / "eval" / name
     write_atomic_text(path, json.dumps(result))
     return path, result
+
+
+def load_run(
+    run_dir: str | Path, device: str | torch.device = "cpu", checkpoint: Path | None = None
+) -> tuple[RunConfig, Learner, dict[str, Any], Path, LookAtEnv]:
+    """A run's config, a learner on ``device`` holding its latest checkpoint (or
+    ``checkpoint``, e.g. a milestone), that state and checkpoint, and an environment of the
+    run's config (the caller closes it)."""
+    run = Path(run_dir)
+    cfg = load_run_config(run)
+    if checkpoint is None:
+        checkpoint, state = first_readable(run)  # the newest readable one, with a warning for each skipped
+    else:
+        state = load_state(checkpoint)
+    env = LookAtEnv(cfg.env)
+    learner = Learner(cfg, env.task.sensors.bounds, device=device)
+    learner.load_state_dict(state["learner"])
+    return cfg, learner, state, checkpoint, env

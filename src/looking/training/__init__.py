@@ -1,7 +1,6 @@
 """Training runs: the three ways a run is driven, beside the pieces they share.
 
-* :mod:`~looking.training.loop`: in this process (:class:`~looking.training.loop.Trainer`,
-  acting in line, in a thread or in :mod:`~looking.training.acting_process`), and
+* :mod:`~looking.training.loop`: in this process (:class:`~looking.training.loop.Trainer`), and
   :class:`~looking.training.loop.RunBase`, what every run shares (checkpoints, resume, NaN
   checks, logs, the summary);
 * :mod:`~looking.training.vector_loop`: the warp backend's batched worlds on one device;

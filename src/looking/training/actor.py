@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from looking.env.gym import LookAtEnv
+from looking.errors import ConfigError
 from looking.nets.heads import Agent
 from looking.nets.impala import frames_to_input
 from looking.replay import Episode
@@ -17,16 +17,13 @@ from looking.replay import Episode
 if TYPE_CHECKING:
     from looking.config import RunConfig
 
-#: An exploration noise array: numpy in :class:`Actor`, torch in :class:`BatchedActor`.
-NoiseT = TypeVar("NoiseT", np.ndarray, torch.Tensor)
-
 #: Camera policies an actor can play (see :class:`Actor`).
 POLICIES = ("agent", "swapped", "zero", "random")
 
 
 def _check_policy(policy: str) -> None:
     if policy not in POLICIES:
-        raise ValueError(f"policy={policy!r} is invalid; allowed {', '.join(repr(p) for p in POLICIES)}")
+        raise ConfigError(f"policy={policy!r} is invalid; allowed {', '.join(repr(p) for p in POLICIES)}")
 
 
 class Actor:
@@ -37,10 +34,6 @@ class Actor:
         num_targets: size of the one-hot target input.
         sigma: std of the Gaussian exploration noise (0 for evaluation).
         rng: generator of the noise.
-        noise_correlation: rho of AR(1) noise within an episode, e_t = rho e_{t-1} +
-            sqrt(1 - rho^2) z_t with z_t ~ N(0, sigma^2) and e_0 = z_0, so every e_t has std
-            sigma (``AgentConfig.noise_correlation``); 0: independent each step, the same
-            draws as without it.
         policy: one of :data:`POLICIES`: ``"agent"`` (the network), ``"swapped"`` (the
             network told the next target's one-hot, i -> i + 1 mod S: the swapped-target
             test of paper section 4.6), ``"zero"`` (hold still) or ``"random"`` (uniform in
@@ -48,18 +41,15 @@ class Actor:
     """
 
     def __init__(
-        self, agent: Agent, num_targets: int, sigma: float, rng: np.random.Generator, policy: str = "agent", noise_correlation: float = 0.0
+        self, agent: Agent, num_targets: int, sigma: float, rng: np.random.Generator, policy: str = "agent"
     ) -> None:
         _check_policy(policy)
         self.agent, self.num_targets, self.sigma, self.rng, self.policy = agent, num_targets, sigma, rng, policy
-        self.noise_correlation = noise_correlation
         self._prev: np.ndarray | None = None
-        self._noise: np.ndarray | None = None
 
     def begin_episode(self, obs: dict[str, np.ndarray]) -> None:
-        """Start pairing frames from an episode's first observation (and a fresh noise process)."""
+        """Start pairing frames from an episode's first observation."""
         self._prev = obs["image"]
-        self._noise = None
 
     def act(self, obs: dict[str, np.ndarray], explore: bool = True) -> np.ndarray:
         """Action in [-1, 1]^4 for the current observation (noise added when exploring)."""
@@ -79,31 +69,15 @@ class Actor:
                 target = torch.from_numpy(one_hot[None]).to(device)
                 action = self.agent.act(x, target)[0].cpu().numpy().astype(np.float64)
             if explore and self.sigma > 0:
-                self._noise = correlated_noise(self._noise, self.rng.normal(0.0, self.sigma, 4), self.noise_correlation)
-                action = action + self._noise
+                action = action + self.rng.normal(0.0, self.sigma, 4)
         self._prev = image
         return np.clip(action, -1.0, 1.0).astype(np.float32)
 
 
 def training_actor(agent: Agent, cfg: RunConfig, rng: np.random.Generator) -> Actor:
     """The :class:`Actor` that a run's training episodes are played with: ``cfg``'s targets and
-    exploration noise (``AgentConfig.sigma`` and ``noise_correlation``), noise drawn from ``rng``."""
-    return Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, rng, noise_correlation=cfg.agent.noise_correlation)
-
-
-def correlated_noise(previous: NoiseT | None, fresh: NoiseT, rho: float) -> NoiseT:
-    """The next exploration noise of an AR(1) process with the stationary std of ``fresh``:
-    ``fresh`` itself at an episode's first step (``previous`` None) or when ``rho`` is 0, else
-    ``rho * previous + sqrt(1 - rho^2) * fresh``. Works on numpy arrays and torch tensors.
-
-    Why: the camera's actions are velocities, so independent noise moves it as a random walk
-    of small steps; correlated noise of the same size carries it further within an episode
-    (about sqrt((1 + rho) / (1 - rho)) times), towards the edges of its range, as DDPG's
-    Ornstein-Uhlenbeck noise does. Not in the paper (D4PG's is independent Gaussian).
-    """
-    if previous is None or rho == 0.0:
-        return fresh
-    return rho * previous + math.sqrt(1.0 - rho * rho) * fresh
+    exploration noise (``AgentConfig.sigma``), noise drawn from ``rng``."""
+    return Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, rng)
 
 
 class BatchedActor:
@@ -115,19 +89,16 @@ class BatchedActor:
     """
 
     def __init__(
-        self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent", noise_correlation: float = 0.0
+        self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent"
     ) -> None:
         _check_policy(policy)
         self.agent, self.sigma, self.generator, self.policy = agent, sigma, generator, policy
-        self.noise_correlation = noise_correlation
         self.device = next(agent.parameters()).device
         self._prev: torch.Tensor | None = None
-        self._noise: torch.Tensor | None = None
 
     def begin_episode(self, obs: dict) -> None:
-        """Start pairing frames from the first observations (and fresh noise processes)."""
+        """Start pairing frames from the first observations."""
         self._prev = torch.as_tensor(obs["image"], device=self.device)
-        self._noise = None
 
     def act(self, obs: dict, explore: bool = True) -> torch.Tensor:
         """[W, 4] actions in [-1, 1] (noise added when exploring)."""
@@ -147,9 +118,7 @@ class BatchedActor:
                     one_hot = one_hot.roll(1, dims=-1)
                 action = self.agent.act(x, one_hot).float()
             if explore and self.sigma > 0:
-                fresh = torch.randn(shape, generator=self.generator, device=self.device) * self.sigma
-                self._noise = correlated_noise(self._noise, fresh, self.noise_correlation)
-                action = action + self._noise
+                action = action + torch.randn(shape, generator=self.generator, device=self.device) * self.sigma
         self._prev = image
         return action.clamp(-1.0, 1.0)
 

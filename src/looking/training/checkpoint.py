@@ -28,7 +28,7 @@ from typing import Any
 
 import torch
 
-from looking.errors import CheckpointError, DiskFull, RunDirError, RunLocked
+from looking.errors import CheckpointError, DiskFull, RunDirError, RunLocked, make_parent
 from looking.replay import Replay
 
 log = logging.getLogger(__name__)
@@ -38,8 +38,7 @@ def write_atomic(path: Path, write: Callable[[Path], None]) -> None:
     """Have ``write(tmp)`` write a temporary file beside ``path``, sync it and rename it to
     ``path``, so that a reader (or a resumed run) never sees half a file. Creates the parent
     directory."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = make_parent(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
         write(tmp)

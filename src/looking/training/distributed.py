@@ -39,8 +39,9 @@ import ray
 import torch
 
 from looking.config import RunConfig
-from looking.curriculum import reset_options
 from looking.env.gym import LookAtEnv
+from looking.env.reset import reset_options
+from looking.errors import ConfigError
 from looking.learner import build_networks
 from looking.replay import Batch, Episode, RateLimiter, Replay
 from looking.training.actor import run_episode, training_actor
@@ -100,10 +101,6 @@ class ReplayService:
         if self.limited and not self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
             return None, self.counters()
         return self.replay.sample(batch_size), self.counters()
-
-    def sample_uncounted(self, batch_size: int) -> Batch:
-        """A batch that the limiter does not count (the predictor's extra updates)."""
-        return self.replay.sample(batch_size, counted=False)
 
     def save(self, path: str) -> dict[str, int]:
         """Write the buffer (on this actor's node) and return the counters it holds."""
@@ -281,7 +278,7 @@ class DistributedTrainer(RunBase):
 
     def __init__(self, cfg: RunConfig, run_dir: Path, checkpoint: Path | None, progress: bool = True) -> None:
         if cfg.actors < 1:
-            raise ValueError(f"RunConfig.actors={cfg.actors} but a distributed run needs >= 1")
+            raise ConfigError(f"RunConfig.actors={cfg.actors} but a distributed run needs >= 1")
         self._owns_ray = False
         self.slots: list[_Slot] = []
         self.evaluator: Any = None
@@ -346,10 +343,6 @@ class DistributedTrainer(RunBase):
         )
         self.logger.flush()  # operators (and tests) look processes up here
         log.info("actor %d (incarnation %d) started, pid %d", slot.index, slot.incarnation, slot.pid)
-
-    def _extra_batch(self) -> Batch:
-        """A batch for an extra predictor update, from the replay actor, not counted."""
-        return ray.get(self.service.sample_uncounted.remote(self.cfg.replay.batch_size))
 
     # -- weights ----------------------------------------------------------------------
 

@@ -10,14 +10,12 @@ uninterrupted one would have.
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
 import json
 import logging
 import signal
 import time
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -26,12 +24,12 @@ import torch
 from tqdm import tqdm
 
 from looking.config import RunConfig, config_to_dict
-from looking.curriculum import reset_options, widening
 from looking.env.gym import LookAtEnv
-from looking.errors import CheckpointError
-from looking.learner import Learner, TrainingDiverged, prediction_errors
-from looking.machine import machine, software
-from looking.nets.impala import frames_to_input
+from looking.env.reset import reset_options, widening
+from looking.errors import CheckpointError, ConfigError, RunExists
+from looking.evaluation.metrics import episode_metrics
+from looking.learner import Learner, TrainingDiverged
+from looking.machine import machine, resolve_device, software
 from looking.replay import Batch, Episode, RateLimiter, Replay
 from looking.training.actor import Actor, run_episode, training_actor
 from looking.training.checkpoint import (
@@ -50,46 +48,6 @@ from looking.training.logger import RunLogger
 
 log = logging.getLogger(__name__)
 
-#: Steps averaged at an episode's start and end for its improvement (paper figure 4a).
-EDGE_STEPS = 3
-
-
-def resolve_device(name: str) -> torch.device:
-    """``auto`` means CUDA when available, else CPU."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"RunConfig.device={name!r} but CUDA is not available here; use --device cpu")
-    return torch.device(name)
-
-
-#: Per-episode quantities of :func:`episode_metrics`, in the paper's L and in KL.
-EPISODE_METRICS: tuple[str, ...] = ("mean_L", "start_L", "end_L", "improvement", "mean_KL", "start_KL", "end_KL", "improvement_KL")
-
-
-def episode_metrics(learner: Learner, episode: Episode) -> dict[str, float]:
-    """The target sensor's prediction error along an episode (paper figure 4).
-
-    L is the distributional TD loss value (a cross-entropy in nats, the paper's Table 1
-    unit); KL is L minus the TD target's entropy. ``mean_L``: mean over the episode;
-    ``start_L`` / ``end_L``: mean over its first / last EDGE_STEPS steps (``end_L`` is
-    Table 1's quantity); ``improvement = start_L - end_L`` (figure 4a); the same four with
-    ``_KL`` for the KL.
-    """
-    frames = torch.from_numpy(episode.frames)
-    prev = torch.cat([frames[:1], frames[:-1]])  # f_{-1} = f_0
-    x = frames_to_input(torch.stack([prev, frames], dim=1), channels_last=learner.fused).to(learner.device)
-    sensors_next = torch.from_numpy(episode.sensors[1:]).to(learner.device)
-    errors = prediction_errors(learner.predictor, x, sensors_next, learner.sup)
-    out: dict[str, float] = {}
-    for unit, values in (("L", errors.L), ("KL", errors.KL)):
-        e = values[:, episode.target].cpu().numpy()
-        start, end = float(e[:EDGE_STEPS].mean()), float(e[-EDGE_STEPS:].mean())
-        suffix = "" if unit == "L" else "_KL"
-        out.update({f"mean_{unit}": float(e.mean()), f"start_{unit}": start, f"end_{unit}": end, f"improvement{suffix}": start - end})
-    return out
-
-
 #: Fields a resumed run may change (everything else is the saved config's).
 RESUME_OVERRIDES = ("total_env_steps", "actors", "ray_address", "eval_every_s")
 
@@ -106,12 +64,12 @@ def resolve_run(
     overrides = dict(overrides or {})
     bad = sorted(set(overrides) - set(RESUME_OVERRIDES))
     if bad:
-        raise ValueError(f"a resumed run keeps its saved config; only {', '.join(RESUME_OVERRIDES)} may change, not {', '.join(bad)}")
+        raise ConfigError(f"a resumed run keeps its saved config; only {', '.join(RESUME_OVERRIDES)} may change, not {', '.join(bad)}")
     if not resume:
         if cfg is None:
-            raise ValueError("a new run needs a config")
+            raise ConfigError("a new run needs a config")
         if (run_dir / "config.json").exists():
-            raise FileExistsError(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
+            raise RunExists(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
         return dataclasses.replace(cfg, **overrides) if overrides else cfg, None
     saved = load_run_config(run_dir)
     found = checkpoints(run_dir)
@@ -144,14 +102,12 @@ class RunBase:
         self.episodes = 0
         self.acting_s = 0.0
         self.learning_s = 0.0
-        self.overlap_s = 0.0
         self.resumes = 0
         wall_offset = 0.0
         if checkpoint is not None:
             checkpoint, state = first_readable(self.run_dir, self._restore)
             self.env_steps, self.episodes = int(state["env_steps"]), int(state["episodes"])
             self.acting_s, self.learning_s = float(state["acting_s"]), float(state["learning_s"])
-            self.overlap_s = float(state.get("overlap_s", 0.0))
             self.resumes = int(state.get("resumes", 0)) + 1
             torch.set_rng_state(state["torch_rng"])
             wall_offset = float(state["wall_s"])
@@ -198,7 +154,6 @@ class RunBase:
             "wall_s": self.logger.wall_s,
             "acting_s": self.acting_s,
             "learning_s": self.learning_s,
-            "overlap_s": self.overlap_s,
             "resumes": self.resumes,
             "torch_rng": torch.get_rng_state(),
             **self._acting_state(),
@@ -240,26 +195,17 @@ class RunBase:
 
     # -- learning ---------------------------------------------------------------------
 
-    def _extra_batch(self) -> Batch:
-        """A batch for one of ``PredictorConfig.extra_updates``, not counted by the limiter
-        (each subclass draws it from its replay)."""
-        raise NotImplementedError
-
     def _learn(self, batch: Batch, extra: dict[str, float] | None = None) -> dict[str, float]:
         """One learner update on ``batch``; logs every ``log_every_updates``."""
         t0 = time.perf_counter()
         try:
             metrics = self.learner.step(batch)
-            for _ in range(self.cfg.predictor.extra_updates):
-                self.learner.predictor_step(self._extra_batch(), counted=False)
         except TrainingDiverged:
             self.logger.flush()
             log.error("training diverged; the last good checkpoint is %s", latest_checkpoint(self.run_dir))
             raise
         self.learning_s += time.perf_counter() - t0
         if self.learner.updates % self.cfg.log_every_updates == 0:
-            # Policy lag: learner updates between the policy that acted and the one learning now.
-            metrics["policy_lag"] = self.learner.updates - 1 - batch.mean_version()
             metrics.update(
                 env_steps_per_s=self.env_steps / max(self.acting_s, 1e-9),
                 updates_per_s=self.learner.updates / max(self.learning_s, 1e-9),
@@ -287,10 +233,8 @@ class RunBase:
             "wall_s": self.logger.wall_s,
             "acting_s": self.acting_s,
             "learning_s": self.learning_s,
-            "overlap_s": self.overlap_s,
             "acting_share": self.acting_s / max(self.logger.wall_s, 1e-9),
             "learning_share": self.learning_s / max(self.logger.wall_s, 1e-9),
-            "overlap_share": self.overlap_s / max(self.logger.wall_s, 1e-9),
             # each part's own rate (per second spent acting, per second spent learning) ...
             "env_steps_per_s": self.env_steps / max(self.acting_s, 1e-9),
             "updates_per_s": self.learner.updates / max(self.learning_s, 1e-9) if self.learner.updates else 0.0,
@@ -306,7 +250,7 @@ class RunBase:
 
     def _finish(self, summary: dict[str, Any]) -> dict[str, Any]:
         write_atomic_text(self.run_dir / "summary.json", json.dumps(summary, indent=2))
-        from looking.analysis.curves import plot_run
+        from looking.training.curves import plot_run
 
         plot_run(self.run_dir)
         return summary
@@ -317,7 +261,8 @@ class RunBase:
 
 
 class Trainer(RunBase):
-    """A resumable training run in one process.
+    """A resumable training run in one process: play an episode, store it, learn while the
+    samples-per-insert limiter allows.
 
     Args:
         cfg: the run's configuration; when resuming it may be None (the saved one is
@@ -340,7 +285,6 @@ class Trainer(RunBase):
 
     def _setup_acting(self) -> tuple[np.ndarray, tuple[int, ...]]:
         cfg = self.cfg
-        self._acting_process: Any = None
         self.envs = [LookAtEnv(cfg.env) for _ in range(cfg.num_envs)]
         frame_shape = self.envs[0].observation_space["image"].shape
         self.replay = Replay(cfg.replay.capacity, frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed + 1)
@@ -349,12 +293,7 @@ class Trainer(RunBase):
         return self.envs[0].task.sensors.bounds, frame_shape
 
     def _acting_state(self) -> dict[str, Any]:
-        if self._acting_process is not None:  # the generators that advanced are the child's
-            return self._acting_process.state()
-        return self._generator_states()
-
-    def _generator_states(self) -> dict[str, Any]:
-        """This process's actor-noise and environment generator states."""
+        """The actor-noise and environment generator states."""
         return {"actor_rng": self.actor_rng.bit_generator.state, "env_rngs": [env.np_random.bit_generator.state for env in self.envs]}
 
     def _restore_acting(self, state: dict[str, Any], checkpoint: Path) -> None:
@@ -378,43 +317,30 @@ class Trainer(RunBase):
     def run(self) -> dict[str, Any]:
         """Train to ``total_env_steps``; returns a summary. Raises TrainingDiverged on NaN.
 
-        One iteration: start playing an episode, learn while the limiter allows, store the
-        episode. With ``RunConfig.acting`` ``thread`` or ``process`` the episode is played
-        beside the updates (the thread waits on the child process in the latter), by a copy of
-        the policy taken before them (one episode older than the learner's: the same weights
-        whether anything runs beside or not, so a run is as reproducible under a seed as
-        before); ``sequential`` plays and stores it first, by the current policy, and the
-        updates follow.
+        One iteration: play an episode with the current policy, store it, then learn while
+        the limiter allows; a checkpoint or milestone falls between iterations.
         """
         cfg = self.cfg
         actor = self._make_actor()
-        ahead = self._acts_ahead()
-        self._start_acting_process()
         last_ckpt = time.monotonic()
-        last_update_metrics: dict[str, float] = {}
-        with self._running() as bar, ThreadPoolExecutor(1, thread_name_prefix="acting") if ahead else contextlib.nullcontext() as pool:
+        metrics: dict[str, float] = {}
+        with self._running() as bar:
             while self.env_steps < cfg.total_env_steps and not self._stop:
                 # Actors wait while the learner is behind its ratio (only after a resume
                 # without replay can this be true in one process).
                 while not self.limiter.can_insert(self.replay.inserted, self.replay.sampled) and self.replay.size:
-                    last_update_metrics = self._learn_one()
-                self._sync_actor(actor)
-                if ahead:  # play the next episode beside the updates, then store it
-                    played = pool.submit(self._timed_play, actor, self.learner.updates)
-                    learned = self._learn_allowed()
-                    result, acted = played.result()
-                    bar.update(self._store(result))
-                else:  # play and store it, then learn from it
-                    result, acted = self._timed_play(actor, self.learner.updates)
-                    bar.update(self._store(result))
-                    learned = self._learn_allowed()
-                last_update_metrics = learned[0] or last_update_metrics
-                self._account(acted, learned[1], ahead)
+                    metrics = self._learn_one()
+                t0 = time.perf_counter()
+                played = self._play(actor, self.learner.updates)
+                self.acting_s += time.perf_counter() - t0
+                bar.update(self._store(played))
+                while self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
+                    metrics = self._learn_one()
                 self._maybe_milestone()
-                if last_update_metrics:
-                    shown = {"upd": self.learner.updates, "pred": f"{last_update_metrics['predictor_loss']:.3g}"}
-                    if "critic_loss" in last_update_metrics:  # absent where the agent cannot learn (Random, Geometric)
-                        shown["critic"] = f"{last_update_metrics['critic_loss']:.3g}"
+                if metrics:
+                    shown = {"upd": self.learner.updates, "pred": f"{metrics['predictor_loss']:.3g}"}
+                    if "critic_loss" in metrics:  # absent where the agent cannot learn (Random, Geometric)
+                        shown["critic"] = f"{metrics['critic_loss']:.3g}"
                     bar.set_postfix(shown, refresh=False)
                 if time.monotonic() - last_ckpt >= cfg.checkpoint_every_s:
                     self.checkpoint()
@@ -422,61 +348,16 @@ class Trainer(RunBase):
             self.checkpoint()
         return self._finish(self._summary(samples_per_insert=self.replay.sampled / max(1, self.replay.inserted), **self._summary_extra()))
 
-    def _acts_ahead(self) -> bool:
-        """Whether this run plays the next episode beside the updates (RunConfig.acting)."""
-        return self.cfg.acting != "sequential"
-
-    def _learn_allowed(self) -> tuple[dict[str, float], tuple[float, float]]:
-        """Updates while the limiter allows; the last update's metrics ({} if none) and the
-        (start, end) of the time spent."""
-        t0 = time.perf_counter()
-        metrics: dict[str, float] = {}
-        while self.limiter.can_sample(self.replay.inserted, self.replay.sampled):
-            metrics = self._learn_one()
-        return metrics, (t0, time.perf_counter())
-
-    def _timed_play(self, actor: Any, version: int) -> tuple[Any, tuple[float, float]]:
-        """:meth:`_play` and the (start, end) of the time it took."""
-        t0 = time.perf_counter()
-        result = self._play(actor, version)
-        return result, (t0, time.perf_counter())
-
-    def _account(self, acted: tuple[float, float], learned: tuple[float, float], ahead: bool) -> None:
-        """Add an iteration's acting time, and the time acting and learning ran at once."""
-        self.acting_s += acted[1] - acted[0]
-        if ahead:
-            self.overlap_s += max(0.0, min(acted[1], learned[1]) - max(acted[0], learned[0]))
-
     def _summary_extra(self) -> dict[str, Any]:
         return {}
 
-    def _start_acting_process(self) -> None:
-        """With ``acting="process"``: start the child and hand it this trainer's generator
-        states (fresh seeds, or a checkpoint's), so it continues exactly where they stand."""
-        if self.cfg.acting == "process" and self._acting_process is None:
-            from looking.training.acting_process import ActingProcess
-
-            self._acting_process = ActingProcess(config_to_dict(self.cfg))
-            self._acting_process.restore(self._generator_states())
-
     def _make_actor(self) -> Actor:
-        # The actor's own copy of the agent: the learner's weights change in place while an
-        # episode is played ahead; _sync_actor copies them in before each episode.
-        return training_actor(copy.deepcopy(self.learner.agent), self.cfg, self.actor_rng)
-
-    def _sync_actor(self, actor: Actor) -> None:
-        """Give the actor the learner's current weights (between iterations)."""
-        if self._acting_process is not None:
-            self._weights = {k: v.detach().clone() for k, v in self.learner.agent.state_dict().items()}
-        else:
-            actor.agent.load_state_dict(self.learner.agent.state_dict())
+        """The actor that plays training episodes, acting with the learner's own agent."""
+        return training_actor(self.learner.agent, self.cfg, self.actor_rng)
 
     def _play(self, actor: Actor, version: int) -> Episode:
-        """Play one episode (round robin over the environments) by the policy of learner update
-        ``version``. Touches only the actor and the environments, so it may run in the acting thread."""
+        """Play one episode (round robin over the environments) by the policy of learner update ``version``."""
         index = self.episodes % len(self.envs)
-        if self._acting_process is not None:
-            return self._acting_process.play(self._weights, version, index)[0]
         episode, _ = run_episode(self.envs[index], actor, explore=True, version=version, options=reset_options(self.cfg, version))
         return episode
 
@@ -488,20 +369,13 @@ class Trainer(RunBase):
         self._log_episode(episode)
         return episode.num_transitions
 
-    def _extra_batch(self) -> Batch:
-        """A batch for an extra predictor update, not counted by the limiter."""
-        return self.replay.sample(self.cfg.replay.batch_size, counted=False)
-
     def _learn_one(self) -> dict[str, float]:
         batch = self.replay.sample(self.cfg.replay.batch_size)
         extra = {"replay_size": self.replay.size, "samples_per_insert": self.replay.sampled / max(1, self.replay.inserted)}
         return self._learn(batch, extra)
 
     def close(self) -> None:
-        """Release the acting process, environments and log files."""
-        if self._acting_process is not None:
-            self._acting_process.close()
-            self._acting_process = None
+        """Release the environments and log files."""
         for env in self.envs:
             env.close()
         super().close()

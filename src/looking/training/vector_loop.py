@@ -78,18 +78,7 @@ class VectorTrainer(Trainer):
             log.warning("checkpoint has no replay; the resumed run refills replay before learning")
 
     def _make_actor(self) -> BatchedActor:
-        return BatchedActor(
-            self.learner.agent, self.cfg.agent.sigma, self.actor_generator, noise_correlation=self.cfg.agent.noise_correlation
-        )
-
-    def _start_acting_process(self) -> None:
-        pass  # the worlds are on the learner's device
-
-    def _acts_ahead(self) -> bool:
-        return False  # one policy forward for all worlds on the learner's device: no thread to overlap with
-
-    def _sync_actor(self, actor: BatchedActor) -> None:
-        pass  # acts with the learner's own agent, between updates
+        return BatchedActor(self.learner.agent, self.cfg.agent.sigma, self.actor_generator)
 
     def _play(self, actor: BatchedActor, version: int) -> tuple[VectorEpisodes, int]:
         """Play every world's episode."""

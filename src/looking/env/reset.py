@@ -1,5 +1,12 @@
-"""The reset curriculum (``RunConfig.curriculum``): training resets that widen from a
-narrow start (by default ``cpu-demo``'s frontal one) to the environment's own ranges.
+"""Where the camera bot starts an episode: its reset ranges, and the curriculum that widens them.
+
+The reset pose is drawn uniformly from four (min, max) ranges (azimuth, elevation, distance,
+yaw; ``EnvConfig.reset_*``), or fixed (``EnvConfig.camera_pose``: the Blind and Oracle
+cameras). The rest of a reset (hand pose, box, lights, board) is the task's
+(:meth:`looking.env.task.LookAtTask.reset`).
+
+The reset curriculum (``RunConfig.curriculum``): training resets that widen from a narrow
+start (by default ``cpu-demo``'s frontal one) to the environment's own ranges.
 
 Why: on the paper's whole-sphere reset a small predictor trained on few views does not
 generalize across them (docs/evaluation.md, "Random against Blind at CPU scale"), so the
@@ -13,9 +20,24 @@ so every way of acting widens alike.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from looking.config import CurriculumConfig, RunConfig
+
+
+def reset_pose(
+    rng: np.random.Generator, ranges: Sequence[tuple[float, float]], camera_pose: Sequence[float] | None = None
+) -> list[float]:
+    """The camera bot's joints at a reset: uniform within each of the four ``ranges``, or
+    ``camera_pose`` where it is fixed. The four draws are taken either way, so a fixed camera
+    leaves the rest of the reset's random stream where a moving one would."""
+    if len(ranges) != 4:
+        raise ValueError(f"reset_ranges must give 4 (min, max) ranges, got {len(ranges)}")
+    random_pose = [rng.uniform(a, b) for a, b in ranges]
+    return random_pose if camera_pose is None else list(camera_pose)
 
 
 def widening(cfg: CurriculumConfig, version: int) -> float:
