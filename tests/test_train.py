@@ -18,10 +18,10 @@ from looking.cli import main
 from looking.errors import RunLocked
 from looking.learner import Learner, TrainingDiverged
 from looking.presets import PRESETS
-from looking.training import train
+from looking.training import acting_source, train
 from looking.training.checkpoint import latest_checkpoint, load_state
 from looking.training.logger import read_metrics
-from looking.training.loop import Trainer
+from looking.training.loop import Run
 
 SMOKE = PRESETS["smoke"]
 
@@ -133,7 +133,7 @@ def test_kill_dash_nine_then_resume(tmp_path):
 
 def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
     run = tmp_path / "run"
-    trainer = Trainer(small(total=400, checkpoint_every_s=0.0), run, progress=False)
+    trainer = Run(small(total=400, checkpoint_every_s=0.0), run, None, acting_source, progress=False)
     real_step = Learner.step
 
     def failing_step(self, batch):

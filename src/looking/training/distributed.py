@@ -1,4 +1,4 @@
-"""Distributed training on Ray: the in-process run's parts behind Ray actors (Acme's layout).
+"""Acting on Ray: the in-process run's parts behind Ray actors (Acme's layout), as an acting source of the one loop.
 
 Processes (``looking train --actors N``):
 
@@ -10,7 +10,8 @@ Processes (``looking train --actors N``):
   and :class:`RateLimiter` as the in-process run. Episodes go from actors to it through
   Ray's object store; only sampled batches reach the learner.
 * The learner, in this (the driver's) process and on its GPU where present: the same
-  :class:`~looking.learner.Learner`. It keeps two sample requests in flight, waits when
+  :class:`~looking.learner.Learner` and loop (:class:`~looking.training.loop.Run`), with
+  :class:`RayActors` as its acting source. It keeps two sample requests in flight, waits when
   replay refuses (the learner waits when actors are slow), and publishes the agent's
   weights every ``weights_every_updates`` updates; each actor call carries the newest.
   Every transition keeps the version that acted, logged as policy lag.
@@ -45,7 +46,7 @@ from looking.errors import ConfigError
 from looking.learner import build_networks
 from looking.replay import Batch, Episode, RateLimiter, Replay
 from looking.training.actor import run_episode, training_actor
-from looking.training.loop import RunBase
+from looking.training.loop import Acted, ActingSource
 
 log = logging.getLogger(__name__)
 
@@ -266,67 +267,146 @@ class _Slot:
     refs: collections.deque = field(default_factory=collections.deque)
 
 
-class DistributedTrainer(RunBase):
-    """A training run on Ray (see the module docstring); same run directory as in-process.
+class RayActors(ActingSource):
+    """Acting on Ray (see the module docstring): ``RunConfig.actors`` supervised acting
+    processes, a replay service, and an evaluator, for :class:`~looking.training.loop.Run`.
 
     Args:
         cfg: the resolved configuration (``cfg.actors > 0``).
-        run_dir: the run directory.
-        checkpoint: the checkpoint to resume from, or None.
-        progress: show a progress bar.
+        device: the learner's device (unused here: the learner lives in the run).
     """
 
-    def __init__(self, cfg: RunConfig, run_dir: Path, checkpoint: Path | None, progress: bool = True) -> None:
+    def __init__(self, cfg: RunConfig, device: torch.device) -> None:
         if cfg.actors < 1:
             raise ConfigError(f"RunConfig.actors={cfg.actors} but a distributed run needs >= 1")
+        self.cfg = cfg
         self._owns_ray = False
         self.slots: list[_Slot] = []
         self.evaluator: Any = None
         self.service: Any = None
-        try:
-            super().__init__(cfg, run_dir, checkpoint, progress)
-        except BaseException:
-            self._shutdown()
-            raise
+        self.run: Any = None
         self.actor_restarts = 0
-        self.learner_wait_s = 0.0
-        self.actor_wait_s = 0.0
-        self.actor_ray_s = 0.0
+        self.learner_wait_s = self.actor_wait_s = self.actor_ray_s = 0.0
         self.actor_lag = 0
+        self.steps_offset = 0  # env steps before a resume whose replay was not saved
         self._final_counters: dict[str, int] = {"inserted": 0, "sampled": 0}  # replay's, after the drain
-
-    # -- setup ------------------------------------------------------------------------
-
-    def _setup_acting(self) -> tuple[np.ndarray, tuple[int, ...]]:
-        cfg = self.cfg
         probe = LookAtEnv(cfg.env)  # sensor bounds, frame shape, and GL_RENDERER in this log
-        bounds, frame_shape = probe.task.sensors.bounds, probe.observation_space["image"].shape
+        self.sensor_bounds, self.frame_shape = probe.task.sensors.bounds, probe.observation_space["image"].shape
         probe.close()
         cpus = os.cpu_count() or 1
         if cfg.ray_address is None and cfg.actors > cpus:
             log.warning("%d actors on %d cores: they will share cores", cfg.actors, cpus)
-        self._owns_ray = init_ray(cfg.ray_address, num_cpus=None if cfg.ray_address else max(cpus, cfg.actors))
-        self.service = start_replay_service(cfg, frame_shape)
-        self.steps_offset = 0  # env steps before a resume whose replay was not saved
-        return bounds, frame_shape
+        try:
+            self._owns_ray = init_ray(cfg.ray_address, num_cpus=None if cfg.ray_address else max(cpus, cfg.actors))
+            self.service = start_replay_service(cfg, self.frame_shape)
+        except BaseException:
+            self._shutdown()
+            raise
 
-    def _acting_state(self) -> dict[str, Any]:
+    # -- the source's hooks ---------------------------------------------------------------
+
+    def start(self, run: Any, resumed: bool) -> None:
+        self.run = run
+        self._publish()
+        self._last_published = run.learner.updates
+        self.slots = [_Slot(i) for i in range(self.cfg.actors)]
+        for slot in self.slots:
+            self._spawn(slot)
+            for _ in range(CALLS_IN_FLIGHT):
+                self._launch(slot)
+        if self.cfg.eval_every_s > 0:
+            self._spawn_evaluator(0)
+        self._samples: collections.deque = collections.deque()
+        self._eval_state: dict[str, Any] = {"ref": None, "last": time.monotonic(), "count": 0}
+        self._took_batch = False
+
+    def act(self, run: Any) -> Acted:
+        """Collect what the actors pushed since the last call (relaunching each), and score a
+        finished evaluator episode; at most one batch follows (:meth:`batch`), so the actors
+        are polled between every two updates."""
+        self._took_batch = False
+        acting_s, env_steps, episodes = self._poll_actors(run)
+        self._poll_evaluator(run)
+        return Acted(env_steps - run.env_steps, episodes - run.episodes, acting_s)
+
+    def batch(self, run: Any) -> tuple[Batch, dict[str, float]] | None:
+        if self._took_batch:
+            return None
+        while len(self._samples) < PREFETCH:
+            self._samples.append(self.service.sample.remote(self.cfg.replay.batch_size))
+        t0 = time.perf_counter()
+        ready, _ = ray.wait([self._samples[0]], timeout=0.05)
+        if not ready:
+            self.learner_wait_s += time.perf_counter() - t0
+            return None
+        batch, counters = ray.get(self._samples.popleft())
+        if batch is None:  # the limiter holds the learner: actors are behind
+            time.sleep(0.01)
+            self.learner_wait_s += time.perf_counter() - t0
+            return None
+        self._took_batch = True
+        return batch, self._update_extra(run, counters)
+
+    def after_update(self, run: Any) -> None:
+        if run.learner.updates - self._last_published >= self.cfg.weights_every_updates:
+            self._publish()
+            self._last_published = run.learner.updates
+
+    def finish(self, run: Any) -> None:
+        """Score the evaluation in flight, end the actors, and let the learner take the batches
+        the limiter still grants (as in-process)."""
+        self._poll_evaluator(run, final=not run._stop)
+        self._stop_actors()
+        while not run._stop:
+            batch, counters = ray.get(self.service.sample.remote(self.cfg.replay.batch_size))
+            if batch is None:
+                break
+            run.learn(batch, self._update_extra(run, counters))
+        self._final_counters = ray.get(self.service.counters.remote())
+
+    def state(self, run: Any) -> dict[str, Any]:
+        counters = ray.get(self.service.counters.remote())  # the run's counters are the service's
+        run.env_steps = self.steps_offset + counters["inserted"]
+        run.episodes = counters["episodes"]
         return {"steps_offset": self.steps_offset}
 
-    def _restore_acting(self, state: dict[str, Any], checkpoint: Path) -> None:
+    def restore(self, run: Any, state: dict[str, Any], checkpoint: Path) -> None:
         replay_file = checkpoint / "replay.npz"
         if replay_file.exists():
-            counters = ray.get(self.service.load.remote(str(replay_file)))
+            ray.get(self.service.load.remote(str(replay_file)))
             self.steps_offset = int(state.get("steps_offset", 0))
-            self.env_steps = self.steps_offset + counters["inserted"]
         else:
             ray.get(self.service.forget_counters.remote())
-            self.steps_offset = self.env_steps
+            self.steps_offset = int(state["env_steps"])
             log.warning("checkpoint has no replay; the resumed run refills replay before learning")
+
+    def replay(self) -> Any:
+        return _RemoteSaver(self.service)
+
+    def postfix(self) -> dict[str, Any]:
+        return {"restarts": self.actor_restarts}
+
+    def summary(self, run: Any) -> dict[str, Any]:
+        counters = self._final_counters
+        return {
+            "samples_per_insert": counters["sampled"] / max(1, counters["inserted"]),
+            "replay_inserted": counters["inserted"],
+            "replay_sampled": counters["sampled"],
+            "actors": self.cfg.actors,
+            "actor_restarts": self.actor_restarts,
+            "learner_wait_s": self.learner_wait_s,
+            "ray_overhead_fraction": self.actor_ray_s / max(run.acting_s, 1e-9),
+        }
+
+    def close(self) -> None:
+        """End every Ray process of this run."""
+        self._shutdown()
+
+    # -- actors -------------------------------------------------------------------------
 
     def _seed(self, role: int, index: int, incarnation: int) -> int:
         """A distinct seed per (run seed, resume, role: 0 actor / 1 evaluator, index, incarnation)."""
-        return int(np.random.SeedSequence([self.cfg.seed, self.resumes, role, index, incarnation]).generate_state(1)[0])
+        return int(np.random.SeedSequence([self.cfg.seed, self.run.resumes, role, index, incarnation]).generate_state(1)[0])
 
     def _spawn(self, slot: _Slot) -> None:
         slot.incarnation += 1
@@ -335,29 +415,19 @@ class DistributedTrainer(RunBase):
         )
         slot.refs.clear()
         slot.pid = ray.get(slot.handle.pid.remote())
-        self.logger.log(
+        run = self.run
+        run.logger.log(
             "actor",
-            self.env_steps,
-            self.learner.updates,
+            run.env_steps,
+            run.learner.updates,
             {"index": slot.index, "pid": slot.pid, "incarnation": slot.incarnation, "actor_restarts": self.actor_restarts},
         )
-        self.logger.flush()  # operators (and tests) look processes up here
+        run.logger.flush()  # operators (and tests) look processes up here
         log.info("actor %d (incarnation %d) started, pid %d", slot.index, slot.incarnation, slot.pid)
 
-    # -- weights ----------------------------------------------------------------------
-
     def _publish(self) -> None:
-        state = {k: v.detach().to("cpu", copy=True).contiguous() for k, v in self.learner.agent.state_dict().items()}
-        self.weights_ref = ray.put((self.learner.updates, state))
-
-    def checkpoint(self) -> Path:
-        """Write a checkpoint now (networks here, replay by its service)."""
-        counters = ray.get(self.service.counters.remote())
-        self.env_steps = self.steps_offset + counters["inserted"]
-        self.episodes = counters["episodes"]
-        return self._save(_RemoteSaver(self.service))
-
-    # -- the loop ---------------------------------------------------------------------
+        state = {k: v.detach().to("cpu", copy=True).contiguous() for k, v in self.run.learner.agent.state_dict().items()}
+        self.weights_ref = ray.put((self.run.learner.updates, state))
 
     def _launch(self, slot: _Slot) -> None:
         slot.refs.append(slot.handle.collect.remote(self.cfg.episodes_per_push, self.weights_ref))
@@ -374,9 +444,10 @@ class DistributedTrainer(RunBase):
         for _ in range(CALLS_IN_FLIGHT):
             self._launch(slot)
 
-    def _poll_actors(self) -> int:
-        """Handle finished actor calls (relaunching each); returns env steps they pushed."""
-        steps = 0
+    def _poll_actors(self, run: Any) -> tuple[float, int, int]:
+        """Handle finished actor calls (relaunching each); returns the acting seconds they
+        report and the run's env steps and episodes after them."""
+        acting_s, env_steps, episodes = 0.0, run.env_steps, run.episodes
         for slot in self.slots:
             while slot.refs:
                 ready, _ = ray.wait([slot.refs[0]], timeout=0)
@@ -389,25 +460,25 @@ class DistributedTrainer(RunBase):
                     self._on_failure(slot, error)
                     break
                 s = out["stats"]
-                steps += s["steps"]
-                self.acting_s += s["acting_s"]
+                acting_s += s["acting_s"]
                 self.actor_wait_s += s["wait_s"]
                 self.actor_ray_s += s["ray_s"]
-                self.env_steps = self.steps_offset + out["counters"]["inserted"]
-                self.actor_lag = self.learner.updates - out["version"]  # weights' age when the push ended
-                self.episodes = out["counters"]["episodes"]
-                if not self._stop and self.env_steps < self.cfg.total_env_steps:
+                env_steps = self.steps_offset + out["counters"]["inserted"]
+                episodes = out["counters"]["episodes"]
+                self.actor_lag = run.learner.updates - out["version"]  # weights' age when the push ended
+                if not run._stop and env_steps < self.cfg.total_env_steps:
                     self._launch(slot)
-        return steps
+        return acting_s, env_steps, episodes
 
     def _spawn_evaluator(self, count: int) -> None:
         self.evaluator = ray.remote(ActorWorker).options(num_cpus=0).remote(self.cfg, self._seed(1, 0, count), None, False)
 
-    def _poll_evaluator(self, state: dict[str, Any], final: bool = False) -> None:
+    def _poll_evaluator(self, run: Any, final: bool = False) -> None:
         """Score a finished evaluation episode; start the next every ``eval_every_s``.
         ``final``: wait for the one in flight (so that even a short run logs episodes)."""
         if self.cfg.eval_every_s <= 0:
             return
+        state = self._eval_state
         ref = state.get("ref")
         if ref is not None:
             ready, _ = ray.wait([ref], timeout=120.0 if final else 0)
@@ -422,91 +493,28 @@ class DistributedTrainer(RunBase):
                 self._spawn_evaluator(state["count"])
                 return
             for episode in out["episodes"]:
-                self._log_episode(episode)
+                run.log_episode(episode)
         if not final and (state["count"] == 0 or time.monotonic() - state["last"] >= self.cfg.eval_every_s):
             target = state["count"] % len(self.cfg.env.target_sensors)
             state["ref"] = self.evaluator.collect.remote(1, self.weights_ref, {"target_index": target})
             state["count"] += 1
             state["last"] = time.monotonic()
 
-    def _update_extra(self, counters: dict[str, int]) -> dict[str, float]:
+    def _update_extra(self, run: Any, counters: dict[str, int]) -> dict[str, float]:
         inserted = max(1, counters["inserted"])
-        acting = max(self.acting_s, 1e-9)
+        acting = max(run.acting_s, 1e-9)
         return {
             "replay_size": counters["size"],
             "replay_inserted": counters["inserted"],
             "replay_sampled": counters["sampled"],
             "samples_per_insert": counters["sampled"] / inserted,
-            "env_steps_per_wall_s": self.env_steps / max(self.logger.wall_s, 1e-9),
+            "env_steps_per_wall_s": run.env_steps / max(run.logger.wall_s, 1e-9),
             "actor_restarts": self.actor_restarts,
             "actor_policy_lag": self.actor_lag,
             "learner_wait_s": self.learner_wait_s,
             "actor_wait_fraction": self.actor_wait_s / acting,
             "ray_overhead_fraction": self.actor_ray_s / acting,
         }
-
-    def run(self) -> dict[str, Any]:
-        """Train to ``total_env_steps`` on Ray; returns a summary. Raises TrainingDiverged on NaN."""
-        cfg = self.cfg
-        with self._running() as bar:
-            try:
-                self._publish()
-                self.slots = [_Slot(i) for i in range(cfg.actors)]
-                for slot in self.slots:
-                    self._spawn(slot)
-                    for _ in range(CALLS_IN_FLIGHT):
-                        self._launch(slot)
-                if cfg.eval_every_s > 0:
-                    self._spawn_evaluator(0)
-                samples: collections.deque = collections.deque()
-                eval_state: dict[str, Any] = {"ref": None, "last": time.monotonic(), "count": 0}
-                last_ckpt = time.monotonic()
-                last_published = self.learner.updates
-                metrics: dict[str, float] = {}
-                while not self._stop and self.env_steps < cfg.total_env_steps:
-                    bar.update(self._poll_actors())
-                    self._poll_evaluator(eval_state)
-                    while len(samples) < PREFETCH:
-                        samples.append(self.service.sample.remote(cfg.replay.batch_size))
-                    t0 = time.perf_counter()
-                    ready, _ = ray.wait([samples[0]], timeout=0.05)
-                    if not ready:
-                        self.learner_wait_s += time.perf_counter() - t0
-                        continue
-                    batch, counters = ray.get(samples.popleft())
-                    if batch is None:  # the limiter holds the learner: actors are behind
-                        time.sleep(0.01)
-                        self.learner_wait_s += time.perf_counter() - t0
-                        continue
-                    metrics = self._learn(batch, self._update_extra(counters))
-                    if self.learner.updates - last_published >= cfg.weights_every_updates:
-                        self._publish()
-                        last_published = self.learner.updates
-                    bar.set_postfix(
-                        upd=self.learner.updates, pred=f"{metrics['predictor_loss']:.3g}", restarts=self.actor_restarts, refresh=False
-                    )
-                    if time.monotonic() - last_ckpt >= cfg.checkpoint_every_s:
-                        self.checkpoint()
-                        last_ckpt = time.monotonic()
-                self._poll_evaluator(eval_state, final=not self._stop)
-                self._stop_actors()
-                self._drain()
-                self.checkpoint()
-            finally:
-                self._shutdown()
-        counters = self._final_counters
-        return self._finish(
-            self._summary(
-                samples_per_insert=counters["sampled"] / max(1, counters["inserted"]),
-                replay_inserted=counters["inserted"],
-                replay_sampled=counters["sampled"],
-                actors=cfg.actors,
-                actor_restarts=self.actor_restarts,
-                learner_wait_s=self.learner_wait_s,
-                env_steps_per_wall_s=self.env_steps / max(self.logger.wall_s, 1e-9),
-                ray_overhead_fraction=self.actor_ray_s / max(self.acting_s, 1e-9),
-            )
-        )
 
     def _stop_actors(self) -> None:
         """End the acting processes (their unfinished episodes are dropped)."""
@@ -519,15 +527,6 @@ class DistributedTrainer(RunBase):
             ray.kill(self.evaluator, no_restart=True)
             self.evaluator = None
 
-    def _drain(self) -> None:
-        """Let the learner take the batches the limiter still grants, as in-process."""
-        while not self._stop:
-            batch, counters = ray.get(self.service.sample.remote(self.cfg.replay.batch_size))
-            if batch is None:
-                break
-            self._learn(batch, self._update_extra(counters))
-        self._final_counters = ray.get(self.service.counters.remote())
-
     def _shutdown(self) -> None:
         """Kill every actor of this run; shut Ray down when this run started it."""
         if not ray.is_initialized():
@@ -539,8 +538,3 @@ class DistributedTrainer(RunBase):
         if self._owns_ray:
             ray.shutdown()
             self._owns_ray = False
-
-    def close(self) -> None:
-        """End Ray processes and release log files."""
-        self._shutdown()
-        super().close()
