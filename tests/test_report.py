@@ -307,10 +307,10 @@ def test_a_predictor_job_started_before_a_new_config_field_still_continues(tmp_p
     state.mkdir()
     fingerprint = {"config": config, "episodes": 3, "updates": 6, "seed": 4, "camera_policy": "zero"}
     (state / "job.json").write_text(json.dumps(fingerprint))
-    po._Resumable(state, {**fingerprint, "config": po.config_to_dict(cfg)}, 1e9).claim()  # accepted
+    po.claim(state, {**fingerprint, "config": po.config_to_dict(cfg)})  # accepted
     changed = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, eval_ema_rate=1e-3))
     with pytest.raises(Exception, match="other settings"):
-        po._Resumable(state, {**fingerprint, "config": po.config_to_dict(changed)}, 1e9).claim()
+        po.claim(state, {**fingerprint, "config": po.config_to_dict(changed)})
 
 
 def test_a_finished_blind_job_removes_its_checkpoints(tmp_path):

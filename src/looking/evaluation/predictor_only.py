@@ -1,8 +1,10 @@
 """Training the predictor alone on a camera that does not learn (fixed or random views).
 
-This is how the Blind baseline (camera looking away), the Oracle sweep (fixed poses
-looking at the hand) and fixed-camera studies train their predictors: collect episodes
-with a non-learning camera policy, then fit the predictor on them.
+This is how the Blind baseline (camera looking away), the Oracle sweep (fixed poses looking at
+the hand) and fixed-camera studies train their predictors: collect episodes with a
+non-learning camera policy, then fit the predictor on them. A job is a run of the one loop
+(:class:`~looking.training.loop.Run`) with :class:`PredictorJob` as its acting source, so it
+has a run's checkpoints, resume, Ctrl-C, lock and logs.
 """
 
 from __future__ import annotations
@@ -10,8 +12,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import signal
-import threading
+import os
+import shutil
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -19,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from tqdm import trange
+from tqdm import tqdm, trange
 
 from looking.config import RunConfig, config_to_dict, run_config_from_dict
 from looking.env.gym import LookAtEnv
@@ -27,19 +30,15 @@ from looking.errors import CheckpointError
 from looking.evaluation.metrics import episode_metrics
 from looking.learner import Learner
 from looking.machine import resolve_device
-from looking.replay import DeviceReplay, Replay
+from looking.replay import Batch, DeviceReplay, Replay
 from looking.training.actor import Actor, run_episode
-from looking.training.checkpoint import (
-    RunLock,
-    latest_checkpoint,
-    load_replay,
-    load_state,
-    save_checkpoint,
-    write_atomic,
-    write_atomic_text,
-)
+from looking.training.checkpoint import RunLock, checkpoints, write_atomic, write_atomic_text
+from looking.training.loop import Acted, LocalReplay, Run
 
 log = logging.getLogger(__name__)
+
+#: Predictor updates per iteration of the loop: between two chunks the run checkpoints when due.
+FIT_CHUNK = 200
 
 
 def _normalized(job: dict[str, Any]) -> dict[str, Any]:
@@ -53,90 +52,154 @@ def _normalized(job: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps({**job, "config": config}))
 
 
-class _Resumable:
-    """A predictor-only job's progress kept in ``state_dir``, so that the same job run
-    again continues where it stopped (bit for bit, on one CPU and install).
+def claim(job_dir: Path, fingerprint: dict[str, Any]) -> None:
+    """Write ``job_dir/job.json`` naming the job (its config, episodes, updates, seed, camera
+    policy), or check that the directory's job is this one: a directory holding another job is
+    refused, so a rerun with other settings never continues the wrong job."""
+    path = Path(job_dir) / "job.json"
+    fingerprint = json.loads(json.dumps(fingerprint))  # as job.json reads back
+    if path.exists():
+        if _normalized(json.loads(path.read_text())) != fingerprint:
+            raise CheckpointError(f"{job_dir} holds a predictor job with other settings; remove it to start this one again")
+    else:
+        write_atomic_text(path, json.dumps(fingerprint))
 
-    ``job.json`` names the job (its config, episodes, updates, seed, camera policy); a
-    directory holding another job is refused. During the collection a checkpoint holds
-    the episodes so far (``checkpoints/step_N/replay.npz``) and the generators' states at
-    the last complete episode; once collected, the episodes are written once to
-    ``replay.npz`` and the fit's checkpoints hold only the learner, the sampler and torch's
-    generator. A checkpoint is written every ``every_s`` seconds and when Ctrl-C (SIGINT)
-    asks the job to stop; a second Ctrl-C aborts at once.
+
+class _Linked:
+    """A checkpoint's replay during the fit: a hard link to the collection written once
+    (``JOB/replay.npz``, about a GB at a preset's budget), not a copy of it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def save(self, path: Path) -> None:
+        try:
+            os.link(self.path, path)
+        except OSError:  # a filesystem without hard links
+            shutil.copyfile(self.path, path)
+
+
+class PredictorJob(LocalReplay):
+    """The acting source of a predictor-only job: ``episodes`` episodes played by a camera
+    policy that does not learn (``zero``: hold still; ``random``), one per iteration, then
+    ``updates`` predictor updates on them, :data:`FIT_CHUNK` per iteration.
+
+    Args:
+        cfg: the job's config (its ``seed`` seeds the networks, the resets, the camera policy and the sampler).
+        episodes, updates, camera_policy: the job.
+        job_dir: where the collection is written once it is complete.
+        progress, desc: bars for the collection and the fit, labelled ``desc``.
+        after_update: called with the updates done and the learner after each update.
     """
 
-    def __init__(self, state_dir: Path, fingerprint: dict[str, Any], every_s: float) -> None:
-        self.dir = Path(state_dir)
-        self.fingerprint = json.loads(json.dumps(fingerprint))  # as job.json reads back
-        self.every_s = float(every_s)
-        self.stop = False
-        self._last = time.monotonic()
-        self._boundary: dict[str, Any] = {}
+    predictor_only = True
+    own_progress = True
 
-    def claim(self) -> None:
-        """Write ``job.json``, or check that the directory's job is this one."""
-        path = self.dir / "job.json"
-        if path.exists():
-            if _normalized(json.loads(path.read_text())) != self.fingerprint:
-                raise CheckpointError(f"{self.dir} holds a predictor job with other settings; remove it to start this one again")
+    def __init__(
+        self,
+        cfg: RunConfig,
+        episodes: int,
+        updates: int,
+        camera_policy: str,
+        job_dir: Path,
+        progress: bool = False,
+        desc: str = "predictor",
+        after_update: Callable[[int, Learner], None] | None = None,
+    ) -> None:
+        self.cfg, self.episodes, self.updates, self.camera_policy = cfg, episodes, updates, camera_policy
+        self.job_dir, self.progress, self.desc, self.callback = Path(job_dir), progress, desc, after_update
+        self.env = LookAtEnv(cfg.env)
+        self.frame_shape = self.env.observation_space["image"].shape
+        self.sensor_bounds = self.env.task.sensors.bounds
+        capacity = max(episodes * (cfg.env.steps_per_episode + 1), 100)
+        self.replay_buffer = Replay(capacity, self.frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed)
+        self.actor_rng = np.random.default_rng(cfg.seed)
+        self.collected = self.fitted = 0
+        self.actor: Actor | None = None
+        self._bar: tqdm | None = None
+        self._chunk_end = 0
+
+    @property
+    def collection(self) -> Path:
+        """The complete collection, written once before the fit."""
+        return self.job_dir / "replay.npz"
+
+    def start(self, run: Run, resumed: bool) -> None:
+        self.actor = Actor(run.learner.agent, len(self.cfg.env.target_sensors), 0.0, self.actor_rng, policy=self.camera_policy)
+        if not resumed:
+            self.env.reset(seed=self.cfg.seed)
+        if self.collected < self.episodes:
+            self._bar = tqdm(
+                total=self.episodes, initial=self.collected, desc=f"{self.desc}: collect", unit="episode", disable=not self.progress
+            )
         else:
-            write_atomic_text(path, json.dumps(self.fingerprint))
+            self._fit_bar()
 
-    def on_sigint(self, signum: int, frame: object) -> None:
-        if self.stop:
-            raise KeyboardInterrupt
-        self.stop = True
-        log.warning("interrupt: checkpointing the predictor job in %s and stopping (press Ctrl-C again to abort)", self.dir)
-
-    def mark_boundary(self, env: LookAtEnv, actor: Actor) -> None:
-        """Remember the generators' states between two episodes (where a collection resumes)."""
-        self._boundary = {
-            "env_rng": json.dumps(env.np_random.bit_generator.state),
-            "actor_rng": json.dumps(actor.rng.bit_generator.state),
-            "torch_rng": torch.get_rng_state(),
-        }
-
-    def due(self) -> bool:
-        return self.stop or time.monotonic() - self._last >= self.every_s
-
-    def save(self, phase: str, episodes: int, updates: int, learner: Learner, replay: Replay) -> None:
-        """Checkpoint the job: ``phase`` collect (with the episodes so far) or fit."""
-        # a collection resumes from its last episode boundary's generators, a fit from now
-        generators = self._boundary if phase == "collect" else {"torch_rng": torch.get_rng_state()}
-        state = {
-            "learner": learner.state_dict(),
-            "phase": phase,
-            "episodes": episodes,
-            "updates": updates,
-            "sampling": json.dumps(replay.sampling_state()),
-            **generators,
-        }
-        save_checkpoint(self.dir, episodes + updates, state, replay if phase == "collect" else None)
-        self._last = time.monotonic()
-
-    def collected(self, episodes: int, learner: Learner, replay: Replay) -> None:
-        """The collection is complete: its episodes to ``replay.npz``, then the fit's first checkpoint."""
-        write_atomic(self.dir / "replay.npz", replay.save)
-        self.save("fit", episodes, 0, learner, replay)
-
-    def restore(self, env: LookAtEnv, actor: Actor, learner: Learner, replay: Replay) -> tuple[int, int]:
-        """Continue from the newest checkpoint: (episodes collected, updates done); (0, 0) if none."""
-        ckpt = latest_checkpoint(self.dir)
-        if ckpt is None:
-            return 0, 0
-        state = load_state(ckpt)
-        learner.load_state_dict(state["learner"])
-        load_replay(replay, ckpt / "replay.npz" if state["phase"] == "collect" else self.dir / "replay.npz")
-        replay.restore_sampling_state(json.loads(state["sampling"]))
-        torch.set_rng_state(state["torch_rng"])
-        if state["phase"] == "collect":
-            env.np_random.bit_generator.state = json.loads(state["env_rng"])
-            actor.rng.bit_generator.state = json.loads(state["actor_rng"])
-        log.info(
-            "continuing the predictor job in %s: %d episodes collected, %d updates done", self.dir, state["episodes"], state["updates"]
+    def _fit_bar(self) -> None:
+        self._bar = tqdm(
+            total=self.updates, initial=self.fitted, desc=f"{self.desc}: fit", unit="update", disable=not self.progress, mininterval=2.0
         )
-        return int(state["episodes"]), int(state["updates"])
+
+    def act(self, run: Run) -> Acted:
+        if self.collected >= self.episodes:  # fitting: this iteration's chunk of updates
+            self._chunk_end = self.fitted + FIT_CHUNK
+            return Acted()
+        t0 = time.perf_counter()
+        episode, _ = run_episode(self.env, self.actor, explore=False)
+        self.replay_buffer.add_episode(episode)
+        self.collected += 1
+        self._bar.update(1)
+        if self.collected == self.episodes:  # the collection is complete: written once, then the fit
+            write_atomic(self.collection, self.replay_buffer.save)
+            self._bar.close()
+            self._fit_bar()
+        return Acted(episode.num_transitions, 1, time.perf_counter() - t0)
+
+    def batch(self, run: Run) -> tuple[Batch, dict[str, float]] | None:
+        """A batch of the collection, up to the iteration's chunk (and none once Ctrl-C asked to stop)."""
+        if self.collected < self.episodes or self.fitted >= min(self.updates, self._chunk_end) or run._stop:
+            return None
+        return self.replay_buffer.sample(self.cfg.replay.batch_size), {}
+
+    def after_update(self, run: Run) -> None:
+        self.fitted += 1
+        if self._bar is not None:
+            self._bar.update(1)
+        if self.callback is not None:
+            self.callback(self.fitted, run.learner)
+
+    def done(self, run: Run) -> bool:
+        return self.collected >= self.episodes and self.fitted >= self.updates
+
+    def state(self, run: Run) -> dict[str, Any]:
+        return {
+            "phase": "collect" if self.collected < self.episodes else "fit",
+            "collected": self.collected,
+            "fitted": self.fitted,
+            "env_rng": json.dumps(self.env.np_random.bit_generator.state),
+            "actor_rng": json.dumps(self.actor_rng.bit_generator.state),
+            "sampling": json.dumps(self.replay_buffer.sampling_state()),
+        }
+
+    def restore(self, run: Run, state: dict[str, Any], checkpoint: Path) -> None:
+        super().restore(run, state, checkpoint)
+        self.replay_buffer.restore_sampling_state(json.loads(state["sampling"]))
+        self.collected, self.fitted = int(state["collected"]), int(state["fitted"])
+        self.env.reset(seed=0)  # creates the generator; its state is replaced next
+        self.env.np_random.bit_generator.state = json.loads(state["env_rng"])
+        self.actor_rng.bit_generator.state = json.loads(state["actor_rng"])
+        log.info("continuing the predictor job in %s: %d episodes collected, %d updates done", self.job_dir, self.collected, self.fitted)
+
+    def replay(self) -> Any:
+        return self.replay_buffer if self.collected < self.episodes else _Linked(self.collection)
+
+    def checkpoint_step(self, run: Run) -> int:
+        return self.collected + self.fitted
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+        self.env.close()
 
 
 def train_predictor_only(
@@ -160,119 +223,86 @@ def train_predictor_only(
     called with the number of updates done and the learner after each update (a learning
     curve from one collection: evaluate at chosen counts).
 
-    ``state_dir``: keep the job's progress there (checkpoints every ``checkpoint_every_s``
-    seconds and on Ctrl-C, which then raises KeyboardInterrupt), so that the same call again
-    continues where it stopped and returns the same predictor as an uninterrupted job; the
-    caller removes the directory once its result is written. The CPU backend only: a warp
-    job runs from the start again (it says so).
+    ``state_dir``: the job's run directory (checkpoints every ``checkpoint_every_s`` seconds
+    and on Ctrl-C, which then raises KeyboardInterrupt), so that the same call again continues
+    where it stopped and returns the same predictor as an uninterrupted job; the caller removes
+    the directory once its result is written. None: a temporary directory. The warp backend
+    collects on its worlds and keeps no checkpoints (an interrupted job starts again; it says so).
     """
-    torch.manual_seed(seed)
-    device = resolve_device(cfg.device)  # before building anything: a bad device fails at once
-    capacity = max(episodes * (cfg.env.steps_per_episode + 1), 100)
-    S = len(cfg.env.target_sensors)
-    if cfg.backend == "warp":  # the worlds of a warp run, its images, its device replay
-        from looking.env.vector import make_vec_env
-        from looking.training.actor import BatchedActor, run_vector_episodes
-
-        if state_dir is not None:
-            log.warning("a warp predictor job keeps no checkpoints: an interrupted one starts again from its collection")
-        worlds = min(cfg.num_worlds, episodes)
-        venv = make_vec_env(cfg.env, worlds, backend="warp", device=str(device))
-        learner = Learner(cfg, venv.sensors.bounds, device=device)
-        shape = venv.single_observation_space["image"].shape
-        replay: Replay = DeviceReplay(capacity, shape, S, cfg.agent.n_step, seed=seed, device=device)  # worlds <= episodes
-        actor = BatchedActor(learner.agent, 0.0, torch.Generator(device=device).manual_seed(seed), policy=camera_policy)
-        for i in trange(-(-episodes // worlds), desc=f"{desc}: collect", unit="batch", disable=not progress):
-            batch = run_vector_episodes(venv, actor, explore=False, seed=seed if i == 0 else None)
-            replay.add_episodes(batch.frames, batch.sensors, batch.actions, batch.targets, 0)
-        venv.close()
-        _fit(learner, replay, cfg, 0, updates, progress, desc, after_update, None)
-        return learner
+    job_cfg = dataclasses.replace(cfg, seed=seed, milestone_every_steps=0, checkpoint_every_s=checkpoint_every_s, checkpoint_replay=True)
+    if cfg.backend == "warp":
+        return _warp_job(job_cfg, episodes, updates, camera_policy, progress, desc, after_update, state_dir)
+    resolve_device(cfg.device)  # before anything is written: a bad device fails at once
     if state_dir is None:
-        return _cpu_job(cfg, episodes, updates, seed, camera_policy, progress, desc, after_update, device, capacity, None)
+        with tempfile.TemporaryDirectory(prefix="predictor-job-") as tmp:
+            return _job(job_cfg, episodes, updates, camera_policy, progress, desc, after_update, Path(tmp))
     fingerprint = {"config": config_to_dict(cfg), "episodes": episodes, "updates": updates, "seed": seed, "camera_policy": camera_policy}
-    job = _Resumable(Path(state_dir), fingerprint, checkpoint_every_s)
-    with RunLock(job.dir):
-        job.claim()
-        main = threading.current_thread() is threading.main_thread()  # signal handlers live in the main thread only
-        previous = signal.signal(signal.SIGINT, job.on_sigint) if main else None
-        try:
-            return _cpu_job(cfg, episodes, updates, seed, camera_policy, progress, desc, after_update, device, capacity, job)
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
+    job_dir = Path(state_dir)
+    with RunLock(job_dir):
+        claim(job_dir, fingerprint)
+        return _job(job_cfg, episodes, updates, camera_policy, progress, desc, after_update, job_dir)
 
 
-def _cpu_job(
+def _job(
     cfg: RunConfig,
     episodes: int,
     updates: int,
-    seed: int,
     camera_policy: str,
     progress: bool,
     desc: str,
     after_update: Callable[[int, Learner], None] | None,
-    device: torch.device,
-    capacity: int,
-    job: _Resumable | None,
+    job_dir: Path,
 ) -> Learner:
-    """Collect and fit on the CPU backend, continuing ``job``'s checkpoint where it has one."""
-    env = LookAtEnv(cfg.env)
-    learner = Learner(cfg, env.task.sensors.bounds, device=device)
-    replay = Replay(capacity, env.observation_space["image"].shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=seed)
-    actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=camera_policy)
-    env.reset(seed=seed)
-    collected, done = job.restore(env, actor, learner, replay) if job else (0, 0)
+    """The job as a run of the one loop in ``job_dir``, continued from its newest checkpoint."""
+    found = checkpoints(job_dir)
+
+    def source(run_cfg: RunConfig, device: torch.device) -> PredictorJob:
+        return PredictorJob(run_cfg, episodes, updates, camera_policy, job_dir, progress, desc, after_update)
+
+    run = Run(cfg, job_dir, found[0] if found else None, source, progress=False)
     try:
-        if collected < episodes:
-            if job:
-                job.mark_boundary(env, actor)
-            for i in trange(
-                collected, episodes, initial=collected, total=episodes, desc=f"{desc}: collect", unit="episode", disable=not progress
-            ):
-                replay.add_episode(run_episode(env, actor, explore=False)[0])
-                if job:
-                    job.mark_boundary(env, actor)
-                    if i + 1 < episodes and job.due():
-                        job.save("collect", i + 1, 0, learner, replay)
-                        _stop_if_asked(job)
-            if job:
-                job.collected(episodes, learner, replay)
-                _stop_if_asked(job)
+        summary = run.run()
     finally:
-        env.close()
-    _fit(learner, replay, cfg, done, updates, progress, desc, after_update, job, episodes)
-    return learner
+        run.close()
+    if summary["stopped_early"]:
+        raise KeyboardInterrupt(f"the predictor job in {job_dir} was interrupted; run the same command again to continue it")
+    return run.learner
 
 
-def _stop_if_asked(job: _Resumable) -> None:
-    if job.stop:
-        raise KeyboardInterrupt(f"the predictor job in {job.dir} was interrupted; run the same command again to continue it")
-
-
-def _fit(
-    learner: Learner,
-    replay: Replay,
+def _warp_job(
     cfg: RunConfig,
-    done: int,
+    episodes: int,
     updates: int,
+    camera_policy: str,
     progress: bool,
     desc: str,
     after_update: Callable[[int, Learner], None] | None,
-    job: _Resumable | None,
-    episodes: int = 0,
-) -> None:
-    """Predictor updates ``done`` .. ``updates`` on ``replay`` (checkpointing ``job``)."""
-    bar = trange(done, updates, initial=done, total=updates, desc=f"{desc}: fit", unit="update", disable=not progress, mininterval=2.0)
-    for i in bar:
-        metrics = learner.predictor_step(replay.sample(cfg.replay.batch_size))
-        if progress and i % 200 == 0:
-            bar.set_postfix(pred=f"{metrics['predictor_loss']:.3g}")
+    state_dir: Path | None,
+) -> Learner:
+    """The job on the warp backend's worlds, in memory, with no checkpoints."""
+    from looking.env.vector import make_vec_env
+    from looking.training.actor import BatchedActor, run_vector_episodes
+
+    if state_dir is not None:
+        log.warning("a warp predictor job keeps no checkpoints: an interrupted one starts again from its collection")
+    torch.manual_seed(cfg.seed)
+    device = resolve_device(cfg.device)
+    worlds = min(cfg.num_worlds, episodes)
+    venv = make_vec_env(cfg.env, worlds, backend="warp", device=str(device))
+    learner = Learner(cfg, venv.sensors.bounds, device=device)
+    capacity = max(episodes * (cfg.env.steps_per_episode + 1), 100)
+    shape = venv.single_observation_space["image"].shape
+    replay = DeviceReplay(capacity, shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed, device=device)
+    actor = BatchedActor(learner.agent, 0.0, torch.Generator(device=device).manual_seed(cfg.seed), policy=camera_policy)
+    for i in trange(-(-episodes // worlds), desc=f"{desc}: collect", unit="batch", disable=not progress):
+        batch = run_vector_episodes(venv, actor, explore=False, seed=cfg.seed if i == 0 else None)
+        replay.add_episodes(batch.frames, batch.sensors, batch.actions, batch.targets, 0)
+    venv.close()
+    for i in trange(updates, desc=f"{desc}: fit", unit="update", disable=not progress, mininterval=2.0):
+        learner.predictor_step(replay.sample(cfg.replay.batch_size))
         if after_update is not None:
             after_update(i + 1, learner)
-        if job and i + 1 < updates and job.due():
-            job.save("fit", episodes, i + 1, learner, replay)
-            _stop_if_asked(job)
+    return learner
 
 
 def compare_views(

@@ -22,6 +22,7 @@ import dataclasses
 import json
 import logging
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -106,6 +107,10 @@ class ActingSource:
 
     sensor_bounds: np.ndarray
     frame_shape: tuple[int, ...]
+    #: The learner updates only its predictor (the camera does not learn: predictor-only jobs).
+    predictor_only: bool = False
+    #: The source shows its own progress bars (the run's bar over env steps stays hidden).
+    own_progress: bool = False
 
     def start(self, run: Run, resumed: bool) -> None:
         """Called once the learner exists, before the first iteration (``resumed``: after a checkpoint was restored)."""
@@ -121,6 +126,10 @@ class ActingSource:
     def after_update(self, run: Run) -> None:
         """Called after every learner update (weights publishing)."""
 
+    def done(self, run: Run) -> bool:
+        """Whether the run has reached its end (default: ``total_env_steps`` acted)."""
+        return run.env_steps >= run.cfg.total_env_steps
+
     def finish(self, run: Run) -> None:
         """Called after the last iteration, before the final checkpoint."""
 
@@ -134,6 +143,10 @@ class ActingSource:
     def replay(self) -> Any:
         """What a checkpoint saves as replay (anything with ``save(path)``)."""
         raise NotImplementedError
+
+    def checkpoint_step(self, run: Run) -> int:
+        """The number a checkpoint is named by (default: the run's env steps)."""
+        return run.env_steps
 
     def postfix(self) -> dict[str, Any]:
         """Extra fields of the progress bar."""
@@ -289,7 +302,7 @@ class Run:
         metrics: dict[str, float] = {}
         with self._running() as bar:
             self.source.start(self, self._resumed)
-            while self.env_steps < cfg.total_env_steps and not self._stop:
+            while not self.source.done(self) and not self._stop:
                 acted = self.source.act(self)
                 self.env_steps += acted.steps
                 self.episodes += acted.episodes
@@ -317,7 +330,7 @@ class Run:
         """One learner update on ``batch``; logs every ``log_every_updates`` with ``extra``."""
         t0 = time.perf_counter()
         try:
-            metrics = self.learner.step(batch)
+            metrics = self.learner.predictor_step(batch) if self.source.predictor_only else self.learner.step(batch)
         except TrainingDiverged:
             self.logger.flush()
             log.error("training diverged; the last good checkpoint is %s", latest_checkpoint(self.run_dir))
@@ -346,7 +359,8 @@ class Run:
     def checkpoint(self) -> Path:
         """Write a checkpoint now (between iterations)."""
         state = self._state()  # (the source syncs the run's counters here)
-        path = save_checkpoint(self.run_dir, self.env_steps, state, self.source.replay() if self.cfg.checkpoint_replay else None)
+        replay = self.source.replay() if self.cfg.checkpoint_replay else None
+        path = save_checkpoint(self.run_dir, self.source.checkpoint_step(self), state, replay)
         self.logger.flush()
         return path
 
@@ -395,15 +409,22 @@ class Run:
     def _running(self) -> Iterator[tqdm]:
         """The frame of the loop: Ctrl-C asks it to stop, a progress bar over env steps; on
         the way out the bar closes, the handler is restored, logs are flushed."""
-        previous = signal.signal(signal.SIGINT, self._on_sigint)
+        main = threading.current_thread() is threading.main_thread()  # signal handlers live in the main thread only
+        previous = signal.signal(signal.SIGINT, self._on_sigint) if main else None
         bar = tqdm(
-            total=self.cfg.total_env_steps, initial=self.env_steps, unit="step", dynamic_ncols=True, disable=not self.progress, desc="train"
+            total=self.cfg.total_env_steps,
+            initial=self.env_steps,
+            unit="step",
+            dynamic_ncols=True,
+            disable=not self.progress or self.source.own_progress,
+            desc="train",
         )
         try:
             yield bar
         finally:
             bar.close()
-            signal.signal(signal.SIGINT, previous)
+            if main:
+                signal.signal(signal.SIGINT, previous)
             self.logger.flush()
 
     def _summary(self, **extra: Any) -> dict[str, Any]:
