@@ -2,9 +2,9 @@
 10,000 env steps, with the updates and wall seconds at the end of each bucket, from a run's
 metrics.jsonl: the "training curves" of docs/results-cpu-demo.md.
 
-    python scripts/curve_table.py RUN_DIR [RUN_DIR ...]
-    python scripts/curve_table.py --ignition RUN_DIR [RUN_DIR ...]
-    python scripts/curve_table.py --ignition --targets wrist_flexion wrist_deviation RUN_DIR  # cpu-paper
+    python experiments/curve_table.py RUN_DIR [RUN_DIR ...]
+    python experiments/curve_table.py --ignition RUN_DIR [RUN_DIR ...]
+    python experiments/curve_table.py --ignition --targets wrist_flexion wrist_deviation RUN_DIR  # cpu-paper
 
 ``--ignition``: one line per run in the form of ``docs/results/ten-minutes/ignition/curves.txt``:
 per 5,000-step bin the predictor's replay L (its training batches, mean of the logged updates)
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from looking.analysis.curves import episode_series
 from looking.training.checkpoint import load_run_config
+from looking.training.curves import episode_series
 from looking.training.logger import read_metrics
 
 

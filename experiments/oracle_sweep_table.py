@@ -2,7 +2,7 @@
 pose so far per target (the Oracle's rule: lowest mean end L), and every other row of Table 1
 minus that best pose (two-sided paired t on the same episodes). Prints markdown.
 
-    python scripts/oracle_sweep_table.py docs/results/cpu-paper/table1-seed4
+    python experiments/oracle_sweep_table.py docs/results/cpu-paper/table1-seed4
 
 expects ROW/oracle-poses/K.json (``looking baseline oracle ... --poses K`` writes
 OUT/poses/K.json) and ROW/{ours,geometric,random,blind}.json (``looking evaluate`` output).

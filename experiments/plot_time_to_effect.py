@@ -3,7 +3,7 @@ random-action policy, agent minus still camera) at every milestone of every run,
 points that pass marked; and a Markdown table of the first passing point per run and of the
 first from which every later point passes (``stable_from``).
 
-    python scripts/plot_time_to_effect.py OUT.png RUN_DIR_OR_JSON [...]
+    python experiments/plot_time_to_effect.py OUT.png RUN_DIR_OR_JSON [...]
 """
 
 from __future__ import annotations

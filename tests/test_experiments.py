@@ -1,0 +1,47 @@
+"""Every script under experiments/ runs on what looking writes (committed results here) and gives its output."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = ROOT / "experiments"
+RESULTS = ROOT / "docs" / "results"
+
+
+def _run(script: str, *args: str) -> str:
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / script), *args], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+def test_every_script_is_in_the_readme_and_tested_here():
+    readme = (EXPERIMENTS / "README.md").read_text()
+    scripts = sorted(p.name for p in EXPERIMENTS.glob("*.py"))
+    assert scripts and all(f"`{name}`" in readme for name in scripts)
+    tested = Path(__file__).read_text()
+    assert all(f'"{name}"' in tested for name in scripts)
+
+
+def test_oracle_sweep_table_on_the_committed_sweep():
+    out = _run("oracle_sweep_table.py", str(RESULTS / "cpu-paper" / "table1-seed4"))
+    assert "poses measured: [0, 1, 2, 3, 4, 5] of 6" in out and "| 0: (0.00, 0.35, 0.30, 0.00) |" in out
+
+
+def test_plot_time_to_effect_on_committed_scans(tmp_path):
+    scans = sorted(str(p) for p in (RESULTS / "ten-minutes" / "physics-step").glob("s4f-s*-time_to_effect-ema.json"))
+    out = _run("plot_time_to_effect.py", str(tmp_path / "tte.png"), *scans[:2])
+    assert (tmp_path / "tte.png").stat().st_size > 1000 and "| run | first passing" in out
+
+
+def test_curve_table_on_a_short_run(tmp_path):
+    from looking.presets import PRESETS
+    from looking.training import train
+
+    run = tmp_path / "run"
+    train(dataclasses.replace(PRESETS["smoke"], total_env_steps=240), run, progress=False)
+    out = _run("curve_table.py", str(run))
+    assert "little_finger_touch" in out or "wrist" in out, out
