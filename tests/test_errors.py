@@ -278,3 +278,45 @@ def test_evaluate_a_subset_of_targets(trained, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["evaluate", str(trained), "--targets", "no_such_sensor", "--out", str(tmp_path / "x.json"), "--no-progress"])
     assert exc.value.code == 2 and "no_such_sensor" in capsys.readouterr().err and not (tmp_path / "x.json").exists()
+
+
+def test_an_unexpected_exception_is_reported_as_a_bug_with_its_traceback(monkeypatch, capsys):
+    """A ValueError (or any exception) raised deep in the code is not a user's mistake: the
+    command prints its traceback and one line saying it is a bug and what to report (exit 1).
+    A UserError raised the same way is one line (exit 2)."""
+    import looking.env.sensors as sensors_module
+    from looking.errors import ConfigError
+
+    def broken(model):
+        raise ValueError("an internal shape did not match")
+
+    monkeypatch.setattr(sensors_module, "build_registry", broken)
+    with pytest.raises(SystemExit) as exc:
+        main(["sensors"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 1 and "Traceback" in err and "an internal shape did not match" in err
+    assert "this is a bug in looking" in err.splitlines()[-1] and "config.json" in err.splitlines()[-1]
+
+    def refused(model):
+        raise ConfigError("EnvConfig.x=3 is out of range")
+
+    monkeypatch.setattr(sensors_module, "build_registry", refused)
+    line = _one_line_exit_2(capsys, ["sensors"])
+    assert "EnvConfig.x=3 is out of range" in line
+
+
+@pytest.mark.parametrize("gpu", [False, True])
+def test_the_software_renderer_is_a_warning_only_beside_a_gpu(monkeypatch, caplog, gpu):
+    import looking.env.camera as camera
+    from looking.config import EnvConfig
+    from looking.env.gym import LookAtEnv
+
+    monkeypatch.setattr(camera, "gpu_present", lambda: gpu)
+    monkeypatch.setattr(camera.SceneRenderer, "_logged_renderer", False)
+    with caplog.at_level("INFO", logger="looking.env.camera"):
+        env = LookAtEnv(EnvConfig())
+        env.reset(seed=0)
+        env.close()
+    (record,) = [r for r in caplog.records if "GL_RENDERER" in r.getMessage()]
+    software = "llvmpipe" in record.getMessage().lower() or "softpipe" in record.getMessage().lower()
+    assert record.levelname == ("WARNING" if gpu and software else "INFO")
