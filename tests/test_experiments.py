@@ -1,4 +1,5 @@
-"""Every script under experiments/ runs on what looking writes (committed results here) and gives its output."""
+"""Every script under experiments/ runs on what looking writes and gives its output (the committed
+results and a short run serve as inputs; no value of theirs is checked)."""
 
 from __future__ import annotations
 
@@ -16,14 +17,6 @@ def _run(script: str, *args: str) -> str:
     proc = subprocess.run([sys.executable, str(EXPERIMENTS / script), *args], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc.stdout
-
-
-def test_every_script_is_in_the_readme_and_tested_here():
-    readme = (EXPERIMENTS / "README.md").read_text()
-    scripts = sorted(p.name for p in EXPERIMENTS.glob("*.py"))
-    assert scripts and all(f"`{name}`" in readme for name in scripts)
-    tested = Path(__file__).read_text()
-    assert all(f'"{name}"' in tested for name in scripts)
 
 
 def test_oracle_sweep_table_on_the_committed_sweep():

@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,3 +157,24 @@ def test_paper_table_shows_only_the_columns_asked_for():
     blind = next(line for line in md.splitlines() if line.startswith("| Blind (c)"))
     assert blind == "| Blind (c) | 3.84 ± 0.059 | 4.08 ± 0.051 |"
     assert "none of these" in paper_markdown(("joint:LFJ0",))
+
+
+def test_a_run_judged_by_its_weight_average_enters_the_table_with_that_evaluation(tmp_path):
+    """``looking evaluate`` writes ``eval/ema.json`` by default for a run that keeps a weight
+    average; the table takes that one (not a raw ``agent.json`` beside it), and a run that
+    keeps none its ``agent.json``."""
+    import json
+
+    from looking.analysis.table import find_results
+
+    def write(run, name, policy, ema_rate):
+        (run / "eval").mkdir(parents=True, exist_ok=True)
+        (run / "config.json").write_text(json.dumps({"agent": {"eval_ema_rate": ema_rate}}))
+        (run / "eval" / name).write_text(json.dumps({"per_target": {}, "policy": policy}))
+
+    averaged, plain = tmp_path / "averaged", tmp_path / "plain"
+    write(averaged, "agent.json", "agent", 4e-4)
+    write(averaged, "ema.json", "ema", 4e-4)
+    write(plain, "agent.json", "agent", None)
+    found = {Path(r["path"]).parent.parent.name: r["policy"] for r in find_results([tmp_path])}
+    assert found == {"averaged": "ema", "plain": "agent"}

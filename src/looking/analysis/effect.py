@@ -45,7 +45,7 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
     the policy's episodes (world frame, m), ``end_spread_m`` their root-mean-square distance
     from it and ``end_in_view`` the fraction that end with the target in the image: a policy
     that has settled on a view ends at one point, and one that passes and then fails has
-    usually moved, spread out or turned away (docs/results-cpu-demo.md).
+    usually moved, spread out or turned away (docs/notebook/cpu-demo.md).
     """
     agent = results["agent"]
     unknown = set(targets or ()) - set(agent["per_target"])

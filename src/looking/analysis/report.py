@@ -93,7 +93,9 @@ def _end_uv(rs: list[dict[str, Any]], scale: int = 0) -> dict[str, np.ndarray]:
 
 
 def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0) -> dict[str, Any]:
-    """Write the report into ``out``; returns {"files": [...], "skipped": {figure: why}}."""
+    """Write the report into ``out``; returns {"files": [...], "skipped": {figure: why}, "rows": ...,
+    "policies": {result file: the policy it evaluated}}. Episodes rendered for the figures use each
+    run's evaluation policy (its weight average where it keeps one)."""
     out = Path(out)
     missing = [str(p) for p in paths if not Path(p).exists()]
     if missing:
@@ -250,7 +252,9 @@ def make_report(paths: list[Path], out: Path, video: bool = True, seed: int = 0)
     if skipped:
         lines += ["", "## Not drawn", ""] + [f"- {k}: {v}" for k, v in skipped.items()]
     files.append(_write(out / "report.md", "\n".join(lines) + "\n"))
-    return {"files": [str(f) for f in files], "skipped": skipped, "rows": rows}
+    # the policy each result was evaluated with (a run keeping a weight average is judged by it)
+    policies = {r.get("path", "?"): r.get("policy", "agent") for r in results}
+    return {"files": [str(f) for f in files], "skipped": skipped, "rows": rows, "policies": policies}
 
 
 def _write_table1(in_table: list[dict[str, Any]], results: list[dict[str, Any]], out: Path, files: list[Path]) -> tuple[str, tuple[str, ...], list[str]]:
