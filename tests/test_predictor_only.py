@@ -165,6 +165,7 @@ def test_oracle_beats_random_beats_blind_on_wrist_flexion():
             reset_elevation=demo.reset_elevation,
             reset_distance=demo.reset_distance,
             reset_yaw=demo.reset_yaw,
+            physics_timestep=demo.physics_timestep,  # cpu-demo's 4 ms step: the collection is a third faster
         ),
         predictor=PredictorConfig(learning_rate=3e-4, torso_channels=(8, 16, 16), mlp=(128,)),
         agent=AgentConfig(n_step=1, torso_channels=(4,), policy_mlp=(8,), critic_mlp=(8,)),
@@ -175,9 +176,10 @@ def test_oracle_beats_random_beats_blind_on_wrist_flexion():
     result = compare_views(cfg, poses, episodes=60, updates=600, eval_episodes=24)
     end_l, paired = result["summary"], result["paired"]
     assert result["hand_motion_paired"]  # the camera pose does not change the hand's motion
-    # Measured on the development machine (L, nats; these 24 held-out episodes): end_L oracle
-    # 2.62, random 3.46, blind 3.71 (the prior; its TD fixed point is 3.81); random - blind
-    # -0.25 +- 0.08 (s.e.). On the default reset (whole sphere, yaw within pi/2) the same budget
+    # Measured on the development machine (L, nats; these 24 held-out episodes; 2026-12-22 at the
+    # 4 ms step): end_L oracle 2.66, random 3.47, blind 3.71 (the prior; its TD fixed point is
+    # 3.81); random - blind -0.24 +- 0.08 (s.e.); at the 2 ms step 2.62, 3.46, 3.71, -0.25.
+    # On the default reset (whole sphere, yaw within pi/2) the same budget
     # gives random 3.81 against blind 3.71 (+0.10 +- 0.16): 60 random views are memorized.
     # (a paired mean is the difference of the two methods' mean end_L over the same episodes)
     assert paired["oracle-random"]["mean"] < -0.05 and paired["oracle-blind"]["mean"] < -0.05, (end_l, paired)
