@@ -20,7 +20,7 @@ so every way of acting widens alike.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -38,6 +38,24 @@ def reset_pose(
         raise ValueError(f"reset_ranges must give 4 (min, max) ranges, got {len(ranges)}")
     random_pose = [rng.uniform(a, b) for a, b in ranges]
     return random_pose if camera_pose is None else list(camera_pose)
+
+
+def batched_reset_pose(
+    uniform: Callable[[Sequence[float], Sequence[float], tuple[int, ...]], Any],
+    ranges: Sequence[tuple[float, float]],
+    camera_pose: Sequence[float] | None,
+    worlds: int,
+) -> Any:
+    """:func:`reset_pose` for ``worlds`` worlds at once (the warp backend): ``uniform(lo, hi,
+    shape)`` draws a [worlds, 4] tensor from the backend's generator, always, so a fixed
+    camera leaves the rest of the reset's draws where a moving one would."""
+    import torch
+
+    lo, hi = [a for a, _ in ranges], [b for _, b in ranges]
+    pose = uniform(lo, hi, (worlds, 4))  # drawn always, as the CPU task does
+    if camera_pose is None:
+        return pose
+    return torch.as_tensor(camera_pose, dtype=pose.dtype, device=pose.device).expand(worlds, 4)
 
 
 def widening(cfg: CurriculumConfig, version: int) -> float:

@@ -44,6 +44,7 @@ from gymnasium.vector.utils import batch_space
 from looking.config import EnvConfig
 from looking.env.camera import CameraGeometry
 from looking.env.driver import catmull_rom
+from looking.env.reset import batched_reset_pose
 from looking.env.scene import COLLISION_GROUP, FLOOR_GROUP, PROP_GROUP, VISUAL_GROUP, build_scene
 from looking.env.sensors import SensorReader, build_registry, resolve
 from looking.env.task import SETTLE_SECONDS, LookAtTask
@@ -356,12 +357,7 @@ class WarpVecEnv(VectorEnv):
         cfg, ids, W = self.config, self.ids, self.num_envs
         self._launch(self._mjw.reset_data)
         self.qpos[:, self._hand_qpos] = self._uniform(self._hand_lo, self._hand_hi, (W, len(self._hand_lo)))
-        lo = [a for a, _ in cfg.cambot_reset_ranges]
-        hi = [b for _, b in cfg.cambot_reset_ranges]
-        pose = self._uniform(lo, hi, (W, 4))  # drawn always, as the CPU task does
-        if cfg.camera_pose is not None:
-            pose = torch.as_tensor(cfg.camera_pose, dtype=torch.float32, device=self.device).expand(W, 4)
-        self.qpos[:, self._cambot_qpos] = pose
+        self.qpos[:, self._cambot_qpos] = batched_reset_pose(self._uniform, cfg.cambot_reset_ranges, cfg.camera_pose, W)
         offset = self._uniform([-0.04, -0.07, 0.05], [0.04, 0.02, 0.09], (W, 3))
         self.mocap_pos[:, ids.box_mocap] = self._center + offset
         self._set_box_size(ids.box_geom, self._uniform(*cfg.box_size_range, (W, 3)))
