@@ -35,8 +35,8 @@ def smoke() -> RunConfig:
 
 
 def cpu_small() -> RunConfig:
-    """The paper's networks at batch 32 and 60,000 steps (45 minutes on 2 cores); it has shown
-    no learning and is kept as a size step towards ``paper``."""
+    """The paper's networks at batch 32 and 60,000 steps (45 minutes on 2 cores): a size step
+    towards ``paper``; its one run, before L became the TD cross-entropy, showed no learning."""
     return RunConfig(
         env=EnvConfig(camera=CameraConfig(kind="foveal")),
         agent=AgentConfig(policy_lr=1e-4),
