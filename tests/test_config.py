@@ -58,7 +58,7 @@ def test_a_saved_config_with_a_retired_field_loads_at_its_neutral_value_and_is_r
 
     data = config_to_dict(PRESETS["cpu-demo"])
     for section, key in (("agent", "noise_correlation"), ("predictor", "extra_updates"), ("env", "cambot_deadband")):
-        data[section][key] = RETIRED_FIELDS[{"agent": "AgentConfig", "predictor": "PredictorConfig", "env": "EnvConfig"}[section]][key]
+        data[section][key] = RETIRED_FIELDS[{"agent": "AgentConfig", "predictor": "PredictorConfig", "env": "EnvConfig"}[section]][key][0]
     data["acting"] = "thread"
     assert run_config_from_dict(data) == PRESETS["cpu-demo"]
     data["agent"]["noise_correlation"] = 0.5

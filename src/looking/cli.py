@@ -757,8 +757,6 @@ def _main(args: list[str]) -> None:
         "experiment": experiment,
         "video": video,
     }
-    for command in commands.values():
-        command.__doc__ = _join_arg_lines(command.__doc__)
     tyro.extras.subcommand_cli_from_dict(
         commands,
         args=args,
@@ -769,6 +767,10 @@ def _main(args: list[str]) -> None:
 def _train_placeholder() -> None:
     """Train predictor and camera agent (``looking train --help`` for its flags)."""
     train_cli([])
+
+
+for _command in (view, sensors, calibrate, bench, evaluate, time_to_effect, baseline, report, experiment, video):
+    _command.__doc__ = _join_arg_lines(_command.__doc__)  # once, at import: tyro reads them at each parse
 
 
 if __name__ == "__main__":

@@ -533,22 +533,24 @@ def config_to_dict(cfg: object) -> dict:
 
 
 #: Fields that earlier versions had and that were retired because no preset used them
-#: (docs/design.md, "Retired"), with the value that did nothing. A saved config that holds one
-#: at that value still loads; any other value was another method, which this version refuses.
-RETIRED_FIELDS: dict[str, dict[str, object]] = {
-    "EnvConfig": {"cambot_deadband": 0.0},
-    "PredictorConfig": {"torso_blocks": 2, "augment_scales": "all", "extra_updates": 0},
+#: (docs/design.md, "Retired"), with the values that ran this version's method. A saved config
+#: that holds one at such a value still loads; any other value was another method, refused.
+#: (Acting ahead, ``acting`` thread or process, played each episode with a policy one episode
+#: older and is accepted: a resumed run acts in turn.)
+RETIRED_FIELDS: dict[str, dict[str, tuple[object, ...]]] = {
+    "EnvConfig": {"cambot_deadband": (0.0,)},
+    "PredictorConfig": {"torso_blocks": (2,), "augment_scales": ("all",), "extra_updates": (0,)},
     "AgentConfig": {
-        "torso_blocks": 2,
-        "reward": "ce",
-        "noise_correlation": 0.0,
-        "augment_scales": "all",
-        "action_penalty": 0.0,
-        "action_penalty_start_updates": 0,
-        "action_penalty_stop_updates": None,
-        "policy_start_updates": 0,
+        "torso_blocks": (2,),
+        "reward": ("ce",),
+        "noise_correlation": (0.0,),
+        "augment_scales": ("all",),
+        "action_penalty": (0.0,),
+        "action_penalty_start_updates": (0,),
+        "action_penalty_stop_updates": (None,),
+        "policy_start_updates": (0,),
     },
-    "RunConfig": {"acting": "sequential"},
+    "RunConfig": {"acting": ("sequential", "thread", "process")},
 }
 
 
@@ -558,12 +560,12 @@ def _build(cls: type, data: dict) -> object:
     retired = RETIRED_FIELDS.get(cls.__name__, {})
     for key, value in data.items():
         if key in retired and key not in hints:
-            if value != retired[key] and not (key == "acting" and value in ("thread", "process")):
+            if value not in retired[key]:
                 raise ConfigError(
                     f"{cls.__name__}.{key}={value!r}: this setting was retired (docs/design.md, 'Retired'); "
-                    f"this version runs only {retired[key]!r}"
+                    f"this version runs only {retired[key][0]!r}"
                 )
-            continue  # (acting ahead played each episode with a policy one episode older; a resumed run acts in turn)
+            continue
         if key not in hints:
             raise ConfigError(f"{cls.__name__} has no field {key!r} (config from another version?)")
         sub = {

@@ -22,6 +22,7 @@ So a window needs frames f_{t-1} .. f_{t+n+1} and sensors s_t .. s_{t+n+1} (repl
 from __future__ import annotations
 
 import copy
+import dataclasses
 import logging
 import warnings
 from dataclasses import dataclass
@@ -119,7 +120,7 @@ def predictor_td(logits: torch.Tensor, sensors: torch.Tensor, sup: Supports) -> 
         The losses [..., P-1, S] (with gradient into ``logits[..., :-1]``) and, detached, the
         errors L and KL at j = 0 .. P-2.
     """
-    atoms = sup.sensor_atoms.to(logits.device)
+    atoms = sup.sensor_atoms.to(logits.device)  # (a no-op for the learner's own supports, already there)
     s_next = sensors[..., 1:, :]  # s_1 .. s_{P-1}
     discount = torch.full_like(s_next, sup.gamma_pred)
     td, target = categorical_td_loss(logits[..., :-1, :, :], atoms, s_next, discount, logits[..., 1:, :, :], atoms, True, return_target=True)
@@ -158,9 +159,9 @@ class Learner:
     def __init__(self, cfg: RunConfig, sensor_bounds: np.ndarray, device: torch.device | str = "cpu") -> None:
         self.cfg = cfg
         self.device = torch.device(device)
-        self.sup = make_supports(cfg, sensor_bounds)
-        self.sensor_atoms = self.sup.sensor_atoms.to(self.device)
-        self.critic_atoms = self.sup.critic_atoms.to(self.device)
+        # the supports on the learner's device, once: every update reads them
+        sup = make_supports(cfg, sensor_bounds)
+        self.sup = dataclasses.replace(sup, sensor_atoms=sup.sensor_atoms.to(self.device), critic_atoms=sup.critic_atoms.to(self.device))
         self.predictor, self.agent = (m.to(self.device, memory_format=torch.channels_last) for m in build_networks(cfg))
         a = cfg.agent
         self.bf16 = cfg.precision == "bf16"
@@ -172,7 +173,7 @@ class Learner:
                     "precision=bf16 on a CPU without bf16 units (no AVX512-BF16 or AMX in /proc/cpuinfo): torch "
                     "emulates it, about 3x slower than fp32 here (docs/benchmarks.md); use --precision fp32"
                 )
-        self.d4pg = D4PG(self.agent, self.critic_atoms, a.policy_lr, a.critic_lr, a.target_tau, a.grad_clip, a.preact_penalty, bf16=self.bf16)
+        self.d4pg = D4PG(self.agent, self.sup.critic_atoms, a.policy_lr, a.critic_lr, a.target_tau, a.grad_clip, a.preact_penalty, bf16=self.bf16)
         self.agent_target = self.d4pg.agent_target
         # Evaluation only: never acts while training, trains nothing (AgentConfig.eval_ema_rate).
         self.agent_ema = None if a.eval_ema_rate is None else copy.deepcopy(self.agent).requires_grad_(False)
@@ -234,7 +235,7 @@ class Learner:
         return {
             **{k: float(v.detach()) for k, v in losses.items()},
             **self._error_metrics(errors),
-            "q_mean": float(categorical_mean(logits_q.detach(), self.critic_atoms).mean()),
+            "q_mean": float(categorical_mean(logits_q.detach(), self.sup.critic_atoms).mean()),
             "reward_mean": float(rewards.mean()),
             "grad_norm_predictor": pred_norm,
             "grad_norm_critic": critic_norm,
