@@ -175,6 +175,38 @@ def test_azimuth_action_direction_and_limits():
     task.close()
 
 
+def test_hand_motion_does_not_depend_on_the_camera():
+    """The paired design of every table: the same seed gives the same hand, bit for bit, whether
+    the camera holds still, slams into its range's ends, or is servoed at the hand
+    (Geometric). Both the physics (the hand's joints) and the readings (the sensors, read at
+    the same moment in every method) are compared, over whole episodes."""
+    base = PRESETS["cpu-paper"].env
+
+    def episode(cfg: EnvConfig, policy: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+        env = LookAtEnv(cfg)
+        env.reset(seed=seed, options={"target_index": 0})
+        rng = np.random.default_rng(seed)
+        qpos, sensors, at_bound = [], [], 0
+        for _ in range(cfg.steps_per_episode):
+            action = np.zeros(4) if policy == "still" else np.sign(rng.uniform(-1, 1, 4))
+            _, _, _, _, info = env.step(action.astype(np.float32))
+            qpos.append(env.task.data.qpos[env.task.ids.hand_qpos].copy())
+            sensors.append(info["sensors"])
+            q = info["cambot_qpos"]
+            at_bound += int(any(abs(q[j] - b) < 1e-6 for j, r in enumerate(CAMBOT_RANGES) for b in r))
+        env.close()
+        if policy == "slam":
+            assert at_bound > 0  # the test exercises the range's ends
+        return np.array(qpos), np.array(sensors)
+
+    for seed in (2, 6, 7):
+        still = episode(base, "still", seed)
+        for cfg, policy in ((base, "slam"), (base.replace(yaw_control="look_at_hand"), "still")):
+            other = episode(cfg, policy, seed)
+            np.testing.assert_array_equal(still[0], other[0])
+            np.testing.assert_array_equal(still[1], other[1])
+
+
 def test_inertia_not_a_dead_band_keeps_brownian_and_untrained_actions_small():
     """Paper 4.2.1: Brownian actions hardly move the high-inertia camera bot. Over an episode,
     an untrained agent's deterministic policy and N(0, 0.3) actions move each joint much

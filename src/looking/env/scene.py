@@ -151,8 +151,14 @@ def _add_cambot(spec: mujoco.MjSpec, cfg: EnvConfig, center: np.ndarray) -> None
 
     Each joint's inertia is set by its armature so that the bot reaches a commanded
     velocity with time constant ``cambot_time_constant``: that inertia makes small random
-    actions barely move the camera, as the paper's Random baseline relies on. Bodies carry negligible mass and full gravity compensation, so joint
-    dynamics are decoupled and uniform.
+    actions barely move the camera, as the paper's Random baseline relies on. Bodies carry
+    negligible mass and full gravity compensation, so joint dynamics are decoupled and uniform.
+
+    The joints have no limit constraints: the task holds the bot inside
+    :data:`~looking.config.CAMBOT_RANGES` itself (:func:`hold_in_range`). A limit row in
+    MuJoCo's constraint solver, even in an island of its own, changes the hand's solution in
+    the last bits, and the contact-rich hand amplifies that over an episode; without one the
+    hand's motion is the same, bit for bit, wherever the camera goes (tests/test_env.py).
     """
     kv = 1.0  # servo gain; only the ratio armature/kv matters
     parent = spec.worldbody
@@ -165,9 +171,8 @@ def _add_cambot(spec: mujoco.MjSpec, cfg: EnvConfig, center: np.ndarray) -> None
         body.explicitinertial = True
         body.gravcomp = 1.0
         joint = body.add_joint(name=name, type=kind, axis=list(axis), range=list(rng))
-        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE  # held in range by hold_in_range
         joint.armature = kv * cfg.cambot_time_constant
-        joint.solref_limit = [0.005, 1.0]  # stiff limits: the bot must not leave its range
         act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_velocity(kv=kv)
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -352,6 +357,23 @@ def _collect_ids(model: mujoco.MjModel, cfg: EnvConfig, center: np.ndarray) -> S
         hand_key_bodies=np.array([_name2id(model, B, n) for n in HAND_KEY_BODIES]),
         hand_center=np.asarray(center, dtype=float).copy(),
     )
+
+
+def hold_in_range(qpos: np.ndarray, qvel: np.ndarray, ids: SceneIds) -> None:
+    """Keep the camera bot inside :data:`~looking.config.CAMBOT_RANGES`, in place: a joint
+    past a bound is put back on it and stopped. Called after every hand control period (a
+    joint overshoots by at most its top speed times ``hand_control_dt`` in between), instead
+    of limit constraints that would couple the bot to the hand in the solver."""
+    q = qpos[ids.cambot_qpos]
+    held = np.clip(q, _RANGE_LO, _RANGE_HI)
+    out = held != q
+    if out.any():
+        qpos[ids.cambot_qpos[out]] = held[out]
+        qvel[ids.cambot_dof[out]] = 0.0
+
+
+_RANGE_LO = np.array([lo for lo, _ in CAMBOT_RANGES])
+_RANGE_HI = np.array([hi for _, hi in CAMBOT_RANGES])
 
 
 def set_box_size(model: mujoco.MjModel, geom: int, half_extents: np.ndarray) -> None:

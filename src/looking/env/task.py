@@ -24,6 +24,7 @@ from looking.env.scene import (
     PROP_GROUP,
     VISUAL_GROUP,
     build_scene,
+    hold_in_range,
     set_box_size,
 )
 from looking.env.sensors import SensorNoise, SensorReader, build_registry, resolve
@@ -174,7 +175,10 @@ class LookAtTask:
         v = d.xmat[parent].reshape(3, 3).T @ (d.xpos[ids.hand_key_bodies].mean(axis=0) - d.xpos[parent])
         d.qpos[yaw_qpos] = math.atan2(-v[1], -v[0])
         d.qvel[yaw_dof] = 0.0
-        mujoco.mj_forward(m, d)
+        # Positions and cameras only: a full mj_forward would also recompute the sensors,
+        # so Geometric would read them one physics step later than every other method.
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
 
     def _place_occluder(self, rng: np.random.Generator) -> None:
         """The board of paper 4.7: random size and colour, placed around the hand, facing it."""
@@ -198,6 +202,7 @@ class LookAtTask:
         for _ in range(self.controls_per_step):
             d.ctrl[ids.hand_actuators] = self.driver.step(dt)
             mujoco.mj_step(m, d, nstep=self.substeps_per_control)
+            hold_in_range(d.qpos, d.qvel, ids)
         if self.cfg.yaw_control == "look_at_hand":
             self._point_at_hand()
         self.step_count += 1

@@ -41,7 +41,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from looking.config import EnvConfig
+from looking.config import CAMBOT_RANGES, EnvConfig
 from looking.env.camera import CameraGeometry
 from looking.env.driver import catmull_rom
 from looking.env.reset import batched_reset_pose
@@ -235,6 +235,8 @@ class WarpVecEnv(VectorEnv):
         self._cambot_qpos = torch.as_tensor(ids.cambot_qpos, device=dev)
         self._cambot_dof = torch.as_tensor(ids.cambot_dof, device=dev)
         self._cambot_act = torch.as_tensor(ids.cambot_actuators, device=dev)
+        self._range_lo = torch.tensor([lo for lo, _ in CAMBOT_RANGES], dtype=self.qpos.dtype, device=dev)
+        self._range_hi = torch.tensor([hi for _, hi in CAMBOT_RANGES], dtype=self.qpos.dtype, device=dev)
         self._hand_act = torch.as_tensor(ids.hand_actuators, device=dev)
         self._action_scale = torch.as_tensor(np.asarray(cfg.cambot_max_velocity), dtype=torch.float32, device=dev)
         self._center = torch.as_tensor(ids.hand_center, dtype=torch.float32, device=dev)
@@ -346,7 +348,8 @@ class WarpVecEnv(VectorEnv):
         v = torch.einsum("wji,wj->wi", self.xmat[:, p], self.xpos[:, self._key_bodies].mean(dim=1) - self.xpos[:, p])
         self.qpos[:, self._cambot_qpos[3]] = torch.atan2(-v[:, 1], -v[:, 0])
         self.qvel[:, self._cambot_dof[3]] = 0.0
-        self._launch(self._mjw.forward)
+        self._launch(self._mjw.kinematics)  # positions and cameras, not the sensors (as the CPU task)
+        self._launch(self._mjw.camlight)
 
     # -- reset / step --------------------------------------------------------------
 
@@ -438,6 +441,15 @@ class WarpVecEnv(VectorEnv):
         for _ in range(self.controls_per_step):
             self.ctrl[:, self._hand_act] = self.driver.step(dt)
             self._physics(self.substeps_per_control)
+            self._hold_in_range()
+
+    def _hold_in_range(self) -> None:
+        """Batched :func:`looking.env.scene.hold_in_range`: the camera bot has no limit constraints."""
+        q = self.qpos[:, self._cambot_qpos]
+        held = torch.minimum(torch.maximum(q, self._range_lo), self._range_hi)
+        out = held != q
+        self.qpos[:, self._cambot_qpos] = held
+        self.qvel[:, self._cambot_dof] = torch.where(out, torch.zeros_like(held), self.qvel[:, self._cambot_dof])
 
     # -- observation and readings --------------------------------------------------
 
