@@ -58,10 +58,14 @@ class LookAtEnv(gymnasium.Env):
         """Agent steps before truncation."""
         return self.config.steps_per_episode
 
+    #: False: observations carry no image (``None``), for a caller that renders views of its
+    #: own from this world's physics (:mod:`looking.evaluation.still_rows`).
+    render_observation = True
+
     def _observation(self) -> dict[str, np.ndarray]:
         target = np.zeros(len(self.config.target_sensors), dtype=np.float32)
         target[self.task.target_index] = 1.0
-        return {"image": self.task.render_agent(), "target": target}
+        return {"image": self.task.render_agent() if self.render_observation else None, "target": target}
 
     def _readings(self) -> dict[str, Any]:
         true = self.task.sensor_values()

@@ -32,7 +32,7 @@ from looking.learner import Learner
 from looking.machine import resolve_device
 from looking.replay import Batch, DeviceReplay, Replay
 from looking.training.actor import Actor, run_episode
-from looking.training.checkpoint import RunLock, checkpoints, write_atomic, write_atomic_text
+from looking.training.checkpoint import RunLock, checkpoints, load_replay, write_atomic, write_atomic_text
 from looking.training.loop import Acted, LocalReplay, Run
 
 log = logging.getLogger(__name__)
@@ -126,7 +126,13 @@ class PredictorJob(LocalReplay):
 
     def start(self, run: Run, resumed: bool) -> None:
         self.actor = Actor(run.learner.agent, len(self.cfg.env.target_sensors), 0.0, self.actor_rng, policy=self.camera_policy)
-        if not resumed:
+        if not resumed and self.collection.exists():
+            # A complete collection and no checkpoint: one collected elsewhere (the still rows
+            # of one hand, :mod:`looking.evaluation.still_rows`) or a job killed just after
+            # writing it. The fit starts from it as it would have after collecting.
+            load_replay(self.replay_buffer, self.collection)
+            self.collected = self.episodes
+        elif not resumed:
             self.env.reset(seed=self.cfg.seed)
         if self.collected < self.episodes:
             self._bar = tqdm(
