@@ -24,11 +24,10 @@ def test_plan_lists_every_run_the_table_and_figures_need():
     base = PRESETS["smoke"]
     jobs = plan("table1", base, seeds=2)
     names = [j.name for j in jobs]
-    poses = len(baselines.ORACLE_POSES)
-    assert len(names) == 2 * 2 * (4 + poses) and "blind-conventional-s0" in names
-    # the Oracle is one job per pose (a parallel sweep spreads them), all in the Oracle's directory
-    oracle = [j for j in jobs if j.method == "oracle" and j.camera == "foveal" and j.seed == 1]
-    assert [j.pose for j in oracle] == list(range(poses)) and {j.directory for j in oracle} == {"oracle-foveal-s1"}
+    assert len(names) == 2 * 2 * 4 and "still-conventional-s0" in names and "ours-foveal-s1" in names
+    # Blind and the Oracle's poses are one job that watches one hand, writing both rows' directories
+    still = next(j for j in jobs if j.name == "still-foveal-s1")
+    assert still.method == "still" and still.still_directories == ("blind-foveal-s1", "oracle-foveal-s1")
     noise = plan("noise", base, seeds=1, alphas=(0.0, 0.4))
     assert [j.base.env.sensor_noise_alpha for j in noise] == [0.0, 0.4]
     assert all(j.base.env.camera.kind == "conventional" and j.base.env.camera.resolution == 47 for j in noise)
@@ -65,7 +64,8 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
             "table1", exp, "smoke", 1, episodes_per_target=1, progress=False, report=False, overrides=OVERRIDES, cameras=("foveal",)
         )
     done = {p.parent.parent.name: p.stat().st_mtime_ns for p in exp.glob("*/eval/agent.json")}
-    assert set(done) == {"blind-foveal-s0", "random-foveal-s0"}
+    assert set(done) == {"blind-foveal-s0", "oracle-foveal-s0", "random-foveal-s0", "geometric-foveal-s0"}
+    assert not (exp / "oracle-foveal-s0" / "partial").exists()  # the still rows' collection is removed once written
     monkeypatch.setattr(experiment_module, "run_baseline", real)
     main(["experiment", "table1", "--out", str(exp), "--cameras", "foveal", "--no-report", *TINY])
     results = {p.parent.parent.name: p for p in exp.glob("*/eval/agent.json")}
@@ -74,7 +74,7 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     oracle = json.loads(results["oracle-foveal-s0"].read_text())
     assert len(oracle["poses"]) == 2 and set(oracle["best_pose"]) == set(oracle["per_target"])
     status = json.loads((exp / "experiment.json").read_text())["jobs"]
-    assert status["oracle-foveal-s0@pose0"] == status["oracle-foveal-s0@pose1"] == "done"
+    assert status["still-foveal-s0"] == "done"
     for name, path in results.items():
         data = json.loads(path.read_text())
         assert data["method"] == name.split("-")[0] and data["camera"] == "foveal"
@@ -192,27 +192,31 @@ def test_a_parallel_sweep_shows_where_its_running_jobs_are(tmp_path):
     assert jobs_progress(tmp_path, jobs) == f"a-s0 120/{base.total_env_steps:,} steps, blind-s0 running"
 
 
-def test_an_oracle_sweep_stopped_before_its_result_gets_one(tmp_path, monkeypatch):
-    """Every pose file written but no result (stopped in between): rerunning the experiment
-    writes the result from the pose files without computing a pose again."""
+def test_a_still_job_stopped_before_the_oracles_result_gets_one(tmp_path, monkeypatch):
+    """Blind's result and every pose file written but no Oracle result (stopped in between):
+    rerunning the experiment's still job writes the Oracle's result from the pose files
+    without training a row again."""
+    from looking.evaluation import still_rows
     from looking.presets import PRESETS
 
-    computed = []
-
-    def fake_pose(cfg, episodes_per_target, seed, progress, desc="", state_dir=None):
-        computed.append(desc)
-        return {"per_target": {"a": {"end_L": [1.0]}}, "summary": {"a": {"end_L": 1.0}}, "env_steps": 1, "updates": 1}
-
     monkeypatch.setattr(baselines, "ORACLE_POSES", baselines.ORACLE_POSES[:2])
-    monkeypatch.setattr(baselines, "evaluate_fixed_pose", fake_pose)
-    jobs = [j for j in plan("table1", PRESETS["smoke"], seeds=1, cameras=("foveal",)) if j.method == "oracle"]
-    for job in jobs:
-        experiment_module._run_job(job, tmp_path / job.directory, 1, False)
-    assert len(computed) == 2 and all(job.done(tmp_path) for job in jobs)
-    (tmp_path / "oracle-foveal-s0" / "eval" / "agent.json").unlink()
-    assert not any(job.done(tmp_path) for job in jobs)
-    experiment_module._run_job(jobs[0], tmp_path / jobs[0].directory, 1, False)
-    assert len(computed) == 2 and jobs[1].done(tmp_path)
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a row was trained again")
+
+    monkeypatch.setattr(still_rows, "train_still_rows", no_training)
+    job = next(j for j in plan("table1", PRESETS["smoke"], seeds=1, cameras=("foveal",)) if j.method == "still")
+    blind, oracle = (tmp_path / d for d in job.still_directories)
+    result = {"per_target": {"a": {"end_L": [1.0]}}, "summary": {"a": {"end_L": 1.0}}, "env_steps": 1, "updates": 1}
+    (blind / "eval").mkdir(parents=True)
+    (blind / "eval" / "agent.json").write_text(json.dumps(result))
+    (oracle / "poses").mkdir(parents=True)
+    for k in range(2):
+        (oracle / "poses" / f"{k}.json").write_text(json.dumps({**result, "summary": {"a": {"end_L": 2.0 - k}}}))
+    assert not job.done(tmp_path)
+    experiment_module._run_job(job, tmp_path / job.directory, 1, False)
+    assert job.done(tmp_path)
+    assert json.loads((oracle / "eval" / "agent.json").read_text())["best_pose"]["a"]["pose_index"] == 1
 
 
 def test_the_demo_evaluates_an_occluder_run_with_its_board_hidden_too(tmp_path):

@@ -3,8 +3,10 @@
 Experiments (each job is one directory under ``OUT``; a job is done when it holds
 ``eval/agent.json``, so an interrupted sweep continues where it stopped):
 
-* ``table1``: Blind, Random, Geometric, Ours and Oracle for each camera and seed (the Oracle
-  as one job per pose, in one directory, so that parallel jobs spread its sweep).
+* ``table1``: Blind, Random, Geometric, Ours and Oracle for each camera and seed. Blind and
+  the Oracle's poses are one job, ``still-CAMERA-sSEED``, that plays their episodes once and
+  fits each row's predictor (:mod:`looking.evaluation.still_rows`); it writes the
+  ``blind-`` and ``oracle-`` directories as those baselines alone would.
 * ``noise``: Ours at sensor noise alpha in ``alphas`` (figure 5; the paper used a
   conventional 47 x 47 camera).
 * ``fovea``: Ours with the fovea at horizontal offsets ``offsets`` (figure 7).
@@ -73,27 +75,32 @@ CANCEL_WAIT_S = 120.0
 
 @dataclass(frozen=True)
 class Job:
-    """One run of an experiment. An Oracle's sweep is one job per pose (``pose``), so that a
-    parallel sweep spreads its predictor-only runs; they share the Oracle's directory."""
+    """One run of an experiment (``table1`` runs Blind and the Oracle's sweep as its ``still`` job)."""
 
     name: str
     method: str
     camera: str
     seed: int
     base: RunConfig
-    pose: int | None = None
 
     @property
     def directory(self) -> str:
-        """The job's directory under the experiment's (an Oracle pose's: the Oracle's)."""
-        return self.name.split("@")[0]
+        """The job's directory under the experiment's."""
+        return self.name
 
     def done(self, out: Path) -> bool:
-        """Whether the job's result is on disk. For an Oracle pose that is the sweep's
-        result: a pose whose file exists but whose sweep has no result yet runs again, which
-        only reads the pose files and writes the result once all are there (so a sweep
-        stopped between its last pose and its result still gets one)."""
+        """Whether the job's result is on disk; for the still rows (``still``), both the Blind
+        row's result and the Oracle's (a still job whose poses are all done but whose Oracle
+        result is not runs again, and only assembles that result from the pose files)."""
+        if self.method == "still":
+            return all((Path(out) / d / "eval" / "agent.json").exists() for d in self.still_directories)
         return (Path(out) / self.directory / "eval" / "agent.json").exists()
+
+    @property
+    def still_directories(self) -> tuple[str, str]:
+        """A ``still`` job's Blind and Oracle directories."""
+        suffix = self.name.removeprefix("still-")
+        return f"blind-{suffix}", f"oracle-{suffix}"
 
 
 def plan(
@@ -118,10 +125,10 @@ def plan(
     for seed in seed_range(first_seed, seeds):
         if experiment == "table1":
             for camera in cameras:
-                for method in ("blind", "random", "geometric", "ours"):
+                # Blind and every Oracle pose watch one hand: one job (evaluation/still_rows.py).
+                jobs.append(Job(f"still-{camera}-s{seed}", "still", camera, seed, base))
+                for method in ("random", "geometric", "ours"):
                     jobs.append(Job(f"{method}-{camera}-s{seed}", method, camera, seed, base))
-                for k in range(len(baselines.ORACLE_POSES)):
-                    jobs.append(Job(f"oracle-{camera}-s{seed}@pose{k}", "oracle", camera, seed, base, pose=k))
         elif experiment == "noise":
             camera = dataclasses.replace(env.camera, kind="conventional", resolution=noise_resolution)
             for alpha in alphas:
@@ -159,8 +166,11 @@ def _run_job(job: Job, path: Path, episodes_per_target: int, progress: bool) -> 
     start = time.time()
     if job.method in TRAINED_METHODS:
         _clear_unstarted(path)
-    poses = (job.pose,) if job.pose is not None else None
-    run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress, pose_indices=poses)
+    if job.method == "still":
+        blind, oracle = (path.parent / d for d in job.still_directories)
+        baselines.run_still_rows(job.base, job.camera, job.seed, blind, oracle, episodes_per_target, progress)
+    else:
+        run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress)
     return {"start": start, "end": time.time(), "host": socket.gethostname(), "pid": os.getpid()}
 
 
