@@ -193,6 +193,34 @@ def test_run_behaviours_reports_what_old_records_cannot_show():
     assert "The board moves the path, wrist_deviation" in "\n".join(behaviours_markdown(bh.run_behaviours(results), "B"))
 
 
+def test_run_behaviours_keeps_its_inputs_recomputes_from_them_and_refuses_other_episodes():
+    """A behaviours file is checkable: run on its own ``inputs`` it gives the same tests; and
+    a random-policy evaluation of other episodes (a hand digest differs) is refused."""
+    import json
+
+    rng = np.random.default_rng(5)
+
+    def rec(centre, spread):
+        return {
+            **_ends(rng.normal(centre, spread, (12, 2))),
+            **_visible(12, [bool(i % 2) for i in range(12)], [3] * 12),
+            "end_camera_pos": rng.normal(size=(12, 3)).tolist(),
+            "end_L": rng.normal(3, 0.1, 12).tolist(),
+            "hand_digest": [float(i) for i in range(12)],
+            "trajectories": [[[0.0, 0.0, 0.0]]] * 12,  # not an input of any test: not kept
+        }
+
+    targets = ("wrist_flexion", "wrist_deviation")
+    results = {"agent": {"per_target": {t: rec([0, 0], 0.02) for t in targets}}, "random_policy": {"per_target": {t: rec([0, 0], 0.3) for t in targets}}}
+    out = json.loads(json.dumps(bh.run_behaviours(results)))
+    assert set(out["inputs"]) == {"agent", "random_policy"} and "trajectories" not in out["inputs"]["agent"]["wrist_flexion"]
+    again = json.loads(json.dumps(bh.run_behaviours({role: {"per_target": recs} for role, recs in out["inputs"].items()})))
+    assert again == out
+    results["random_policy"]["per_target"]["wrist_deviation"]["hand_digest"][3] += 0.001
+    with pytest.raises(ValueError, match="random_policy and agent, wrist_deviation: not the same episodes"):
+        bh.run_behaviours(results)
+
+
 class _EchoAgent(torch.nn.Module):
     """Acts with the first four entries of the one-hot it is told (to see which it got)."""
 

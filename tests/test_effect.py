@@ -139,7 +139,7 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     seen = [[True, True], [False, True], [True, True], [True, False]]  # in view of the widest scale (the first): 3 of 4
 
     def result(imps):
-        rec = {"improvement": imps, "end_camera_pos": ends, "end_visible": seen}
+        rec = {"improvement": imps, "end_camera_pos": ends, "end_visible": seen, "hand_digest": [1.0, 2.0, 3.0, 4.0]}
         return {"per_target": {"t": rec}, "checkpoint": "c", "env_steps": 1, "wall_s": 2.0, "updates": 3}
 
     good = {"agent": result([1.0, 1.1, 0.9, 1.2]), "random": result([0.0, 0.1, -0.1, 0.05]), "zero": result([0.0, 0.02, 0.01, 0.0])}
@@ -148,11 +148,20 @@ def test_time_to_effect_scans_milestones_and_finds_the_first_passing_point(tmp_p
     assert where["ends_at"] == [1.0, 0.0, 0.0] and where["end_spread_m"] == 1.0 and where["end_in_view"] == 0.75
     worse = dict(good, zero=result([1.5, 1.6, 1.4, 1.7]))
     assert not effect_at(worse)["passes"]
+    # the per-episode inputs are kept beside each test, so a reader can recompute it
+    assert where["episodes"] == {"improvement": {r: good[r]["per_target"]["t"]["improvement"] for r in good}, "hand_digest": [1.0, 2.0, 3.0, 4.0]}
+    other = result([0.0, 0.1, -0.1, 0.05])
+    other["per_target"]["t"]["hand_digest"] = [1.0, 2.0, 3.0, 4.001]  # one episode another one: refused, not paired
+    with pytest.raises(ValueError, match="did not play the same episodes"):
+        effect_at(dict(good, random=other))
 
     # with targets given, only those must pass (a paper-world run judged on its wrist targets)
     def two(imps_t, imps_u):
         return {
-            "per_target": {t: {"improvement": imps, "end_camera_pos": ends, "end_visible": seen} for t, imps in (("t", imps_t), ("u", imps_u))},
+            "per_target": {
+                t: {"improvement": imps, "end_camera_pos": ends, "end_visible": seen, "hand_digest": [1.0, 2.0, 3.0, 4.0]}
+                for t, imps in (("t", imps_t), ("u", imps_u))
+            },
             "checkpoint": "c",
             "env_steps": 1,
             "wall_s": 2.0,

@@ -96,18 +96,15 @@ def test_neighbour_steps_pair_rows_episode_by_episode_and_pool_seeds():
     assert wrong.test["mean_diff"] == pytest.approx(-0.2) and wrong.test["p"] < 1e-6 and not wrong.holds
     md = steps_markdown(list(steps.values()))
     assert "Blind − Random (f) [2 seeds]" in md and "**+0.300" in md
-    # the solver's slight coupling of camera and hand (digests 0.3 % apart) still pairs; a
-    # seed whose methods played other episodes (10 % apart) is refused, not silently paired
+    # one episode of one row whose hand digest differs, by however little, is another
+    # episode: the seed is refused (and says how many differ), not paired
     blind_a = results[0]["per_target"]["a"]
     digest = list(blind_a["hand_digest"])
-    blind_a["hand_digest"] = [d * 1.003 for d in digest]
-    assert len(neighbour_steps(results)) == len(steps)
-    # contact-rich episodes drift further now and then (Geometric on cpu-paper: up to 6 %
-    # on 1 of 24 episodes with a median of 0.1 %): two of six drifting 5 % still pair
-    blind_a["hand_digest"] = [d * (1.05 if i < 2 else 1.0) for i, d in enumerate(digest)]
-    assert len(neighbour_steps(results)) == len(steps)
-    blind_a["hand_digest"] = [d * 1.1 for d in digest]
-    with pytest.raises(ValueError, match="not the same evaluation episodes"):
+    blind_a["hand_digest"] = [d * (1.0001 if i == 2 else 1.0) for i, d in enumerate(digest)]
+    with pytest.raises(ValueError, match="hand digests differ in 1 of 6 episodes"):
+        neighbour_steps(results)
+    blind_a.pop("hand_digest")  # nor does a file without digests pair
+    with pytest.raises(ValueError, match="without hand digests"):
         neighbour_steps(results)
     # the same episodes in another order are other episodes, episode by episode
     blind_a["hand_digest"] = digest[1:] + digest[:1]
@@ -115,12 +112,13 @@ def test_neighbour_steps_pair_rows_episode_by_episode_and_pool_seeds():
         neighbour_steps(results)
 
 
-def test_same_episodes_checks_the_median_drift():
-    a = np.array([100.0, 200.0, 50.0, 80.0, 120.0])
-    assert same_episodes(a, a) and same_episodes(a, a * 1.019)
-    assert same_episodes(a, a * np.array([1.3, 0.7, 1.0, 1.0, 1.0]))  # two of five drifted
-    assert not same_episodes(a, a * np.array([1.3, 0.7, 1.1, 1.0, 1.0]))  # three did
-    assert not same_episodes(a, a[:4]) and same_episodes(np.array([]), np.array([]))
+def test_same_episodes_takes_no_tolerance():
+    """The hand's motion does not depend on the camera, so a paired test takes only pairs whose
+    every episode has the same digest: one episode off by a thousandth is refused."""
+    a = np.array([10.0, 20.0, 30.0, 40.0, 50.0])
+    assert same_episodes(a, a.copy()) and same_episodes(np.array([]), np.array([]))
+    assert not same_episodes(a, a * np.array([1.0, 1.0, 1.001, 1.0, 1.0]))
+    assert not same_episodes(a, a[:4])
 
 
 def test_table_rejects_mismatched_or_foreign_results(tmp_path):

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from looking.analysis.stats import energy_distance_test, mcnemar_exact, paired_t
+from looking.analysis.stats import energy_distance_test, mcnemar_exact, paired_t, same_episodes
 from looking.errors import ConfigError, InputError
 
 #: Steps counted as "the episode's end" when asking where the target is framed: the last one.
@@ -265,6 +265,11 @@ def swapped_target(own: dict[str, Any], swapped: dict[str, Any], alpha: float = 
     }
 
 
+#: The per-episode fields the behaviour tests read: :func:`run_behaviours` keeps them beside its
+#: results (``inputs``), so that a reader can recompute every test from the file alone.
+BEHAVIOUR_INPUTS = ("end_L", "end_uv", "end_visible", "end_camera_pos", "visible", "occluded", "hand_digest")
+
+
 def run_behaviours(
     results: dict[str, dict[str, Any]], fovea_u: float | None = None, pairs: list[tuple[str, str]] | None = None, alpha: float = 0.05
 ) -> dict[str, Any]:
@@ -274,9 +279,16 @@ def run_behaviours(
     run had one (``config.env.occluder``), and with ``hidden`` (the agent on the same episodes
     with the board hidden) whether the board moves its path; the swapped-target test where ``swapped`` is given; viewpoints for each pair of targets in ``pairs`` (default: the last two, the
     paper's wrist flexion and deviation). A behaviour the records cannot show (an old
-    evaluation without per-step visibility) is reported with its reason."""
+    evaluation without per-step visibility) is reported with its reason. Every role must have
+    played the agent's episodes: where the records carry hand digests they must be equal, or
+    the results are refused. ``inputs`` keeps each role's :data:`BEHAVIOUR_INPUTS`."""
     agent, random = results["agent"]["per_target"], results["random_policy"]["per_target"]
     targets = list(agent)
+    for role, result in results.items():
+        for name in targets:
+            mine, theirs = agent[name].get("hand_digest"), result["per_target"][name].get("hand_digest")
+            if mine is not None and theirs is not None and not same_episodes(mine, theirs):
+                raise InputError(f"{role} and agent, {name}: not the same episodes (hand digests differ); evaluate both with the same --seed")
     board = bool(results["agent"].get("config", {}).get("env", {}).get("occluder"))
     out: dict[str, Any] = {"per_target": {}, "viewpoints": {}}
     for name in targets:
@@ -293,4 +305,8 @@ def run_behaviours(
         out["per_target"][name] = entry
     for first, second in pairs if pairs is not None else ([tuple(targets[-2:])] if len(targets) > 1 else []):
         out["viewpoints"][f"{first} vs {second}"] = _shown(viewpoints, agent[first], agent[second], alpha)
+    out["inputs"] = {
+        role: {name: {k: rec[k] for k in BEHAVIOUR_INPUTS if k in rec} for name, rec in result["per_target"].items()}
+        for role, result in results.items()
+    }
     return out

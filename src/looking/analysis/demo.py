@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from looking.analysis.stats import paired_t
+from looking.analysis.stats import paired_t, same_episodes
 from looking.errors import MissingInput
 from looking.training.checkpoint import write_atomic_text
 
@@ -61,7 +61,7 @@ def load_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
 
 
 def check_paired(results: dict[str, dict[str, Any]]) -> bool:
-    """Whether every result played the same episodes: equal hand digests where recorded, and
+    """Whether every result played the same episodes: every hand digest equal, and
     the same reset camera position wherever the reset pose is random (all but Blind)."""
     targets = list(results["agent"]["per_target"])
     for name in targets:
@@ -69,8 +69,8 @@ def check_paired(results: dict[str, dict[str, Any]]) -> bool:
         n = len(recs["agent"]["end_L"])
         if any(len(rec["end_L"]) != n for rec in recs.values()):
             return False
-        digests = [np.asarray(rec["hand_digest"]) for rec in recs.values() if "hand_digest" in rec]
-        if any(not np.allclose(d, digests[0], rtol=1e-4) for d in digests[1:]):
+        digests = [rec.get("hand_digest") for rec in recs.values()]
+        if any(d is None or not same_episodes(d, digests[0]) for d in digests):
             return False
         starts = [np.asarray([t[0] for t in rec["trajectories"]]) for role, rec in recs.items() if role != "blind"]
         if any(not np.allclose(s, starts[0], atol=1e-3) for s in starts[1:]):

@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from looking.analysis.stats import paired_t
-from looking.errors import ConfigError, MissingInput
+from looking.analysis.stats import paired_t, same_episodes
+from looking.errors import ConfigError, InputError, MissingInput
 from looking.evaluation.rollouts import evaluate_run
 from looking.training.checkpoint import latest_checkpoint, milestones, step_of, write_atomic_text
 
@@ -54,6 +54,12 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
     per_target = {}
     for name, rec in agent["per_target"].items():
         imp = rec["improvement"]
+        digests = {role: r["per_target"][name].get("hand_digest") for role, r in results.items()}
+        if any(d is None or not same_episodes(d, digests["agent"]) for d in digests.values()):
+            raise InputError(
+                f"{name}: the agent, random-action and still-camera evaluations did not play the same episodes "
+                "(hand digests differ or are missing); evaluate them again with this version"
+            )
         tests = {
             "vs_random_policy": paired_t(imp, results["random"]["per_target"][name]["improvement"]),
             "vs_still_camera": paired_t(imp, results["zero"]["per_target"][name]["improvement"]),
@@ -66,7 +72,9 @@ def effect_at(results: dict[str, dict[str, Any]], alpha: float = 0.05, targets: 
             # the widest scale's; a camera can end at the same place turned away from the target
             "end_in_view": round(float(np.asarray(rec["end_visible"], bool)[:, 0].mean()), 3),
         }
-        per_target[name] = {**tests, "passes": passes, **where}
+        # The per-episode inputs of the tests, so that a reader can recompute them from this file.
+        episodes = {"improvement": {role: list(r["per_target"][name]["improvement"]) for role, r in results.items()}, "hand_digest": list(digests["agent"])}
+        per_target[name] = {**tests, "passes": passes, **where, "episodes": episodes}
     return {
         "checkpoint": agent["checkpoint"],
         "env_steps": agent["env_steps"],

@@ -55,3 +55,14 @@ def energy_distance_test(x: np.ndarray, y: np.ndarray, permutations: int = 2000,
     rng = np.random.default_rng(seed)
     as_large = sum(stat(rng.permutation(len(z))) >= observed - 1e-12 for _ in range(permutations))
     return {"energy_distance": observed, "p": (as_large + 1) / (permutations + 1), "permutations": permutations}
+
+
+def same_episodes(digest_a: np.ndarray, digest_b: np.ndarray) -> bool:
+    """Whether two evaluations' hand digests (one per episode, in order) show the same
+    episodes: equal counts and every digest equal. The hand's motion does not depend on the
+    camera (tests/test_env.py), so the same episode gives the same digest whatever the
+    policy; no tolerance is allowed. (Files evaluated before 2026-12-23 may fail this: the
+    camera bot's limit constraints then perturbed the hand in MuJoCo's solver, and the
+    Geometric camera's servo re-read the sensors a physics step late.)"""
+    a, b = np.asarray(digest_a, dtype=float), np.asarray(digest_b, dtype=float)
+    return a.shape == b.shape and bool(np.array_equal(a, b))

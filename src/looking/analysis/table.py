@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from looking.analysis.stats import paired_t
+from looking.analysis.stats import paired_t, same_episodes
 from looking.config import PAPER_TARGETS
 from looking.errors import InputError, MissingInput
 
@@ -165,30 +165,6 @@ class Step:
         return bool(self.test["mean_diff"] > 0 and self.test["p"] < self.alpha)
 
 
-#: How closely two methods' hand digests (sum of |sensors| over an episode) must agree, in
-#: the median over the episodes, for their episodes to count as the same. MuJoCo's
-#: constraint solver is solved for the whole scene at once, so a camera that moves otherwise
-#: (Geometric's servoed yaw) perturbs the hand's trajectory slightly, and the contact-rich
-#: hand amplifies it over an episode: measured on cpu-paper seed 4 (24 episodes per target),
-#: Geometric against Random had a median drift of 0.04 to 0.09 % per target but a largest of
-#: 2.3 to 6 %, where evaluations of different episodes differ by tens of per cent in the
-#: median. So the median is checked, not every episode: a few drifting episodes are still
-#: the same episode, and a wrong ``--seed`` still fails.
-DIGEST_RTOL = 0.02
-
-
-def same_episodes(digest_a: np.ndarray, digest_b: np.ndarray, rtol: float = DIGEST_RTOL) -> bool:
-    """Whether two evaluations' hand digests (one per episode, in order) show the same
-    episodes: equal counts and a median relative difference of at most ``rtol``."""
-    a, b = np.asarray(digest_a, dtype=float), np.asarray(digest_b, dtype=float)
-    if a.shape != b.shape:
-        return False
-    if a.size == 0:
-        return True
-    rel = np.abs(a - b) / np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-12)
-    return bool(np.median(rel) <= rtol)
-
-
 #: The order of Table 1's claim, worst first (Ours < Geometric < Random < Blind), then Oracle.
 STEP_ORDER = ("blind", "random", "geometric", "ours", "oracle")
 
@@ -197,6 +173,15 @@ def _episodes(r: dict[str, Any], sensor: str) -> tuple[np.ndarray, np.ndarray | 
     rec = r["per_target"][sensor]
     digest = np.asarray(rec["hand_digest"], dtype=float) if "hand_digest" in rec else None
     return np.asarray(rec["end_L"], dtype=float), digest
+
+
+def _differing(a: np.ndarray, b: np.ndarray, da: np.ndarray | None, db: np.ndarray | None) -> str:
+    """Why two rows' episodes are not the same ones, in a few words."""
+    if a.shape != b.shape:
+        return f"{len(a)} against {len(b)} episodes"
+    if da is None or db is None:
+        return "a file without hand digests"
+    return f"the hand digests differ in {int(np.sum(np.asarray(da) != np.asarray(db)))} of {len(a)} episodes"
 
 
 def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[Step]:
@@ -227,10 +212,11 @@ def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[
                 a_all, b_all = [], []
                 for seed in seeds:
                     (a, da), (b, db) = _episodes(by_key[(upper, camera, seed)], sensor), _episodes(by_key[(lower, camera, seed)], sensor)
-                    if a.shape != b.shape or (da is not None and db is not None and not same_episodes(da, db)):
+                    if a.shape != b.shape or da is None or db is None or not same_episodes(da, db):
                         raise InputError(
                             f"{upper} and {lower} ({camera}), seed {seed}, {sensor}: not the same evaluation episodes "
-                            "(evaluate every method of a seed with the same --seed and --episodes-per-target)"
+                            f"({_differing(a, b, da, db)}); evaluate every method of a seed with the same --seed and "
+                            "--episodes-per-target, with this version (see analysis.table.same_episodes)"
                         )
                     a_all.append(a)
                     b_all.append(b)
