@@ -178,7 +178,7 @@ def calibrate(
 
 
 def bench(
-    which: Annotated[Literal["env", "learner", "replay", "nstep", "actors", "train"], tyro.conf.Positional],
+    which: Annotated[Literal["env", "learner", "replay", "nstep", "actors", "train", "rows"], tyro.conf.Positional],
     steps: int = 240,
     naive_steps: int = 30,
     batch_size: int = 256,
@@ -209,7 +209,9 @@ def bench(
             learner paused, and their ratio. ``train``: real training of ``--preset``
             (default there: cpu-demo) for ``--steps`` env steps (default there: 6000) in each
             ``--precision`` and ``--physics-timestep``: acting and learning shares, agent
-            steps/s and updates/s.
+            steps/s and updates/s. ``rows``: Table 1's still rows (Blind and the Oracle's poses)
+            of ``--preset`` (default there: cpu-paper) per hour, each alone against all from one
+            hand (``--steps`` episodes collected each way, ``--updates`` predictor updates timed).
         steps: agent steps timed per variant (env, train).
         naive_steps: agent steps timed for the slow naive variant (env).
         batch_size: batch size (learner, replay).
@@ -272,6 +274,16 @@ def bench(
             threads=threads,
             precisions=tuple(dict.fromkeys(precision)),
             physics_timesteps=tuple(dict.fromkeys(physics_timestep)),
+        )
+    elif which == "rows":
+        from looking.bench.rows import run as run_rows
+
+        result = run_rows(
+            preset="cpu-paper" if preset == "paper" else preset,
+            episodes=2 if steps == 240 else steps,
+            updates=30 if updates == 6 else updates,
+            seed=seed,
+            threads=threads or 1,
         )
     elif which == "replay":
         from looking.bench.replay import run as run_replay
@@ -464,10 +476,11 @@ def baseline(
 
 
 def report(
-    runs: Annotated[list[Path], tyro.conf.Positional],
+    runs: Annotated[list[Path], tyro.conf.Positional] = [],  # noqa: B006 (tyro reads the default)
     out: Path = Path("report"),
     no_video: bool = False,
     seed: int = 0,
+    claims: Path | None = None,
 ) -> None:
     """Table 1 (Markdown and CSV, mean ± 1.96σ over seeds, significance against Ours) and
     figures 1, 4 to 9 and an episode video, from run, baseline or experiment directories.
@@ -477,10 +490,27 @@ def report(
         out: report directory.
         no_video: skip the episode video.
         seed: seed of the rendered episodes (figures 6a, 9, video).
+        claims: a results page's claims manifest (docs/results/cpu-paper/claims.json): its
+            claims table, recomputed from the files it names, to OUT/claims.md and .json.
     """
     from looking.analysis.report import make_report
 
     _setup_logging()
+    if claims is not None:
+        from looking.analysis.claims import claims_markdown, compute_claims
+        from looking.training.checkpoint import write_atomic_text
+
+        computed = compute_claims(claims)
+        table = claims_markdown(computed)
+        write_atomic_text(out / "claims.json", json.dumps(computed, indent=1))
+        write_atomic_text(out / "claims.md", table)
+        print(table)
+        if not runs:
+            return
+    if not runs:
+        from looking.errors import ConfigError
+
+        raise ConfigError("give run, baseline or experiment directories to report on, or --claims MANIFEST")
     result = make_report(runs, out, video=not no_video, seed=seed)
     if (out / "table1.md").exists():  # absent for a figure sweep alone (fovea offsets, say)
         print((out / "table1.md").read_text())
