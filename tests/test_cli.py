@@ -63,6 +63,16 @@ def test_bench_learner_and_replay_json(capsys):
     assert result["bytes_per_transition_over_frame"] <= 1.1 and result["sample_ms"] > 0
 
 
+def test_bench_rows_times_the_still_rows_alone_and_from_one_hand(capsys):
+    """Rows per hour both ways from the same timings: the grouped collection shares the
+    physics, so it takes less time than the rows' own worlds, and the fit is the same."""
+    main(["bench", "rows", "--preset", "smoke", "--steps", "1", "--updates", "2"])
+    result = json.loads(capsys.readouterr().out)
+    collect, per_hour = result["collect_s_per_episode_all_rows"], result["rows_per_hour"]
+    assert result["rows"] == 7 and collect["grouped"] < collect["alone"]
+    assert per_hour["grouped"] > per_hour["alone"] > 0 and 0 < result["fit_share_grouped"] < 1
+
+
 def test_bench_train_times_each_variant_asked_for_once_and_names_its_departures(capsys):
     """bench train runs each asked variant once (a repeat is one run), with the shares and
     rates that docs/benchmarks.md reports, and each variant's ratio to the preset's own run."""
