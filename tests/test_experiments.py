@@ -38,3 +38,18 @@ def test_curve_table_on_a_short_run(tmp_path):
     train(dataclasses.replace(PRESETS["smoke"], total_env_steps=240), run, progress=False)
     out = _run("curve_table.py", str(run))
     assert "little_finger_touch" in out or "wrist" in out, out
+
+
+def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episodes(tmp_path):
+    out = tmp_path / "curve.json"
+    text = _run(
+        "still_rows_curve.py", "--preset", "smoke", "--rows", "blind", "random", "--episodes", "2", "--updates", "4",
+        "--at", "2", "4", "--episodes-per-target", "2", "--targets", "wrist_flexion", "--out", str(out),
+    )
+    import json
+
+    result = json.loads(out.read_text())
+    assert set(result["points"]) == {"2", "4"} and set(result["points"]["4"]) == {"blind", "random"}
+    blind, random = (result["points"]["4"][r]["wrist_flexion"] for r in ("blind", "random"))
+    assert len(blind["end_L"]) == 2 and blind["hand_digest"] == random["hand_digest"]  # the same episodes
+    assert "### after 4 updates" in text and "- blind - random: wrist_flexion:" in text

@@ -24,11 +24,13 @@ the rows, 2026-12-23), so the rows are fitted one after another.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -226,12 +228,15 @@ def train_still_rows(
     state_dir: Path,
     progress: bool = False,
     checkpoint_every_s: float = 300.0,
+    after_update: Callable[[str, int, Learner], None] | None = None,
 ) -> dict[str, Learner]:
     """Each row's predictor, as :func:`~looking.evaluation.predictor_only.train_predictor_only`
     would train it alone (``episodes`` episodes of seed ``seed``, ``updates`` updates), from
     one shared collection. ``state_dir/<row>/`` is that row's own job directory (its
     ``job.json``, collection and checkpoints), so an interrupted call continues each row
-    where it stopped. The caller removes ``state_dir`` once its results are written."""
+    where it stopped. The caller removes ``state_dir`` once its results are written.
+    ``after_update``: called with the row's name, its updates done and its learner after each
+    of its updates (learning curves of every row from one collection)."""
     from looking.evaluation.predictor_only import _job, claim
     from looking.machine import resolve_device
 
@@ -248,6 +253,7 @@ def train_still_rows(
         for k, row in enumerate(rows):
             job_cfg = dataclasses.replace(job_cfgs[row.name], milestone_every_steps=0, checkpoint_every_s=checkpoint_every_s, checkpoint_replay=True)
             job_dir = state_dir / row.name
+            callback = None if after_update is None else functools.partial(after_update, row.name)
             with RunLock(job_dir):
-                learners[row.name] = _job(job_cfg, episodes, updates, "zero", progress, f"{row.name} ({k + 1}/{len(rows)})", None, job_dir)
+                learners[row.name] = _job(job_cfg, episodes, updates, "zero", progress, f"{row.name} ({k + 1}/{len(rows)})", callback, job_dir)
     return learners
