@@ -36,20 +36,32 @@ ROWS = {
 }
 
 
-def curve(preset: str, names: list[str], episodes: int, updates: int, at: list[int], seed: int, episodes_per_target: int, targets: tuple[str, ...] | None) -> dict[str, Any]:
-    """Every row's evaluation at every count of ``at``, and the paired differences against the first row."""
-    unknown = [n for n in names if n not in ROWS]
+def curve(
+    preset: str,
+    names: list[str],
+    episodes: int,
+    updates: int,
+    at: list[int],
+    seed: int,
+    episodes_per_target: int,
+    targets: tuple[str, ...] | None,
+    extra: dict[str, StillRow] | None = None,
+) -> dict[str, Any]:
+    """Every row's evaluation at every count of ``at``, and the paired differences against the
+    first row. ``extra``: still rows of other poses, by name, besides :data:`ROWS`."""
+    rows_by_name = {**ROWS, **(extra or {})}
+    unknown = [n for n in names if n not in rows_by_name]
     if unknown or len(names) < 2:
-        raise SystemExit(f"--rows: give two or more of {', '.join(ROWS)} (got {names})")
+        raise SystemExit(f"--rows: give two or more of {', '.join(rows_by_name)} (got {names})")
     if sorted(set(at)) != sorted(at) or not all(0 < n <= updates for n in at):
         raise SystemExit(f"--at: distinct update counts in 1..{updates} (got {at})")
     cfg = preset_config(preset)
-    rows = [ROWS[n] for n in names]
+    rows = [rows_by_name[n] for n in names]
     points: dict[int, dict[str, Any]] = {n: {} for n in at}
 
     def after_update(name: str, done: int, learner: Any) -> None:
         if done in points:
-            row_cfg = dataclasses.replace(ROWS[name].config(cfg), seed=seed)
+            row_cfg = dataclasses.replace(rows_by_name[name].config(cfg), seed=seed)
             result = evaluate_learner(row_cfg, learner, "zero", episodes_per_target, seed + EVAL_SEED_OFFSET, targets=targets)
             points[done][name] = {t: {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"]} for t, rec in result["per_target"].items()}
 
@@ -104,8 +116,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--episodes-per-target", type=int, default=24)
     ap.add_argument("--targets", nargs="*", default=None, help="evaluate only these targets (default: all)")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
+    ap.add_argument(
+        "--pose", nargs=5, action="append", default=[], metavar=("NAME", "AZ", "EL", "DIST", "YAW"),
+        help="a still row of another pose (camera bot joints), usable in --rows; repeatable",
+    )
     args = ap.parse_args(argv)
-    result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, tuple(args.targets) if args.targets else None)
+    extra = {p[0]: StillRow(p[0], tuple(float(x) for x in p[1:])) for p in args.pose}
+    targets = tuple(args.targets) if args.targets else None
+    result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra)
+    result["poses"] = {name: list(row.pose) for name, row in extra.items()}
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result))
