@@ -16,7 +16,7 @@ def test_compare_views_pairs_methods_on_the_same_hand_motion():
     are those of the per-episode errors, and the strata split the random views' episodes."""
     from looking.config import AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
     from looking.evaluation.baselines import BLIND_POSE
-    from looking.evaluation.predictor_only import compare_views
+    from looking.evaluation.still_rows import compare_views
 
     cfg = RunConfig(
         env=EnvConfig(camera=CameraConfig(kind="conventional"), target_sensors=("wrist_flexion",), episode_seconds=1.0),
@@ -153,7 +153,7 @@ def test_oracle_beats_random_beats_blind_on_wrist_flexion():
     "Random against Blind at CPU scale")."""
     from looking.config import AgentConfig, CameraConfig, EnvConfig, PredictorConfig, ReplayConfig, RunConfig
     from looking.evaluation.baselines import BLIND_POSE, ORACLE_POSES
-    from looking.evaluation.predictor_only import compare_views
+    from looking.evaluation.still_rows import compare_views
     from looking.presets import PRESETS
 
     demo = PRESETS["cpu-demo"].env

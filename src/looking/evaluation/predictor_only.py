@@ -27,7 +27,6 @@ from tqdm import tqdm, trange
 from looking.config import RunConfig, config_to_dict, run_config_from_dict
 from looking.env.gym import LookAtEnv
 from looking.errors import CheckpointError
-from looking.evaluation.metrics import episode_metrics
 from looking.learner import Learner
 from looking.machine import resolve_device
 from looking.replay import Batch, DeviceReplay, Replay
@@ -309,92 +308,3 @@ def _warp_job(
         if after_update is not None:
             after_update(i + 1, learner)
     return learner
-
-
-def compare_views(
-    cfg: RunConfig,
-    poses: dict[str, tuple[float, float, float, float] | None],
-    episodes: int,
-    updates: int,
-    eval_episodes: int,
-    seed: int = 0,
-    eval_seed: int = 123,
-    close_m: float = 0.6,
-) -> dict[str, Any]:
-    """Predictors trained alone on different camera views, scored on the same hand motions.
-
-    For each name in ``poses`` (a fixed camera pose, or None for the Random baseline's
-    random still views), fit a predictor as :func:`train_predictor_only` would (all of them
-    from one hand: :mod:`looking.evaluation.still_rows`) and score it on
-    ``eval_episodes`` held-out episodes. Every method trains on episodes of seed ``seed``
-    and is scored on episodes of seed ``eval_seed``: the camera pose is drawn from the RNG
-    whether or not it is used, so the hand's motion, the box and the lighting are the same
-    episode by episode across methods, and the differences are paired.
-
-    Returns ``{"per_method": {name: {"end_L": [...], "mean_L": [...], "end_KL": [...],
-    "mean_KL": [...], "hand_digest": [...]}}, "summary": {name: {same keys: mean}}, "paired": {"A-B": {"mean",
-    "se"}} (end_L differences, every pair; L in the paper's cross-entropy unit),
-    "hand_motion_paired": bool, "strata": {...}}``. With a random-view method in ``poses``,
-    ``strata`` splits its evaluation episodes by whether the target was in view and closer
-    than ``close_m`` at the episode's end (the views that could inform its predictor) and
-    gives every method's mean end_L on each part.
-    """
-    from looking.evaluation.still_rows import StillRow, train_still_rows
-
-    target = cfg.env.target_sensors[0]
-    per_method: dict[str, dict[str, list[float]]] = {}
-    sensors_by_method: dict[str, list[np.ndarray]] = {}
-    informative: list[bool] | None = None
-    rows = [StillRow(name, pose) for name, pose in poses.items()]
-    with tempfile.TemporaryDirectory(prefix="compare-views-") as tmp:  # one hand for every view's training
-        learners = train_still_rows(cfg, rows, episodes, updates, seed, Path(tmp))
-    for name, pose in poses.items():
-        method_cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, camera_pose=pose))
-        learner = learners[name]
-        env = LookAtEnv(method_cfg.env)
-        actor = Actor(learner.agent, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy="zero")
-        env.reset(seed=eval_seed)
-        rec: dict[str, list[float]] = {"end_L": [], "mean_L": [], "end_KL": [], "mean_KL": [], "hand_digest": []}
-        sensors_by_method[name] = []
-        flags = []
-        for _ in range(eval_episodes):
-            episode, traj = run_episode(env, actor, explore=False, options={"target_index": 0})
-            m = episode_metrics(learner, episode)
-            for key in ("end_L", "mean_L", "end_KL", "mean_KL"):
-                rec[key].append(m[key])
-            rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))  # as every evaluation records it
-            sensors_by_method[name].append(episode.sensors)
-            target_pos = env.task.sensors.locations(env.task.data)[0]
-            flags.append(bool(traj.target_visible[-1][0]) and float(np.linalg.norm(traj.camera_pos[-1] - target_pos)) < close_m)
-        env.close()
-        per_method[name] = rec
-        if pose is None:
-            informative = flags
-    names = list(poses)
-    first = sensors_by_method[names[0]]
-    hand_motion_paired = all(np.array_equal(first[i], sensors_by_method[n][i]) for n in names[1:] for i in range(eval_episodes))
-    paired = {}
-    for i, a in enumerate(names):
-        for b in names[i + 1 :]:
-            diff = np.asarray(per_method[a]["end_L"]) - np.asarray(per_method[b]["end_L"])
-            paired[f"{a}-{b}"] = {
-                "mean": float(diff.mean()),
-                "se": float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else float("nan"),
-            }
-    strata: dict[str, Any] = {}
-    if informative is not None:
-        mask = np.asarray(informative)
-        strata = {"close_m": close_m, "informative_fraction": float(mask.mean())}
-        for part, sel in (("informative", mask), ("uninformative", ~mask)):
-            strata[part] = {n: float(np.mean(np.asarray(per_method[n]["end_L"])[sel])) if sel.any() else None for n in names}
-    return {
-        "target": target,
-        "episodes": episodes,
-        "updates": updates,
-        "eval_episodes": eval_episodes,
-        "per_method": per_method,
-        "summary": {n: {k: float(np.mean(v)) for k, v in rec.items() if k != "hand_digest"} for n, rec in per_method.items()},
-        "paired": paired,
-        "hand_motion_paired": hand_motion_paired,
-        "strata": strata,
-    }
