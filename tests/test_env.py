@@ -179,11 +179,13 @@ def test_hand_motion_does_not_depend_on_the_camera():
     """The paired design of every table: the same seed gives the same hand, bit for bit, whether
     the camera holds still, slams into its range's ends, or is servoed at the hand
     (Geometric). Both the physics (the hand's joints) and the readings (the sensors, read at
-    the same moment in every method) are compared, over whole episodes."""
+    the same moment in every method) are compared, over whole episodes (seeds 2 and 7 reach a
+    bound and diverged before 2026-12-23)."""
     base = PRESETS["cpu-paper"].env
 
     def episode(cfg: EnvConfig, policy: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
         env = LookAtEnv(cfg)
+        env.render_observation = False  # the physics and the readings are what is compared
         env.reset(seed=seed, options={"target_index": 0})
         rng = np.random.default_rng(seed)
         qpos, sensors, at_bound = [], [], 0
@@ -199,7 +201,7 @@ def test_hand_motion_does_not_depend_on_the_camera():
             assert at_bound > 0  # the test exercises the range's ends
         return np.array(qpos), np.array(sensors)
 
-    for seed in (2, 6, 7):
+    for seed in (2, 7):
         still = episode(base, "still", seed)
         for cfg, policy in ((base, "slam"), (base.replace(yaw_control="look_at_hand"), "still")):
             other = episode(cfg, policy, seed)

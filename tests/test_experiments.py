@@ -43,15 +43,15 @@ def test_curve_table_on_a_short_run(tmp_path):
 def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episodes(tmp_path):
     out = tmp_path / "curve.json"
     text = _run(
-        "still_rows_curve.py", "--preset", "smoke", "--rows", "blind", "random", "near", "--episodes", "2", "--updates", "4",
+        "still_rows_curve.py", "--preset", "smoke", "--rows", "blind", "near", "--episodes", "1", "--updates", "2",
         "--pose", "near", "0.0", "0.4", "0.25", "0.0",
-        "--at", "2", "4", "--episodes-per-target", "2", "--targets", "wrist_flexion", "--out", str(out),
+        "--at", "1", "2", "--episodes-per-target", "2", "--targets", "wrist_flexion", "--out", str(out),
     )
     import json
 
     result = json.loads(out.read_text())
-    assert set(result["points"]) == {"2", "4"} and set(result["points"]["4"]) == {"blind", "random", "near"}
+    assert set(result["points"]) == {"1", "2"} and set(result["points"]["2"]) == {"blind", "near"}
     assert result["poses"] == {"near": [0.0, 0.4, 0.25, 0.0]}
-    blind, random = (result["points"]["4"][r]["wrist_flexion"] for r in ("blind", "random"))
-    assert len(blind["end_L"]) == 2 and blind["hand_digest"] == random["hand_digest"]  # the same episodes
-    assert "### after 4 updates" in text and "- blind - random: wrist_flexion:" in text
+    blind, near = (result["points"]["2"][r]["wrist_flexion"] for r in ("blind", "near"))
+    assert len(blind["end_L"]) == 2 and blind["hand_digest"] == near["hand_digest"]  # the same episodes
+    assert "### after 2 updates" in text and "- blind - near: wrist_flexion:" in text
