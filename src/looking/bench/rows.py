@@ -24,7 +24,7 @@ from looking.presets import preset_config
 def run(preset: str = "cpu-paper", episodes: int = 3, updates: int = 30, seed: int = 0, threads: int = 1) -> dict[str, Any]:
     """Time ``episodes`` episodes per way of collecting and ``updates`` predictor updates."""
     from looking.env.gym import LookAtEnv
-    from looking.evaluation.still_rows import RowViews, StillRow
+    from looking.evaluation.still_rows import StillRow, one_hand
     from looking.learner import Learner
     from looking.replay import Episode, Replay
     from looking.training.actor import Actor, run_episode
@@ -33,7 +33,6 @@ def run(preset: str = "cpu-paper", episodes: int = 3, updates: int = 30, seed: i
         torch.set_num_threads(threads)
     cfg = dataclasses.replace(preset_config(preset), seed=seed)
     rows = [StillRow("blind", BLIND_POSE)] + [StillRow(f"pose-{k}", p) for k, p in enumerate(ORACLE_POSES)]
-    zeros = np.zeros(4, dtype=np.float32)
     learner = Learner(cfg, np.array([[-1.0, 1.0]] * len(cfg.env.target_sensors)))
 
     # Alone: each row's own world plays its episodes (as a predictor job does).
@@ -48,18 +47,11 @@ def run(preset: str = "cpu-paper", episodes: int = 3, updates: int = 30, seed: i
     alone_s = (time.perf_counter() - t0) / episodes  # all rows, per episode
 
     # Grouped: one world, every row's view rendered from it.
-    env = LookAtEnv(cfg.env.replace(camera_pose=None))
-    env.render_observation = False
-    views = RowViews(env, rows)
+    env, views = one_hand(cfg, rows)
     env.reset(seed=seed)
     t0 = time.perf_counter()
     for _ in range(episodes):
-        env.reset()
-        views.render()
-        truncated = False
-        while not truncated:
-            _, _, _, truncated, _ = env.step(zeros)
-            views.render()
+        views.play_episode(env)
     grouped_s = (time.perf_counter() - t0) / episodes
     shape = env.observation_space["image"].shape
     env.close()

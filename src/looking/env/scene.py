@@ -365,11 +365,14 @@ def hold_in_range(qpos: np.ndarray, qvel: np.ndarray, ids: SceneIds) -> None:
     joint overshoots by at most its top speed times ``hand_control_dt`` in between), instead
     of limit constraints that would couple the bot to the hand in the solver."""
     q = qpos[ids.cambot_qpos]
+    # Almost always inside: a check on four floats (6 us here, against 10 for the arrays' clip;
+    # ten calls per agent step, under 1 % of its physics).
+    if all(lo <= x <= hi for (lo, hi), x in zip(CAMBOT_RANGES, q.tolist())):
+        return
     held = np.clip(q, _RANGE_LO, _RANGE_HI)
     out = held != q
-    if out.any():
-        qpos[ids.cambot_qpos[out]] = held[out]
-        qvel[ids.cambot_dof[out]] = 0.0
+    qpos[ids.cambot_qpos[out]] = held[out]
+    qvel[ids.cambot_dof[out]] = 0.0
 
 
 _RANGE_LO = np.array([lo for lo, _ in CAMBOT_RANGES])

@@ -71,14 +71,24 @@ def evaluate_fixed_pose(
     the training keeps its checkpoints, so that an interrupted job continues
     (:func:`~looking.evaluation.predictor_only.train_predictor_only`)."""
     from looking.evaluation.predictor_only import train_predictor_only
+
+    learner = train_predictor_only(
+        cfg, predictor_episodes(cfg), predictor_updates(cfg), seed=seed, camera_policy="zero", progress=progress, desc=desc, state_dir=state_dir
+    )
+    return _fixed_pose_result(cfg, learner, episodes_per_target, seed)
+
+
+def predictor_episodes(cfg: RunConfig) -> int:
+    """Episodes a predictor-only row of ``cfg`` collects: the training run's experience."""
+    return max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
+
+
+def _fixed_pose_result(cfg: RunConfig, learner: Any, episodes_per_target: int, seed: int) -> dict[str, Any]:
+    """A fixed-pose row's evaluation (held-out seed ``seed + EVAL_SEED_OFFSET``) with its budget and pose."""
     from looking.evaluation.rollouts import evaluate_learner
 
-    episodes = max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
-    learner = train_predictor_only(
-        cfg, episodes, predictor_updates(cfg), seed=seed, camera_policy="zero", progress=progress, desc=desc, state_dir=state_dir
-    )
     result = evaluate_learner(cfg, learner, "zero", episodes_per_target, seed + EVAL_SEED_OFFSET)
-    result.update(env_steps=episodes * cfg.env.steps_per_episode, updates=learner.updates, pose=list(cfg.env.camera_pose))
+    result.update(env_steps=predictor_episodes(cfg) * cfg.env.steps_per_episode, updates=learner.updates, pose=list(cfg.env.camera_pose))
     return result
 
 
@@ -140,39 +150,44 @@ def run_baseline(
     return result_path
 
 
-def run_still_rows(base: RunConfig, camera: str, seed: int, blind_out: Path, oracle_out: Path, episodes_per_target: int = 5, progress: bool = True, poses: tuple[tuple[float, float, float, float], ...] | None = None) -> tuple[Path, Path]:
+def run_still_rows(
+    base: RunConfig,
+    camera: str,
+    seed: int,
+    blind_out: Path,
+    oracle_out: Path,
+    episodes_per_target: int = 5,
+    progress: bool = True,
+    poses: tuple[tuple[float, float, float, float], ...] | None = None,
+) -> tuple[Path, Path]:
     """The Blind row and every Oracle pose of one camera and seed from one hand
     (:mod:`looking.evaluation.still_rows`): one collection for all of them, each row's fit
     its own. Writes what :func:`run_baseline` writes for ``blind`` into ``blind_out`` and for
     ``oracle`` into ``oracle_out`` (its ``poses/K.json`` and result), the same rows as those
     jobs alone. Resumable like them: rows already done are not computed again, and the
     shared collection and each fit continue from ``oracle_out/partial/still/``."""
-    from looking.evaluation.rollouts import evaluate_learner
     from looking.evaluation.still_rows import StillRow, train_still_rows
 
     poses = poses or ORACLE_POSES
     blind_out, oracle_out = Path(blind_out), Path(oracle_out)
-    blind_cfg = _fixed_pose(base, camera, seed, BLIND_POSE)
-    rows = [StillRow(f"pose-{k}", tuple(poses[k])) for k in oracle_poses_left(oracle_out, len(poses))]
-    if not (blind_out / "eval" / "agent.json").exists():
-        rows.insert(0, StillRow("blind", BLIND_POSE))
+    blind_path = blind_out / "eval" / "agent.json"
+    # Each row's name, and where its result goes.
+    rows = {StillRow(f"pose-{k}", tuple(poses[k])): _pose_path(oracle_out, k) for k in oracle_poses_left(oracle_out, len(poses))}
+    if not blind_path.exists():
+        rows = {StillRow("blind", BLIND_POSE): blind_path, **rows}
     if rows:
-        row_base = dataclasses.replace(blind_cfg, env=blind_cfg.env.replace(camera_pose=None))
-        episodes = max(1, base.total_env_steps // base.env.steps_per_episode)
+        row_base = dataclasses.replace(base, env=base.env.replace(camera=dataclasses.replace(base.env.camera, kind=camera)), seed=seed)
         state_dir = _partial_dir(oracle_out, "still")
-        learners = train_still_rows(row_base, rows, episodes, predictor_updates(base), seed, state_dir, progress)
-        for row in rows:
-            cfg = dataclasses.replace(row.config(row_base), seed=seed)
-            result = evaluate_learner(cfg, learners[row.name], "zero", episodes_per_target, seed + EVAL_SEED_OFFSET)
-            result.update(env_steps=episodes * cfg.env.steps_per_episode, updates=learners[row.name].updates, pose=list(cfg.env.camera_pose))
+        learners = train_still_rows(row_base, list(rows), predictor_episodes(base), predictor_updates(base), seed, state_dir, progress)
+        for row, path in rows.items():
+            cfg = row.config(row_base)
+            result = _fixed_pose_result(cfg, learners[row.name], episodes_per_target, seed)
             if row.name == "blind":
                 result.update(config=config_to_dict(cfg), method="blind", camera=camera, seed=seed, preset=base.preset)
-                write_atomic_text(blind_out / "eval" / "agent.json", json.dumps(result))
-            else:
-                write_atomic_text(_pose_path(oracle_out, int(row.name.split("-")[1])), json.dumps(result))
+            write_atomic_text(path, json.dumps(result))
         _remove_partial(oracle_out, "still")
     oracle = run_baseline("oracle", base, camera, seed, oracle_out, episodes_per_target, progress, poses)  # every pose is done: assembles
-    return blind_out / "eval" / "agent.json", oracle
+    return blind_path, oracle
 
 
 def _partial_dir(out: Path, name: str) -> Path:

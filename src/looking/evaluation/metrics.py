@@ -6,6 +6,7 @@ so both import them from here.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from looking.learner import Learner, prediction_errors
@@ -18,6 +19,13 @@ EDGE_STEPS = 3
 
 #: Per-episode quantities of :func:`episode_metrics`, in the paper's L and in KL.
 EPISODE_METRICS: tuple[str, ...] = ("mean_L", "start_L", "end_L", "improvement", "mean_KL", "start_KL", "end_KL", "improvement_KL")
+
+
+def hand_digest(sensors: np.ndarray) -> float:
+    """An episode's hand-motion digest: the sum of |readings| over it, to 3 decimals. The hand's
+    motion does not depend on the camera, so two evaluations of the same episode have equal
+    digests, which every paired test checks."""
+    return round(float(np.abs(sensors).sum()), 3)
 
 
 def episode_metrics(learner: Learner, episode: Episode) -> dict[str, float]:

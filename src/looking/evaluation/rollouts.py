@@ -19,7 +19,7 @@ from looking.config import RunConfig
 from looking.env.gym import LookAtEnv
 from looking.errors import ConfigError, NoWeightAverage
 from looking.evaluation.methods import method_of
-from looking.evaluation.metrics import EPISODE_METRICS, episode_metrics
+from looking.evaluation.metrics import EPISODE_METRICS, episode_metrics, hand_digest
 from looking.learner import Learner
 from looking.machine import resolve_device
 from looking.training.actor import Actor, run_episode
@@ -76,9 +76,7 @@ def evaluate_policy(
             rec["visible"].append([int(v[0]) for v in traj.target_visible])
             rec["occluded"].append([int(o) for o in traj.target_occluded])
             rec["trajectories"].append(np.asarray(traj.camera_pos).round(4).tolist())
-            # The hand's motion does not depend on the camera: equal digests show two
-            # evaluations played the same episodes (the pairing of a paired test).
-            rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))
+            rec["hand_digest"].append(hand_digest(episode.sensors))
             bar.update()
         per_target[name] = rec
     bar.close()
@@ -112,7 +110,7 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
             rec["end_camera_pos"].append(host["camera_pos"][world, -1].tolist())
             rec["visible"].append(host["target_visible"][world, :, 0].astype(int).tolist())
             rec["trajectories"].append(host["camera_pos"][world].round(4).tolist())
-            rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))
+            rec["hand_digest"].append(hand_digest(episode.sensors))
         del rec["occluded"]  # the warp backend does not test the board: an analysis needing it says so
         per_target[name] = rec
     summary = {name: {key: float(np.mean(rec[key])) for key in EPISODE_METRICS} for name, rec in per_target.items()}

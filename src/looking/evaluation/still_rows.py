@@ -28,7 +28,7 @@ import functools
 import json
 import logging
 import math
-import os
+import shutil
 import tempfile
 import time
 from collections.abc import Callable
@@ -43,7 +43,7 @@ from tqdm import tqdm
 from looking.config import RunConfig, config_to_dict
 from looking.env.gym import LookAtEnv
 from looking.errors import ConfigError
-from looking.evaluation.metrics import episode_metrics
+from looking.evaluation.metrics import episode_metrics, hand_digest
 from looking.evaluation.predictor_only import _job, claim
 from looking.learner import Learner
 from looking.machine import resolve_device
@@ -79,6 +79,14 @@ class StillRow:
         pose = None if self.pose is None else tuple(float(x) for x in self.pose)
         env = base.env.replace(camera_pose=pose, yaw_control="look_at_hand" if self.look_at_hand else "agent")
         return dataclasses.replace(base, env=env)
+
+
+def one_hand(cfg: RunConfig, rows: list[StillRow]) -> tuple[LookAtEnv, RowViews]:
+    """The world that plays every row's episodes (its own camera at the reset draw, rendering
+    nothing itself) and the rows' views of it."""
+    env = LookAtEnv(cfg.env.replace(camera_pose=None, yaw_control="agent"))
+    env.render_observation = False
+    return env, RowViews(env, rows)
 
 
 class RowViews:
@@ -122,6 +130,20 @@ class RowViews:
                 views.append(task.render_agent())
         return views
 
+    def play_episode(self, env: LookAtEnv) -> list[Episode]:
+        """One episode of ``env`` (this world) with the camera still, as each row's episode."""
+        zeros = np.zeros(4, dtype=np.float32)
+        _, info = env.reset()
+        frames, sensors = [self.render()], [info["sensors"]]
+        truncated = False
+        while not truncated:
+            _, _, _, truncated, info = env.step(zeros)
+            frames.append(self.render())
+            sensors.append(info["sensors"])
+        sensor_array = np.stack(sensors).astype(np.float32)
+        actions = np.zeros((len(sensors) - 1, 4), dtype=np.float32)
+        return [Episode(np.stack([f[k] for f in frames]), sensor_array, actions, int(info["target_index"])) for k in range(len(self.rows))]
+
     def _render_looking_at_hand(self) -> np.ndarray:
         m, d, ids, s = self.task.model, self.task.data, self.task.ids, self._scratch
         p = self._yaw_parent
@@ -162,9 +184,7 @@ def collect_still_rows(
     if all(p.exists() for p in done.values()):
         return done
     every = max(cfg.checkpoint_every_s, 900.0) if checkpoint_every_s is None else checkpoint_every_s
-    env = LookAtEnv(cfg.env.replace(camera_pose=None, yaw_control="agent"))  # the world's own camera: the reset draw
-    env.render_observation = False
-    views = RowViews(env, rows)
+    env, views = one_hand(cfg, rows)
     shape = env.observation_space["image"].shape
     replays = {r.name: Replay(_capacity(cfg, episodes), shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed) for r in rows}
     partial = state_dir / "collect"
@@ -189,21 +209,10 @@ def collect_still_rows(
     bar = tqdm(total=episodes, initial=collected, desc=f"{len(rows)} still rows: collect", unit="episode", disable=not progress)
     last = time.monotonic()
     episode_start_rng = env.np_random.bit_generator.state
-    zeros = np.zeros(4, dtype=np.float32)
     try:
         while collected < episodes:
             episode_start_rng = env.np_random.bit_generator.state
-            _, info = env.reset()
-            frames, sensors = [views.render()], [info["sensors"]]
-            truncated = False
-            while not truncated:
-                _, _, _, truncated, info = env.step(zeros)
-                frames.append(views.render())
-                sensors.append(info["sensors"])
-            sensor_array = np.stack(sensors).astype(np.float32)
-            actions = np.zeros((len(sensors) - 1, 4), dtype=np.float32)
-            for k, row in enumerate(rows):
-                episode = Episode(np.stack([f[k] for f in frames]), sensor_array, actions, int(info["target_index"]))
+            for row, episode in zip(rows, views.play_episode(env)):
                 replays[row.name].add_episode(episode)
             collected += 1
             bar.update(1)
@@ -218,10 +227,7 @@ def collect_still_rows(
         env.close()
     for name, replay in replays.items():
         write_atomic(done[name], replay.save)
-    for f in partial.glob("*"):
-        f.unlink()
-    if partial.exists():
-        os.rmdir(partial)
+    shutil.rmtree(partial, ignore_errors=True)
     return done
 
 
@@ -312,7 +318,7 @@ def compare_views(
             m = episode_metrics(learner, episode)
             for key in ("end_L", "mean_L", "end_KL", "mean_KL"):
                 rec[key].append(m[key])
-            rec["hand_digest"].append(round(float(np.abs(episode.sensors).sum()), 3))  # as every evaluation records it
+            rec["hand_digest"].append(hand_digest(episode.sensors))
             sensors_by_method[name].append(episode.sensors)
             target_pos = env.task.sensors.locations(env.task.data)[0]
             flags.append(bool(traj.target_visible[-1][0]) and float(np.linalg.norm(traj.camera_pos[-1] - target_pos)) < close_m)
