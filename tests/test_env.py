@@ -192,7 +192,7 @@ def test_hand_motion_does_not_depend_on_the_camera():
         for _ in range(cfg.steps_per_episode):
             action = np.zeros(4) if policy == "still" else np.sign(rng.uniform(-1, 1, 4))
             _, _, _, _, info = env.step(action.astype(np.float32))
-            qpos.append(env.task.data.qpos[env.task.ids.hand_qpos].copy())
+            qpos.append(env.task.data.qpos[env.task.ids.subject_qpos].copy())
             sensors.append(info["sensors"])
             q = info["cambot_qpos"]
             at_bound += int(any(abs(q[j] - b) < 1e-6 for j, r in enumerate(CAMBOT_RANGES) for b in r))
@@ -364,7 +364,7 @@ def test_occluder_ranges_and_facing():
     for seed in range(25):
         task.reset(np.random.default_rng(seed))
         pos = task.data.mocap_pos[task.ids.occluder_mocap]
-        offset = pos - task.ids.hand_center
+        offset = pos - task.ids.center
         dist = np.linalg.norm(offset)
         assert cfg.occluder_distance_range[0] - 1e-9 <= dist <= cfg.occluder_distance_range[1] + 1e-9
         assert offset[2] >= -1e-9  # elevation in [0, pi]: never below the hand
@@ -391,8 +391,8 @@ def test_a_hidden_board_leaves_the_episode_as_it_was_without_the_board_in_the_wa
         np.testing.assert_array_equal(shown.data.qpos, hidden.data.qpos)
         np.testing.assert_array_equal(hidden.data.mocap_pos[hidden.ids.occluder_mocap], HIDDEN_OCCLUDER_POS)
         board = shown.data.geom_xpos[shown.ids.occluder_geom]
-        behind = shown.ids.hand_center + 2.0 * (board - shown.ids.hand_center)
-        assert shown.board_blocks(behind, shown.ids.hand_center) and not hidden.board_blocks(behind, hidden.ids.hand_center)
+        behind = shown.ids.center + 2.0 * (board - shown.ids.center)
+        assert shown.board_blocks(behind, shown.ids.center) and not hidden.board_blocks(behind, hidden.ids.center)
     shown.close()
     hidden.close()
     env = LookAtEnv(EnvConfig(occluder=True))
@@ -412,12 +412,12 @@ def test_board_occlusion_matches_mujocos_ray_test():
         task.reset(np.random.default_rng(seed))
         d, g = task.data, task.ids.occluder_geom
         board = d.geom_xpos[g].copy()
-        behind = task.ids.hand_center + 2.0 * (board - task.ids.hand_center)  # the board halfway to the hand
-        assert task.board_blocks(behind, task.ids.hand_center)
-        assert not task.board_blocks(task.ids.hand_center + 0.1, task.ids.hand_center)  # both on the hand's side
+        behind = task.ids.center + 2.0 * (board - task.ids.center)  # the board halfway to the hand
+        assert task.board_blocks(behind, task.ids.center)
+        assert not task.board_blocks(task.ids.center + 0.1, task.ids.center)  # both on the hand's side
         for _ in range(40):
             cam = board + rng.uniform(-1.0, 1.0, size=3)
-            point = task.ids.hand_center + rng.uniform(-0.1, 0.1, size=3)
+            point = task.ids.center + rng.uniform(-0.1, 0.1, size=3)
             vec = point - cam
             x = mujoco.mju_rayGeom(board, d.geom_xmat[g], task.model.geom_size[g], cam, vec, int(mujoco.mjtGeom.mjGEOM_BOX))
             reference = 0.0 <= x <= 1.0
@@ -430,7 +430,7 @@ def test_board_occlusion_matches_mujocos_ray_test():
     task.close()
     plain = LookAtTask(EnvConfig())
     plain.reset(np.random.default_rng(0))
-    assert plain.board_blocks(np.array([1.0, 0.0, 0.5]), plain.ids.hand_center) is False
+    assert plain.board_blocks(np.array([1.0, 0.0, 0.5]), plain.ids.center) is False
     plain.close()
     # every step's info says it, for the evaluation's per-step record
     env = LookAtEnv(EnvConfig(occluder=True))
@@ -553,7 +553,7 @@ def test_look_at_hand_yaw_keeps_the_hand_centred_and_blind_pose_sees_no_hand():
             for _ in range(4):
                 e.step(np.array([0.5, -0.3, 0.2, 1.0], np.float32))
             t = e.task
-            centre = t.data.xpos[t.ids.hand_key_bodies].mean(axis=0)
+            centre = t.data.xpos[t.ids.key_bodies].mean(axis=0)
             uv, _ = t.geometry.project(t.data.cam_xpos[t.ids.camera], t.data.cam_xmat[t.ids.camera], centre[None])
             offsets.append((e is env, abs(float(uv[0, 0, 0]))))
     servoed = [u for is_env, u in offsets if is_env]

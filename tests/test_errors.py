@@ -287,7 +287,7 @@ def test_an_unexpected_exception_is_reported_as_a_bug_with_its_traceback(monkeyp
     import looking.env.sensors as sensors_module
     from looking.errors import ConfigError
 
-    def broken(model):
+    def broken(model, subject=None):
         raise ValueError("an internal shape did not match")
 
     monkeypatch.setattr(sensors_module, "build_registry", broken)
@@ -297,7 +297,7 @@ def test_an_unexpected_exception_is_reported_as_a_bug_with_its_traceback(monkeyp
     assert exc.value.code == 1 and "Traceback" in err and "an internal shape did not match" in err
     assert "this is a bug in looking" in err.splitlines()[-1] and "config.json" in err.splitlines()[-1]
 
-    def refused(model):
+    def refused(model, subject=None):
         raise ConfigError("EnvConfig.x=3 is out of range")
 
     monkeypatch.setattr(sensors_module, "build_registry", refused)

@@ -191,7 +191,7 @@ def test_a_fixed_camera_sees_the_same_hand_motion_under_the_same_seed(warp_env):
     _, info_a = warp_env.reset(seed=21)
     _, info_b = fixed.reset(seed=21)
     assert torch.equal(warp_env.driver.keypoints, fixed.driver.keypoints)
-    assert torch.equal(warp_env.qpos[:, warp_env._hand_qpos], fixed.qpos[:, fixed._hand_qpos])
+    assert torch.equal(warp_env.qpos[:, warp_env._subject_qpos], fixed.qpos[:, fixed._subject_qpos])
     assert torch.equal(info_a["target_index"], info_b["target_index"])
     assert not torch.allclose(info_a["cambot_qpos"], info_b["cambot_qpos"])
 

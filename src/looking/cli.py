@@ -1,4 +1,4 @@
-"""The ``looking`` command line: ``looking train|evaluate|baseline|report|experiment|video|view|sensors|bench``.
+"""The ``looking`` command line: ``looking train|evaluate|baseline|report|experiment|video|view|sensors|subjects|bench``.
 
 Each subcommand is a plain function whose typed parameters (and docstring) become its
 flags through ``tyro``; ``looking SUBCOMMAND --help`` lists them.
@@ -126,15 +126,17 @@ def view(
             show; pass ``--pose None`` to keep the random pose of the reset.
     """
     from looking.analysis.figures import render_figure1
+    from looking.env.subjects import with_default_targets
 
     _setup_logging()
-    path = render_figure1(env, out, seed=seed, pose=pose)
+    path = render_figure1(with_default_targets(env), out, seed=seed, pose=pose)
     print(path)
     return path
 
 
 def sensors(env: EnvConfig = EnvConfig()) -> None:
-    """List every sensor name the environment accepts as a target, with bounds and units.
+    """List every sensor name the environment accepts as a target, with bounds and units
+    (``--env.subject NAME`` for another subject's).
 
     Args:
         env: environment configuration.
@@ -142,11 +144,23 @@ def sensors(env: EnvConfig = EnvConfig()) -> None:
     _setup_logging()
     from looking.env.scene import build_scene
     from looking.env.sensors import build_registry
+    from looking.env.subjects import subject_for
 
     model, _ = build_scene(env)
-    for name, spec in sorted(build_registry(model).items()):
+    for name, spec in sorted(build_registry(model, subject_for(env)).items()):
         lo, hi = spec.bounds
         print(f"{name:40s} {spec.kind:6s} [{lo:+.3f}, {hi:+.3f}] {spec.units:4s} {spec.description}")
+
+
+def subjects() -> None:
+    """List the registered subjects (``--env.subject NAME``), one a line: its name, then what it
+    is and its default targets. Any MJCF file is one more: ``--env.subject-mjcf PATH
+    --env.subject-center-body NAME`` (docs/subjects.md)."""
+    _setup_logging()
+    from looking.env.subjects import SUBJECTS
+
+    for name, subject in SUBJECTS.items():
+        print(f"{name:14s} {subject.description}; targets: {', '.join(subject.targets)}")
 
 
 def calibrate(
@@ -165,12 +179,13 @@ def calibrate(
         env: environment configuration (targets, hand speed, episode length, ...).
         out: also write the JSON here.
     """
+    from looking.env.subjects import with_default_targets
     from looking.evaluation.calibration import calibrate_blind, calibration_markdown
     from looking.training.checkpoint import write_atomic_text
 
     _setup_logging()
     _at_least("--episodes", episodes, 1)
-    result = calibrate_blind(env, episodes=episodes, seed=seed)
+    result = calibrate_blind(with_default_targets(env), episodes=episodes, seed=seed)
     if out is not None:
         write_atomic_text(out, json.dumps(result, indent=2))
     print(calibration_markdown(result))
@@ -535,6 +550,7 @@ def experiment(
     backend: Literal["mujoco", "warp"] = "mujoco",
     num_worlds: int = 64,
     targets: tuple[str, ...] = (),
+    no_baselines: bool = False,
     no_report: bool = False,
     no_progress: bool = False,
 ) -> None:
@@ -571,6 +587,8 @@ def experiment(
         targets: demo: the targets that must pass for the effect to count as observed and in
             the time to effect (default: all the preset's; e.g. wrist_flexion wrist_deviation
             for a five-target preset).
+        no_baselines: demo: train Ours alone, without the Random and Blind baselines (the
+            improvement, behaviour and tracking tests need only Ours' own evaluations).
         no_report: skip the report at the end.
         no_progress: no progress bars.
     """
@@ -585,7 +603,7 @@ def experiment(
     overrides: dict[str, object] = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
     if backend == "warp":
         overrides.update(backend="warp", num_worlds=num_worlds)
-    kwargs = {"table1": {"cameras": cameras}, "noise": {"alphas": alphas}, "fovea": {"offsets": offsets}}.get(name, {})
+    kwargs = {"table1": {"cameras": cameras}, "noise": {"alphas": alphas}, "fovea": {"offsets": offsets}, "demo": {"baselines": not no_baselines}}.get(name, {})
     result = run_experiment(
         name,
         path,
@@ -692,6 +710,11 @@ def train_cli(argv: list[str]) -> dict:
         raise UserError(f"unknown --preset {known.preset!r}; choose one of {names}")
     base = PRESETS[known.preset]
     cfg = tyro.cli(RunConfig, default=base, args=rest, prog="looking train")
+    import dataclasses
+
+    from looking.env.subjects import with_default_targets
+
+    cfg = dataclasses.replace(cfg, env=with_default_targets(cfg.env))
     _setup_logging()
     if known.resume is not None:
         given = _flag_fields(rest)
@@ -777,6 +800,7 @@ def _main(args: list[str]) -> None:
     commands = {
         "view": view,
         "sensors": sensors,
+        "subjects": subjects,
         "calibrate": calibrate,
         "bench": bench,
         "evaluate": evaluate,
@@ -799,7 +823,7 @@ def _train_placeholder() -> None:
     train_cli([])
 
 
-for _command in (view, sensors, calibrate, bench, evaluate, time_to_effect, baseline, report, experiment, video):
+for _command in (view, sensors, subjects, calibrate, bench, evaluate, time_to_effect, baseline, report, experiment, video):
     _command.__doc__ = _join_arg_lines(_command.__doc__)  # once, at import: tyro reads them at each parse
 
 

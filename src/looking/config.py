@@ -115,9 +115,22 @@ class EnvConfig:
 
     camera: CameraConfig = field(default_factory=CameraConfig)
     """The camera bot's camera."""
+    subject: str = "shadow_hand"
+    """The watched body, by registered name (``looking subjects`` lists them): the paper's
+    ``shadow_hand``, ``fetch_gripper`` or ``humanoid``. Fields named ``hand_*`` below (its
+    driver's speed and control period) apply to whichever subject it is."""
+    subject_mjcf: str | None = None
+    """A user's subject instead: the path of any MJCF file. Its actuators are driven, its
+    joints become sensors ``joint:<joint>``, free roots are held in place; needs
+    ``subject_center_body``."""
+    subject_center_body: str | None = None
+    """With ``subject_mjcf``: the body the camera bot circles (it and its subtree stand for
+    the subject in view)."""
     target_sensors: tuple[str, ...] = PAPER_TARGETS
     """Sensors the agent may be asked to serve, by registry name (``looking sensors``
-    lists them); each episode picks one uniformly."""
+    lists them); each episode picks one uniformly. The default is the paper's five, the
+    hand's; on the command line another subject's default is its own targets
+    (:func:`looking.env.subjects.with_default_targets`)."""
     sensor_noise_alpha: float = 0.0
     """Sensor noise (paper 4.3): Gaussian with sigma = alpha * (s_max - s_min) / 2, then
     clamped to the sensor's range. 0 disables it."""
@@ -129,7 +142,7 @@ class EnvConfig:
     """Seconds between two updates of the hand's Perlin-noise position targets."""
     physics_timestep: float | None = None
     """MuJoCo's integration step, s, in (0, 0.02]; must divide ``hand_control_dt``. None: the
-    hand model's own (2 ms). Not given by the paper; 4 ms keeps an episode's wrist angles within
+    subject model's own (the hand's: 2 ms). Not given by the paper; 4 ms keeps an episode's wrist angles within
     0.016 rad of the 2 ms path (docs/benchmarks.md)."""
     hand_keypoint_dt: float = 1.0
     """Seconds between the Perlin noise's random velocity keypoints."""
@@ -187,6 +200,12 @@ class EnvConfig:
         if len(set(self.target_sensors)) != len(self.target_sensors):
             raise ConfigError(f"EnvConfig.target_sensors={self.target_sensors!r} has duplicates")
         object.__setattr__(self, "target_sensors", tuple(self.target_sensors))
+        if (self.subject_mjcf is None) != (self.subject_center_body is None):
+            raise ConfigError(
+                "EnvConfig.subject_mjcf and subject_center_body go together: give --env.subject-mjcf PATH --env.subject-center-body NAME"
+            )
+        if not isinstance(self.subject, str) or not self.subject:
+            raise ConfigError(f"EnvConfig.subject={self.subject!r} is invalid; expected a registered subject's name (`looking subjects`)")
         _check_range(self, "sensor_noise_alpha", 0.0, 10.0)
         _check_range(self, "control_dt", 0.0, 10.0, lo_open=True)
         _check_range(self, "episode_seconds", 0.0, 3600.0, lo_open=True)

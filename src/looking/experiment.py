@@ -112,8 +112,10 @@ def plan(
     offsets: tuple[float, ...] = (-0.5, 0.0, 0.5),
     noise_resolution: int = 47,
     first_seed: int = 0,
+    baselines: bool = True,
 ) -> list[Job]:
-    """The jobs of ``experiment`` for seeds ``first_seed`` .. ``first_seed + seeds - 1``."""
+    """The jobs of ``experiment`` for seeds ``first_seed`` .. ``first_seed + seeds - 1``;
+    ``baselines=False`` (``demo``): Ours alone, without the Random and Blind baselines' runs."""
     if experiment not in EXPERIMENTS:
         raise ConfigError(f"experiment={experiment!r} is unknown; allowed {', '.join(EXPERIMENTS)}")
     if seeds < 1:
@@ -136,7 +138,7 @@ def plan(
                 jobs.append(Job(f"noise{alpha:g}-s{seed}", "ours", "conventional", seed, cfg))
         elif experiment == "demo":
             camera = env.camera.kind
-            for method in ("ours", "random", "blind"):
+            for method in ("ours", "random", "blind") if baselines else ("ours",):
                 jobs.append(Job(f"{method}-s{seed}", method, camera, seed, base))
         elif experiment == "fovea":
             for offset in offsets:

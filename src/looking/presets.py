@@ -98,6 +98,28 @@ def cpu_paper() -> RunConfig:
     )
 
 
+def cpu_gripper() -> RunConfig:
+    """``cpu-demo`` with Fetch's parallel gripper as the subject: the jaw's opening and the wrist's
+    roll as targets, a frontal reset about the gripper (docs/results-subjects.md)."""
+    base = cpu_demo()
+    return dataclasses.replace(
+        base,
+        env=dataclasses.replace(base.env, subject="fetch_gripper", target_sensors=("gripper_opening", "wrist_roll")),
+        preset="cpu-gripper",
+    )
+
+
+def cpu_humanoid() -> RunConfig:
+    """``cpu-demo`` with gymnasium's humanoid as the subject: the right elbow and the left knee as
+    targets, a frontal reset at a whole body's distance (docs/results-subjects.md)."""
+    base = cpu_demo()
+    return dataclasses.replace(
+        base,
+        env=dataclasses.replace(base.env, subject="humanoid", target_sensors=("right_elbow", "left_knee"), reset_distance=(0.8, 1.6)),
+        preset="cpu-humanoid",
+    )
+
+
 def paper() -> RunConfig:
     """The paper's settings (section 4.1): 200M steps, a 1M replay, batch 256; for a GPU box."""
     return RunConfig(
@@ -115,6 +137,8 @@ PRESETS: dict[str, RunConfig] = {
     "cpu-small": cpu_small(),
     "cpu-demo": cpu_demo(),
     "cpu-paper": cpu_paper(),
+    "cpu-gripper": cpu_gripper(),
+    "cpu-humanoid": cpu_humanoid(),
     "paper": paper(),
 }
 

@@ -44,12 +44,19 @@ ROLES: dict[str, tuple[str, str]] = {
 OPTIONAL_ROLES: dict[str, tuple[str, str]] = {"swapped": ("ours", "swapped.json"), "hidden": ("ours", "agent-hidden.json")}
 
 
+#: Roles of the baselines' own runs, absent from a demo run with ``--no-baselines``.
+BASELINE_ROLES = ("random_baseline", "blind")
+
+
 def load_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
     """The five evaluation results of seed ``seed`` under ``out``, by role (see :data:`ROLES`),
-    and those of :data:`OPTIONAL_ROLES` that exist."""
+    and those of :data:`OPTIONAL_ROLES` that exist. A baseline whose run directory does not
+    exist at all (``--no-baselines``) is left out."""
     results = {}
     for role, (prefix, name) in ROLES.items():
         path = Path(out) / f"{prefix}-s{seed}" / "eval" / name
+        if role in BASELINE_ROLES and not path.parent.parent.exists():
+            continue
         if not path.exists():
             raise MissingInput(f"{path} is missing: run looking experiment demo (it continues where it stopped)")
         results[role] = json.loads(path.read_text())
@@ -85,13 +92,14 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05, target
     for name in results["agent"]["per_target"]:
         rec = {role: r["per_target"][name] for role, r in results.items()}
         imp = {role: rec[role]["improvement"] for role in ("agent", "random_policy", "still_camera")}
-        end = {role: rec[role]["end_L"] for role in ("agent", "random_baseline", "blind")}
+        end = {role: rec[role]["end_L"] for role in ("agent", *BASELINE_ROLES) if role in rec}
         tests = {
             "improvement_vs_random_policy": paired_t(imp["agent"], imp["random_policy"]),
             "improvement_vs_still_camera": paired_t(imp["agent"], imp["still_camera"]),
-            "end_L_vs_random_baseline": paired_t(end["agent"], end["random_baseline"]),
-            "end_L_vs_blind": paired_t(end["agent"], end["blind"]),
         }
+        for role in BASELINE_ROLES:
+            if role in end:
+                tests[f"end_L_vs_{role}"] = paired_t(end["agent"], end[role])
 
         def significantly_larger(test: dict[str, float]) -> bool:
             return test["mean_diff"] > 0 and test["p"] < alpha
@@ -99,9 +107,10 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05, target
         checks = {
             "improvement_beats_random_policy": significantly_larger(tests["improvement_vs_random_policy"]),
             "improvement_beats_still_camera": significantly_larger(tests["improvement_vs_still_camera"]),
-            "end_L_below_random_baseline": tests["end_L_vs_random_baseline"]["mean_diff"] < 0,
-            "end_L_below_blind": tests["end_L_vs_blind"]["mean_diff"] < 0,
         }
+        for role in BASELINE_ROLES:
+            if role in end:
+                checks[f"end_L_below_{role}"] = tests[f"end_L_vs_{role}"]["mean_diff"] < 0
         per_target[name] = {
             "improvement": {role: float(np.mean(v)) for role, v in imp.items()},
             "end_L": {role: float(np.mean(v)) for role, v in end.items()},
@@ -111,12 +120,14 @@ def analyse_seed(results: dict[str, dict[str, Any]], alpha: float = 0.05, target
             "observed": all(checks.values()),
         }
     from looking.analysis.behaviours import run_behaviours
+    from looking.analysis.tracking import run_tracking
 
     camera = results["agent"].get("config", {}).get("env", {}).get("camera", {})
     fovea_u = float(camera["fovea_offset"]) if camera.get("kind") == "foveal" else None
     return {
         "per_target": per_target,
         "behaviours": run_behaviours(results, fovea_u=fovea_u, alpha=alpha),
+        "tracking": run_tracking(results, alpha=alpha),
         "paired": check_paired(results),
         "env_steps": results["agent"].get("env_steps"),
         "updates": results["agent"].get("updates"),
@@ -264,14 +275,19 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
             lines.append(
                 f"| {name} | {i['agent']:.3f} / {i['random_policy']:.3f} / {i['still_camera']:.3f} "
                 f"| {_fmt_test(tests['improvement_vs_random_policy'])} | {_fmt_test(tests['improvement_vs_still_camera'])} "
-                f"| {e['agent']:.3f} / {e['random_baseline']:.3f} / {e['blind']:.3f} "
-                f"| {_fmt_test(tests['end_L_vs_random_baseline'])} | {_fmt_test(tests['end_L_vs_blind'])} "
+                f"| {' / '.join(f'{e[r]:.3f}' if r in e else 'not run' for r in ('agent', *BASELINE_ROLES))} "
+                f"| {_fmt_test(tests['end_L_vs_random_baseline']) if 'end_L_vs_random_baseline' in tests else 'not run'} "
+                f"| {_fmt_test(tests['end_L_vs_blind']) if 'end_L_vs_blind' in tests else 'not run'} "
                 f"| {'yes' if t['observed'] else 'no: ' + ', '.join(k for k, v in t['checks'].items() if not v)} |"
             )
         lines.append("")
     for seed, res in analysis["seeds"].items():
         if "behaviours" in res:
             lines += behaviours_markdown(res["behaviours"], f"Seed {seed}: the behaviours of section 4")
+        if "tracking" in res:
+            from looking.analysis.tracking import tracking_markdown
+
+            lines += tracking_markdown(res["tracking"], f"Seed {seed}: tracking (the paper's open question, section 5)")
     if "time_to_effect" in analysis:
         lines += [
             "## Time to effect",
@@ -356,6 +372,13 @@ def make_demo_report(
             )
         )
     )
+    from looking.analysis.tracking import tracking_figure
+
+    random_first = loaded[seeds[0]]["random_policy"]["per_target"]
+    for s, rec in first["per_target"].items():
+        if "uv_track" in rec and "uv_track" in random_first[s]:
+            path = report / f"tracking_{s.replace(':', '_')}.png"
+            figures.append(str(tracking_figure(rec, random_first[s], path, f"{s}: the target's image track over one episode (seed {seeds[0]})")))
     analysis["figures"] = figures
     write_atomic_text(report / "demo.json", json.dumps(analysis, indent=2))
     write_atomic_text(report / "demo.md", demo_markdown(analysis))

@@ -328,7 +328,7 @@ def hand_center(r: dict[str, Any]) -> np.ndarray:
     from looking.env.scene import build_scene
 
     cfg = run_config_from_dict(r["config"])
-    return build_scene(cfg.env)[1].hand_center
+    return build_scene(cfg.env)[1].center
 
 
 def _figure1(results: list[dict[str, Any]], path: Path, seed: int) -> Path:

@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from looking.env.scene import hand_model_timestep
+from looking.env.scene import model_timestep
 from looking.presets import preset_config
 
 
@@ -47,7 +47,7 @@ def run(
     base = preset_config(preset)
     min_size = 10 * base.env.steps_per_episode
     results: dict[str, Any] = {"preset": preset, "steps": steps, "seed": seed, "threads": threads or torch.get_num_threads()}
-    own_ts = base.env.physics_timestep or hand_model_timestep()
+    own_ts = base.env.physics_timestep or model_timestep(base.env)
     own = preset
     runs = [
         (own + ("" if precision == "fp32" else f"-{precision}") + ("" if ts == own_ts else f"-ts{1000 * ts:g}"), precision, ts)

@@ -1,9 +1,8 @@
-"""The MuJoCo scene, composed with MjSpec: hand, box prop, camera bot, lights, occluder.
+"""The MuJoCo scene, composed with MjSpec: the subject, box prop, camera bot, lights, occluder.
 
-The Shadow hand (20 actuators, tendon-coupled, 92 touch sensors) is loaded from the
-installed ``gymnasium-robotics`` package, never copied into this repository. We load its
-touch-sensor block-manipulation model, delete the block, the goal and the light, and
-add our own pieces.
+The subject (the watched body: the paper's Shadow hand by default, see
+:mod:`looking.env.subjects`) comes from an installed package or a user's MJCF file, never
+from a copy in this repository; the scene adds its own pieces around it.
 
 Camera bot kinematics (all joints velocity-servoed, see :func:`_add_cambot`)::
 
@@ -16,23 +15,18 @@ Camera bot kinematics (all joints velocity-servoed, see :func:`_add_cambot`)::
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from looking.config import CAMBOT_RANGES, EnvConfig
 from looking.env.camera import CameraGeometry
-from looking.errors import MissingInput
+from looking.env.subjects import HINGE_OR_SLIDE, Subject, default_positions, subject_for
+from looking.env.subjects.shadow_hand import COLLISION_GROUP, HAND_KEY_BODIES, VISUAL_GROUP, hand_asset_dir  # noqa: F401 (the hand's, importable from here)
 
 #: Camera bot joint names, in action order.
 CAMBOT_JOINTS: tuple[str, ...] = ("cambot:azimuth", "cambot:elevation", "cambot:distance", "cambot:yaw")
-#: Geom group of the hand's low-polygon collision geoms (the model's ``DC_Hand`` class).
-COLLISION_GROUP = 4
-#: Geom group of the hand's visual meshes (the model's ``D_Vizual`` class).
-VISUAL_GROUP = 1
 #: Geom group of our own props (box, occluder): drawn by every camera.
 PROP_GROUP = 0
 #: Geom group of the floor: drawn by every camera.
@@ -47,33 +41,9 @@ CAMERA_NAME = "cambot:eye"
 SCALE_CAMERA_PREFIX = "cambot:scale"
 #: Third-person camera, for ``looking view`` and videos.
 OVERVIEW_CAMERA_NAME = "overview"
-#: Bodies whose positions stand for "the hand" when deciding whether it is in view.
-HAND_KEY_BODIES: tuple[str, ...] = (
-    "robot0:wrist",
-    "robot0:palm",
-    "robot0:ffdistal",
-    "robot0:mfdistal",
-    "robot0:rfdistal",
-    "robot0:lfdistal",
-    "robot0:thdistal",
-)
-
-_HAND_MODEL_FILE = "manipulate_block_touch_sensors.xml"
-
-
-def hand_asset_dir() -> Path:
-    """Directory of the Shadow hand MJCF files inside the installed gymnasium-robotics.
-
-    Found without importing the package (its import prints warnings and pulls in all
-    its environments).
-    """
-    spec = importlib.util.find_spec("gymnasium_robotics")
-    if spec is None or not spec.submodule_search_locations:
-        raise ModuleNotFoundError("gymnasium-robotics is not installed; it provides the Shadow hand model (pip install gymnasium-robotics)")
-    path = Path(next(iter(spec.submodule_search_locations))) / "envs" / "assets" / "hand"
-    if not (path / _HAND_MODEL_FILE).is_file():
-        raise MissingInput(f"the Shadow hand model {_HAND_MODEL_FILE} is missing from {path}")
-    return path
+#: Where a piece the subject does not use goes (the box prop of a subject without one): far
+#: below the floor, out of every camera's view and of every line of sight.
+OUT_OF_SCENE = (0.0, 0.0, -50.0)
 
 
 @dataclass(frozen=True)
@@ -86,12 +56,16 @@ class SceneIds:
     """qvel addresses of the 4 camera bot joints."""
     cambot_actuators: np.ndarray
     """Actuator ids of the 4 camera bot velocity servos."""
-    hand_actuators: np.ndarray
-    """Actuator ids of the hand's 20 position actuators."""
-    hand_qpos: np.ndarray
-    """qpos addresses of the hand's hinge joints."""
-    hand_joint_ranges: np.ndarray
-    """(n, 2) ranges of those joints."""
+    subject_actuators: np.ndarray
+    """Actuator ids of the subject's actuators (the hand's 20 position actuators)."""
+    servo_qpos: np.ndarray
+    """Per subject actuator, the qpos address of the joint it holds when it is a position
+    servo on a joint (its initial control is that joint's position), else -1 (initial
+    control 0, clipped to its range)."""
+    subject_qpos: np.ndarray
+    """qpos addresses of the subject's hinge and slide joints (reset draws them)."""
+    subject_joint_ranges: np.ndarray
+    """(n, 2) reset ranges of those joints: their ranges, an unlimited joint's default twice."""
     camera: int
     """Id of the agent's camera."""
     overview_camera: int
@@ -108,10 +82,14 @@ class SceneIds:
     """Geom id of the occluder, -1 without one."""
     lights: np.ndarray
     """Ids of the lights that reset randomizes."""
-    hand_key_bodies: np.ndarray
-    """Body ids whose positions stand for the hand (see HAND_KEY_BODIES)."""
-    hand_center: np.ndarray
-    """(3,) world point the camera bot orbits: between palm and middle knuckle."""
+    key_bodies: np.ndarray
+    """Body ids whose positions stand for the subject in view (``Subject.key_bodies``)."""
+    center: np.ndarray
+    """(3,) world point the camera bot orbits (the hand's: between palm and middle knuckle)."""
+    box_offset: np.ndarray | None
+    """(2, 3) low and high offset of the box prop from the centre at reset; None: out of scene."""
+    subject: str
+    """Name of the subject."""
 
 
 def _name2id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
@@ -121,29 +99,10 @@ def _name2id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
     return i
 
 
-def _load_hand_spec() -> mujoco.MjSpec:
-    spec = mujoco.MjSpec.from_file(str(hand_asset_dir() / _HAND_MODEL_FILE))
-    # The block and its goal belong to gymnasium-robotics' task, the light we replace.
-    for body in ("object", "target"):
-        spec.delete(spec.body(body))
-    spec.delete(spec.light("light0"))
-    return spec
-
-
-def hand_model_timestep() -> float:
-    """The physics step, in seconds, that the installed hand model ships with (the scene's
-    unless ``EnvConfig.physics_timestep`` sets another)."""
-    return float(_load_hand_spec().option.timestep)
-
-
-def _hand_center(spec: mujoco.MjSpec) -> np.ndarray:
-    """The hand's centre at its default pose: midway between palm and middle knuckle."""
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    palm = data.xpos[_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot0:palm")]
-    knuckle = data.xpos[_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot0:mfknuckle")]
-    return 0.5 * (palm + knuckle)
+def model_timestep(cfg: EnvConfig) -> float:
+    """The physics step, in seconds, that the subject's model ships with (the scene's unless
+    ``EnvConfig.physics_timestep`` sets another)."""
+    return float(subject_for(cfg).load().option.timestep)
 
 
 def _add_cambot(spec: mujoco.MjSpec, cfg: EnvConfig, center: np.ndarray) -> None:
@@ -236,8 +195,11 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
     maps, multisampling, smooth capsules, shadow-casting lights): the naive baseline
     of ``looking bench env``.
     """
-    spec = _load_hand_spec()
-    center = _hand_center(spec)
+    subject = subject_for(cfg)
+    spec = subject.load()
+    alone = spec.compile()  # the subject's own joints, actuators and default pose, before ours
+    n_joints, n_actuators = alone.njnt, alone.nu
+    center = default_positions(spec, subject.center_bodies).mean(axis=0)
     wb = spec.worldbody
     res = cfg.camera.resolution
     # Offscreen buffer: one tile per scale side by side, and the third-person view.
@@ -267,29 +229,25 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
     )
     floor_mat = spec.add_material(name="floor:checker", texrepeat=[8, 8], reflectance=0.0)
     floor_mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor:checker"
-    spec.geom("floor0").material = "floor:checker"
-    spec.geom("floor0").group = FLOOR_GROUP
+    floor = spec.geom(subject.floor_geom) if subject.floor_geom else _add_floor(spec, alone, center)
+    floor.material = "floor:checker"
+    floor.group = FLOOR_GROUP
     for material in spec.materials:
         material.reflectance = 0.0
-    spec.material("robot0:MatColl").specular = 0.3
-    # The collision geoms are what the agent sees by default: make them opaque (the
-    # model ships some at alpha 0.1, and transparent geoms cost a sorted second pass).
-    for geom in spec.geoms:
-        if geom.group == COLLISION_GROUP and geom.name.startswith("robot0:C_"):
-            geom.rgba = [0.55, 0.6, 0.68, 1.0]
 
     if cfg.physics_timestep is not None:
         spec.option.timestep = cfg.physics_timestep
     _add_cambot(spec, cfg, center)
 
     for name, direction in (("light:key", (0.3, 0.3, -1.0)), ("light:fill", (-0.4, -0.2, -1.0))):
-        light = wb.add_light(name=name, pos=[center[0], center[1], 3.0], dir=list(direction))
+        light = wb.add_light(name=name, pos=[center[0], center[1], max(3.0, center[2] + 2.0)], dir=list(direction))
         light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
         light.castshadow = not fast_rendering and name == "light:key"
         light.diffuse = [0.5, 0.5, 0.5]
         light.specular = [0.1, 0.1, 0.1]
 
-    box = wb.add_body(name="prop:box", pos=[center[0], center[1] - 0.04, center[2] + 0.07], mocap=True)
+    box_pos = [center[0], center[1] - 0.04, center[2] + 0.07] if subject.box_offset else list(OUT_OF_SCENE)
+    box = wb.add_body(name="prop:box", pos=box_pos, mocap=True)
     box.add_geom(
         name="prop:box",
         type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -310,8 +268,8 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
             conaffinity=0,
         )
 
-    # Third-person view looking at the hand from the side and above.
-    eye = center + np.array([0.75, 0.55, 0.55])
+    # Third-person view looking at the subject from the side and above.
+    eye = center + np.array(subject.overview_offset)
     forward = center - eye
     forward /= np.linalg.norm(forward)
     right = np.cross(forward, [0.0, 0.0, 1.0])
@@ -323,27 +281,64 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
     wb.add_camera(name=OVERVIEW_CAMERA_NAME, pos=eye, quat=quat, fovy=60)
 
     model = spec.compile()
-    ids = _collect_ids(model, cfg, center)
+    if [model.joint(j).name for j in range(n_joints)] != [alone.joint(j).name for j in range(n_joints)]:
+        raise RuntimeError(f"subject {subject.name!r}: the scene's joints do not follow the subject's")  # ids below assume it
+    ids = _collect_ids(model, cfg, subject, center, n_joints, n_actuators)
     return model, ids
 
 
-def _collect_ids(model: mujoco.MjModel, cfg: EnvConfig, center: np.ndarray) -> SceneIds:
+def _add_floor(spec: mujoco.MjSpec, alone: mujoco.MjModel, center: np.ndarray) -> mujoco.MjsGeom:
+    """A floor for a subject without one: at z = 0, or under its lowest body."""
+    data = mujoco.MjData(alone)
+    mujoco.mj_forward(alone, data)
+    z = min(0.0, float(data.xpos[1:, 2].min()) - 0.1) if alone.nbody > 1 else 0.0
+    return spec.worldbody.add_geom(
+        name="scene:floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[center[0], center[1], z], size=[2.0, 2.0, 0.1], condim=3
+    )
+
+
+def _servo_qpos(model: mujoco.MjModel, actuators: list[int]) -> np.ndarray:
+    """qpos address of the joint each actuator holds, if it is a position servo on a joint
+    (gain kp, bias -kp times the joint's position, gear 1), else -1."""
+    out = []
+    for a in actuators:
+        servo = (
+            model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+            and model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+            and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_AFFINE
+            and model.actuator_biasprm[a, 1] == -model.actuator_gainprm[a, 0]
+            and model.actuator_gear[a, 0] == 1.0
+            and int(model.jnt_type[model.actuator_trnid[a, 0]]) in HINGE_OR_SLIDE
+        )
+        out.append(int(model.jnt_qposadr[model.actuator_trnid[a, 0]]) if servo else -1)
+    return np.array(out, dtype=int)
+
+
+def _collect_ids(model: mujoco.MjModel, cfg: EnvConfig, subject: Subject, center: np.ndarray, n_joints: int, n_actuators: int) -> SceneIds:
     J, A, B, G = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
     cam_joints = [_name2id(model, J, n) for n in CAMBOT_JOINTS]
-    hand_joints = [
-        j for j in range(model.njnt) if model.joint(j).name.startswith("robot0:") and model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
-    ]
-    hand_acts = [a for a in range(model.nu) if model.actuator(a).name.startswith("robot0:")]
-    if len(hand_acts) != 20:
-        raise RuntimeError(f"expected the Shadow hand's 20 actuators, found {len(hand_acts)}")
+    # The subject's joints and actuators come first: the scene adds its own after them.
+    subject_joints = [j for j in range(n_joints) if int(model.jnt_type[j]) in HINGE_OR_SLIDE]
+    subject_acts = list(range(n_actuators))
+    if not subject_acts:
+        raise RuntimeError(f"subject {subject.name!r} has no actuators")
+    lo_hi = model.jnt_range[subject_joints].copy()
+    for k, j in enumerate(subject_joints):
+        if not model.jnt_limited[j]:
+            lo_hi[k] = model.qpos0[model.jnt_qposadr[j]]
+    ranges = model.actuator_ctrlrange[subject_acts]
+    if not (ranges[:, 0] < ranges[:, 1]).all():
+        bad = [model.actuator(a).name for a, r in zip(subject_acts, ranges) if not r[0] < r[1]]
+        raise RuntimeError(f"subject {subject.name!r}: actuators {bad} have no control range")
     occ_body = mujoco.mj_name2id(model, B, "occluder")
     return SceneIds(
         cambot_qpos=np.array([model.jnt_qposadr[j] for j in cam_joints]),
         cambot_dof=np.array([model.jnt_dofadr[j] for j in cam_joints]),
         cambot_actuators=np.array([_name2id(model, A, n) for n in CAMBOT_JOINTS]),
-        hand_actuators=np.array(hand_acts),
-        hand_qpos=np.array([model.jnt_qposadr[j] for j in hand_joints]),
-        hand_joint_ranges=model.jnt_range[hand_joints].copy(),
+        subject_actuators=np.array(subject_acts),
+        servo_qpos=_servo_qpos(model, subject_acts),
+        subject_qpos=np.array([model.jnt_qposadr[j] for j in subject_joints], dtype=int),
+        subject_joint_ranges=lo_hi,
         camera=_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME),
         overview_camera=_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, OVERVIEW_CAMERA_NAME),
         scale_cameras=np.array(
@@ -354,8 +349,10 @@ def _collect_ids(model: mujoco.MjModel, cfg: EnvConfig, center: np.ndarray) -> S
         occluder_mocap=int(model.body_mocapid[occ_body]) if occ_body >= 0 else -1,
         occluder_geom=mujoco.mj_name2id(model, G, "occluder"),
         lights=np.array([_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, n) for n in ("light:key", "light:fill")]),
-        hand_key_bodies=np.array([_name2id(model, B, n) for n in HAND_KEY_BODIES]),
-        hand_center=np.asarray(center, dtype=float).copy(),
+        key_bodies=np.array([_name2id(model, B, n) for n in subject.key_bodies]),
+        center=np.asarray(center, dtype=float).copy(),
+        box_offset=None if subject.box_offset is None else np.array(subject.box_offset, dtype=float),
+        subject=subject.name,
     )
 
 

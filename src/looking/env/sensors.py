@@ -1,52 +1,20 @@
-"""Named registry of the hand's sensors, and the sensor-noise corruptor.
+"""Named sensor registry (bounds, units) of the watched subject, and the sensor-noise corruptor.
 
-Registry names (``looking sensors`` prints the full list for the built model):
-
-- ``joint:<J>`` for every joint-angle sensor of the model (``robot0:Sjp_<J>``), in
-  radians, bounded by the joint's range.
-- ``touch:<S>`` for every one of the 92 touch sensors (``robot0:TS_<S>``), in newtons,
-  bounded by [0, TOUCH_MAX_N].
-- ``tip_touch:<finger>`` for ``ff mf rf lf th``: the sum of that finger's distal
-  segment touch sensors (``<finger>tip_*``, five pads each), bounded by [0, TOUCH_MAX_N].
-
-The paper's five targets are aliases (the OpenAI model numbers Shadow's joints from
-the tip, J0 distal, so Shadow's J4..J1 are this model's J3..J0 for the fingers):
-
-- ``little_finger_touch`` = ``tip_touch:lf``: the little fingertip is what touches the
-  box prop (paper 4.6), so we sum its five distal pads.
-- ``forefinger_root`` = ``joint:FFJ2``: flexion of the forefinger's root (MCP) joint,
-  the biggest visible motion of that finger (FFJ3 is its small sideways abduction).
-- ``thumb_root`` = ``joint:THJ4``: rotation of the thumb's base, the root of its chain.
-- ``wrist_flexion`` = ``joint:WRJ0``: range -40..28 degrees about the palm's x axis,
-  Shadow's flexion/extension (WRJ1 in Shadow's numbering).
-- ``wrist_deviation`` = ``joint:WRJ1``: range -28..8 degrees about the y axis,
-  Shadow's radial/ulnar deviation (WRJ2 in Shadow's numbering).
+Each subject (:mod:`looking.env.subjects`) builds its own registry: the Shadow hand's names
+its joint angles, its 92 touch pads and its fingertip sums, with the paper's five targets as
+aliases (:func:`looking.env.subjects.shadow_hand.hand_registry`); any other subject names
+its joints ``joint:<J>``. ``looking sensors [--env.subject NAME]`` prints the full list.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from looking.errors import ConfigError
-
-#: Upper bound of a touch reading, newtons. Readings are clamped to it. Measured over
-#: 20 Perlin-driven episodes (docs/environment.md): fingertip sums are non-zero in
-#: 8-24% of steps, with median 5 N and 99% of non-zero values below 37 N.
-TOUCH_MAX_N = 40.0
-
-#: The paper's targets, registry alias -> registry name.
-ALIASES: dict[str, str] = {
-    "little_finger_touch": "tip_touch:lf",
-    "forefinger_root": "joint:FFJ2",
-    "thumb_root": "joint:THJ4",
-    "wrist_flexion": "joint:WRJ0",
-    "wrist_deviation": "joint:WRJ1",
-}
-
-_FINGERS = ("ff", "mf", "rf", "lf", "th")
 
 
 @dataclass(frozen=True)
@@ -71,62 +39,29 @@ class SensorSpec:
     """What the sensor reads, in words."""
 
 
-def _sensor_id(model: mujoco.MjModel, name: str) -> int:
-    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+def add_aliases(registry: dict[str, SensorSpec], aliases: dict[str, str]) -> dict[str, SensorSpec]:
+    """``registry`` with each alias (alias -> registry name) added as a spec of its own,
+    its description naming what it stands for; returns the same dict."""
+    for alias, target in aliases.items():
+        base = registry[target]
+        registry[alias] = replace(base, name=alias, description=f"{base.description} ({target})")
+    return registry
 
 
-def build_registry(model: mujoco.MjModel) -> dict[str, SensorSpec]:
-    """Every nameable sensor of the hand in ``model``, aliases included."""
-    reg: dict[str, SensorSpec] = {}
-    for i in range(model.nsensor):
-        full = model.sensor(i).name
-        if model.sensor_type[i] == mujoco.mjtSensor.mjSENS_JOINTPOS and full.startswith("robot0:Sjp_"):
-            joint = int(model.sensor_objid[i])
-            short = full.removeprefix("robot0:Sjp_")
-            lo, hi = (float(x) for x in model.jnt_range[joint])
-            reg[f"joint:{short}"] = SensorSpec(
-                f"joint:{short}", "joint", (i,), (lo, hi), "rad", joint, (), f"angle of joint {model.joint(joint).name}"
-            )
-        elif model.sensor_type[i] == mujoco.mjtSensor.mjSENS_TOUCH and full.startswith("robot0:TS_"):
-            short = full.removeprefix("robot0:TS_")
-            site = int(model.sensor_objid[i])
-            reg[f"touch:{short}"] = SensorSpec(
-                f"touch:{short}", "touch", (i,), (0.0, TOUCH_MAX_N), "N", -1, (site,), f"touch sensor {full}"
-            )
-    for finger in _FINGERS:
-        pads = [s for s in reg.values() if s.kind == "touch" and s.name.startswith(f"touch:{finger}tip_")]
-        if pads:
-            name = f"tip_touch:{finger}"
-            reg[name] = SensorSpec(
-                name,
-                "touch",
-                tuple(i for p in pads for i in p.sensor_ids),
-                (0.0, TOUCH_MAX_N),
-                "N",
-                -1,
-                tuple(s for p in pads for s in p.site_ids),
-                f"sum of the {len(pads)} touch pads of the {finger} fingertip",
-            )
-    for alias, target in ALIASES.items():
-        base = reg[target]
-        reg[alias] = SensorSpec(
-            alias,
-            base.kind,
-            base.sensor_ids,
-            base.bounds,
-            base.units,
-            base.joint_id,
-            base.site_ids,
-            f"{base.description} ({target})",
-        )
-    return reg
+def build_registry(model: mujoco.MjModel, subject: Any) -> dict[str, SensorSpec]:
+    """Every nameable sensor of ``subject`` (a :class:`~looking.env.subjects.Subject`) in the
+    compiled scene ``model``, aliases included."""
+    return subject.registry(model, subject)
 
 
 def resolve(registry: dict[str, SensorSpec], names: tuple[str, ...]) -> list[SensorSpec]:
-    """The specs for ``names``; unknown names raise ValueError listing what exists."""
+    """The specs for ``names``; unknown names raise a ConfigError listing some that exist."""
     unknown = [n for n in names if n not in registry]
     if unknown:
-        examples = ", ".join(sorted(ALIASES)) + ", joint:<J>, touch:<pad>, tip_touch:<ff|mf|rf|lf|th>"
+        plain = [n for n in registry if ":" not in n]  # aliases first, then a few registry names
+        rest = [n for n in registry if ":" in n]
+        shown = plain + rest[: max(0, 8 - len(plain))]
+        examples = ", ".join(shown) + (", ..." if len(shown) < len(registry) else "")
         raise ConfigError(
             f"EnvConfig.target_sensors has unknown sensor name(s) {unknown}; known names are {examples} "
             "(run `looking sensors` for the full list)"

@@ -18,16 +18,16 @@ from looking.env.camera import CameraGeometry, SceneRenderer
 from looking.env.driver import PerlinDriver
 from looking.env.reset import reset_pose
 from looking.env.scene import (
-    COLLISION_GROUP,
     FLOOR_GROUP,
     MARKER_GROUP,
+    OUT_OF_SCENE,
     PROP_GROUP,
-    VISUAL_GROUP,
     build_scene,
     hold_in_range,
     set_box_size,
 )
 from looking.env.sensors import SensorNoise, SensorReader, build_registry, resolve
+from looking.env.subjects import subject_for
 
 #: Seconds of physics after a reset, with the hand holding its pose, so that the
 #: coupled finger joints and any contact with the box settle before the first frame.
@@ -61,19 +61,20 @@ HIDDEN_OCCLUDER_POS = (0.0, 0.0, -50.0)
 
 
 class LookAtTask:
-    """Physics, hand driver, sensors and cameras of one camera world."""
+    """Physics, the subject's driver, sensors and cameras of one camera world."""
 
     def __init__(self, cfg: EnvConfig, fast_rendering: bool = True) -> None:
         self.cfg = cfg
+        self.subject = subject_for(cfg)
         self.model, self.ids = build_scene(cfg, fast_rendering=fast_rendering)
         self.data = mujoco.MjData(self.model)
-        self.registry = build_registry(self.model)
+        self.registry = build_registry(self.model, self.subject)
         self.sensors = SensorReader(resolve(self.registry, cfg.target_sensors), self.model)
         self.noise = SensorNoise(self.sensors.bounds, cfg.sensor_noise_alpha)
         self.geometry = CameraGeometry.from_config(cfg.camera)
-        hand_ctrl_range = self.model.actuator_ctrlrange[self.ids.hand_actuators]
-        self.driver = PerlinDriver(hand_ctrl_range, cfg.hand_speed, cfg.hand_keypoint_dt, cfg.episode_seconds)
-        self._hand_act_joint = self.model.actuator_trnid[self.ids.hand_actuators, 0]
+        ctrl_range = self.model.actuator_ctrlrange[self.ids.subject_actuators]
+        self.driver = PerlinDriver(ctrl_range, cfg.hand_speed, cfg.hand_keypoint_dt, cfg.episode_seconds)
+        self._servo = self.ids.servo_qpos >= 0
         timestep = self.model.opt.timestep
         self.substeps_per_control = max(1, int(round(cfg.hand_control_dt / timestep)))
         self.controls_per_step = max(1, int(round(cfg.control_dt / (self.substeps_per_control * timestep))))
@@ -82,11 +83,12 @@ class LookAtTask:
         self.agent_option = mujoco.MjvOption()
         self.agent_option.geomgroup[:] = 0
         self.agent_option.geomgroup[[PROP_GROUP, FLOOR_GROUP]] = 1
-        self.agent_option.geomgroup[COLLISION_GROUP if cfg.camera.render_geometry == "collision" else VISUAL_GROUP] = 1
+        shown = self.subject.collision_groups if cfg.camera.render_geometry == "collision" else self.subject.visual_groups
+        self.agent_option.geomgroup[list(shown)] = 1
         self.agent_option.sitegroup[:] = 0  # the 92 touch pads are sites: never draw them
         self.overview_option = mujoco.MjvOption()
         self.overview_option.geomgroup[:] = 0
-        self.overview_option.geomgroup[[PROP_GROUP, FLOOR_GROUP, VISUAL_GROUP, MARKER_GROUP]] = 1
+        self.overview_option.geomgroup[[PROP_GROUP, FLOOR_GROUP, MARKER_GROUP, *self.subject.visual_groups]] = 1
         self.overview_option.sitegroup[:] = 0
         self.target_index = 0
         self.step_count = 0
@@ -124,19 +126,23 @@ class LookAtTask:
         reset_ranges: tuple[tuple[float, float], ...] | None = None,
         hide_occluder: bool = False,
     ) -> None:
-        """Randomize hand, camera bot, box, lights, occluder and the target sensor.
+        """Randomize the subject's pose, camera bot, box, lights, occluder and the target sensor.
         ``reset_ranges``: the camera bot's four reset ranges for this episode instead of the
         config's (the reset curriculum); the same draws either way. ``hide_occluder``: draw
         the board as always, then move it far below the scene, so the episode is the one it
         would have been with the board, without it (figure 9's control)."""
         m, d, ids, cfg = self.model, self.data, self.ids, self.cfg
         mujoco.mj_resetData(m, d)
-        lo, hi = ids.hand_joint_ranges[:, 0], ids.hand_joint_ranges[:, 1]
-        d.qpos[ids.hand_qpos] = rng.uniform(lo, hi)
+        lo, hi = ids.subject_joint_ranges[:, 0], ids.subject_joint_ranges[:, 1]
+        d.qpos[ids.subject_qpos] = rng.uniform(lo, hi)
         d.qpos[ids.cambot_qpos] = reset_pose(rng, cfg.cambot_reset_ranges if reset_ranges is None else reset_ranges, cfg.camera_pose)
-        # Box: above the palm and fingers, where curling fingers reach it.
-        c = ids.hand_center
-        box_pos = c + np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.07, 0.02), rng.uniform(0.05, 0.09)])
+        # Box: where the subject declares (the hand's: above the palm, where curling fingers
+        # reach it); drawn for every subject so that the draws after it are the same.
+        box_lo, box_hi = (-0.04, -0.07, 0.05), (0.04, 0.02, 0.09)
+        if ids.box_offset is not None:
+            box_lo, box_hi = tuple(ids.box_offset[0]), tuple(ids.box_offset[1])
+        offset = np.array([rng.uniform(box_lo[k], box_hi[k]) for k in range(3)])
+        box_pos = ids.center + offset if ids.box_offset is not None else np.array(OUT_OF_SCENE)
         half = rng.uniform(*cfg.box_size_range, size=3)
         set_box_size(m, ids.box_geom, half)
         d.mocap_pos[ids.box_mocap] = box_pos
@@ -154,8 +160,10 @@ class LookAtTask:
         self.target_index = int(rng.integers(len(cfg.target_sensors))) if target_index is None else int(target_index)
         if not 0 <= self.target_index < len(cfg.target_sensors):
             raise ValueError(f"target_index={self.target_index} is out of range; allowed [0, {len(cfg.target_sensors) - 1}]")
-        ctrl0 = d.qpos[m.jnt_qposadr[self._hand_act_joint]]
-        d.ctrl[ids.hand_actuators] = self.driver.reset(rng, ctrl0)
+        # A position servo starts at its joint's drawn position (it holds the pose); any other
+        # actuator at zero (clipped into its range).
+        ctrl0 = np.where(self._servo, d.qpos[np.maximum(ids.servo_qpos, 0)], 0.0)
+        d.ctrl[ids.subject_actuators] = self.driver.reset(rng, ctrl0)
         d.ctrl[ids.cambot_actuators] = 0.0
         mujoco.mj_step(m, d, nstep=max(1, int(round(SETTLE_SECONDS / m.opt.timestep))))
         d.qvel[ids.cambot_dof] = 0.0
@@ -166,13 +174,13 @@ class LookAtTask:
         self.step_count = 0
 
     def _point_at_hand(self) -> None:
-        """Set the yaw joint so that the camera faces the hand's current centre (the mean
+        """Set the yaw joint so that the camera faces the subject's current centre (the mean
         of its key bodies), projected on the yaw plane: the camera looks along -x of the
         yaw body, which turns about the parent's z (see scene.py)."""
         m, d, ids = self.model, self.data, self.ids
         yaw_qpos, yaw_dof = ids.cambot_qpos[3], ids.cambot_dof[3]
         parent = m.body_parentid[m.joint("cambot:yaw").bodyid[0]]
-        v = d.xmat[parent].reshape(3, 3).T @ (d.xpos[ids.hand_key_bodies].mean(axis=0) - d.xpos[parent])
+        v = d.xmat[parent].reshape(3, 3).T @ (d.xpos[ids.key_bodies].mean(axis=0) - d.xpos[parent])
         d.qpos[yaw_qpos] = math.atan2(-v[1], -v[0])
         d.qvel[yaw_dof] = 0.0
         # Positions and cameras only: a full mj_forward would also recompute the sensors,
@@ -190,9 +198,9 @@ class LookAtTask:
         az = rng.uniform(-math.pi, math.pi)
         el = rng.uniform(0.0, math.pi)
         dist = rng.uniform(*cfg.occluder_distance_range)
-        pos = spherical_to_cartesian(ids.hand_center, az, el, dist)
+        pos = spherical_to_cartesian(ids.center, az, el, dist)
         d.mocap_pos[ids.occluder_mocap] = pos
-        d.mocap_quat[ids.occluder_mocap] = _look_at_quat(pos, ids.hand_center)
+        d.mocap_quat[ids.occluder_mocap] = _look_at_quat(pos, ids.center)
 
     def step(self, action: np.ndarray) -> None:
         """Apply one agent action for ``control_dt`` seconds while the hand writhes."""
@@ -200,7 +208,7 @@ class LookAtTask:
         d.ctrl[ids.cambot_actuators] = np.clip(action, -1.0, 1.0) * self._action_scale
         dt = self.substeps_per_control * m.opt.timestep
         for _ in range(self.controls_per_step):
-            d.ctrl[ids.hand_actuators] = self.driver.step(dt)
+            d.ctrl[ids.subject_actuators] = self.driver.step(dt)
             mujoco.mj_step(m, d, nstep=self.substeps_per_control)
             hold_in_range(d.qpos, d.qvel, ids)
         if self.cfg.yaw_control == "look_at_hand":
@@ -237,7 +245,7 @@ class LookAtTask:
         cam_xmat = d.cam_xmat[ids.camera].copy()
         target_loc = self.sensors.locations(d)[self.target_index]
         uv, visible = self.geometry.project(cam_pos, cam_xmat, target_loc[None])
-        _, hand_vis = self.geometry.project(cam_pos, cam_xmat, d.xpos[ids.hand_key_bodies])
+        _, hand_vis = self.geometry.project(cam_pos, cam_xmat, d.xpos[ids.key_bodies])
         occluded = self.board_blocks(cam_pos, target_loc)
         return {
             "sensors": sensors.astype(np.float32),
@@ -248,6 +256,7 @@ class LookAtTask:
             "cambot_qpos": d.qpos[ids.cambot_qpos].astype(np.float32),
             "camera_pos": cam_pos.astype(np.float32),
             "camera_xmat": cam_xmat.astype(np.float32),
+            "target_pos": target_loc.astype(np.float32),
             "target_uv": uv[:, 0].astype(np.float32),
             "target_visible": visible[:, 0].copy(),
             "target_occluded": occluded,

@@ -45,9 +45,11 @@ from looking.config import CAMBOT_RANGES, EnvConfig
 from looking.env.camera import CameraGeometry
 from looking.env.driver import catmull_rom
 from looking.env.reset import batched_reset_pose
-from looking.env.scene import COLLISION_GROUP, FLOOR_GROUP, PROP_GROUP, VISUAL_GROUP, build_scene
+from looking.env.scene import FLOOR_GROUP, OUT_OF_SCENE, PROP_GROUP, build_scene
 from looking.env.sensors import SensorReader, build_registry, resolve
+from looking.env.subjects import subject_for
 from looking.env.task import SETTLE_SECONDS, LookAtTask
+from looking.errors import ConfigError
 
 #: The mujoco-warp release this backend is written against (its API changes between releases).
 MUJOCO_WARP_VERSION = "4.0.0"
@@ -178,12 +180,18 @@ class WarpVecEnv(VectorEnv):
         self._warmed: set[int] = set()
         self._graph_stream: Any = None
         self.config = cfg = config
+        self.subject = subject = subject_for(cfg)
         self.num_envs = num_worlds
         self.wp_device = wp.get_device(device)
         self.device = torch.device(wp.device_to_torch(self.wp_device))
         self.model, self.ids = build_scene(cfg)
         m, ids = self.model, self.ids
-        self.registry = build_registry(m)
+        if (ids.servo_qpos < 0).any():
+            others = [m.actuator(int(a)).name for a, q in zip(ids.subject_actuators, ids.servo_qpos) if q < 0]
+            raise ConfigError(
+                f"the warp backend drives position servos on joints only; subject {subject.name!r} has other actuators ({', '.join(others[:4])}); use --backend mujoco"
+            )
+        self.registry = build_registry(m, subject)
         self.sensors = SensorReader(resolve(self.registry, cfg.target_sensors), m)
         self.geometry = CameraGeometry.from_config(cfg.camera)
         self.generator = torch.Generator(device=self.device)
@@ -201,7 +209,8 @@ class WarpVecEnv(VectorEnv):
                 arr = getattr(self.mw, name)
                 host = arr.numpy()
                 setattr(self.mw, name, wp.array(np.repeat(host[:1], W, axis=0), dtype=arr.dtype))
-            groups = [PROP_GROUP, FLOOR_GROUP, COLLISION_GROUP if cfg.camera.render_geometry == "collision" else VISUAL_GROUP]
+            shown = subject.collision_groups if cfg.camera.render_geometry == "collision" else subject.visual_groups
+            groups = sorted({PROP_GROUP, FLOOR_GROUP, *shown})
             self.rc = mjw.create_render_context(
                 m,
                 nworld=W,
@@ -228,25 +237,28 @@ class WarpVecEnv(VectorEnv):
         self.geom_rgba, self.light_dir, self.light_diffuse = t(mw.geom_rgba), t(mw.light_dir), t(mw.light_diffuse)
         self._rgb_packed = t(self.rc.rgb_data).view(torch.int32)
         dev = self.device
-        self._hand_act_qpos = torch.as_tensor(m.jnt_qposadr[m.actuator_trnid[ids.hand_actuators, 0]], device=dev)
-        self._hand_qpos = torch.as_tensor(ids.hand_qpos, device=dev)
-        self._hand_lo = torch.as_tensor(ids.hand_joint_ranges[:, 0], dtype=torch.float32, device=dev)
-        self._hand_hi = torch.as_tensor(ids.hand_joint_ranges[:, 1], dtype=torch.float32, device=dev)
+        # Every actuator is a position servo on a joint (checked above): it starts at its joint.
+        self._servo_qpos = torch.as_tensor(ids.servo_qpos, device=dev)
+        self._subject_qpos = torch.as_tensor(ids.subject_qpos, device=dev)
+        self._subject_lo = torch.as_tensor(ids.subject_joint_ranges[:, 0], dtype=torch.float32, device=dev)
+        self._subject_hi = torch.as_tensor(ids.subject_joint_ranges[:, 1], dtype=torch.float32, device=dev)
         self._cambot_qpos = torch.as_tensor(ids.cambot_qpos, device=dev)
         self._cambot_dof = torch.as_tensor(ids.cambot_dof, device=dev)
         self._cambot_act = torch.as_tensor(ids.cambot_actuators, device=dev)
         self._range_lo = torch.tensor([lo for lo, _ in CAMBOT_RANGES], dtype=self.qpos.dtype, device=dev)
         self._range_hi = torch.tensor([hi for _, hi in CAMBOT_RANGES], dtype=self.qpos.dtype, device=dev)
-        self._hand_act = torch.as_tensor(ids.hand_actuators, device=dev)
+        self._subject_act = torch.as_tensor(ids.subject_actuators, device=dev)
         self._action_scale = torch.as_tensor(np.asarray(cfg.cambot_max_velocity), dtype=torch.float32, device=dev)
-        self._center = torch.as_tensor(ids.hand_center, dtype=torch.float32, device=dev)
-        self._key_bodies = torch.as_tensor(ids.hand_key_bodies, device=dev)
+        self._center = torch.as_tensor(ids.center, dtype=torch.float32, device=dev)
+        box = ids.box_offset if ids.box_offset is not None else np.array([[-0.04, -0.07, 0.05], [0.04, 0.02, 0.09]])
+        self._box_lo, self._box_hi = box[0].tolist(), box[1].tolist()
+        self._key_bodies = torch.as_tensor(ids.key_bodies, device=dev)
         self._sensor_adr = [torch.as_tensor([m.sensor_adr[i] for i in s.sensor_ids], device=dev) for s in self.sensors.specs]
         self.sensor_bounds = torch.as_tensor(self.sensors.bounds, dtype=torch.float32, device=dev)
         self._sigma = cfg.sensor_noise_alpha * (self.sensor_bounds[:, 1] - self.sensor_bounds[:, 0]) / 2.0
         self._yaw_parent = int(m.body_parentid[m.joint("cambot:yaw").bodyid[0]])
         self.driver = BatchedPerlinDriver(
-            m.actuator_ctrlrange[ids.hand_actuators], cfg.hand_speed, cfg.hand_keypoint_dt, cfg.episode_seconds, W, dev
+            m.actuator_ctrlrange[ids.subject_actuators], cfg.hand_speed, cfg.hand_keypoint_dt, cfg.episode_seconds, W, dev
         )
         self.target_index = torch.zeros(W, dtype=torch.long, device=dev)
         self.step_count = 0
@@ -359,10 +371,13 @@ class WarpVecEnv(VectorEnv):
             self.generator.manual_seed(int(seed))
         cfg, ids, W = self.config, self.ids, self.num_envs
         self._launch(self._mjw.reset_data)
-        self.qpos[:, self._hand_qpos] = self._uniform(self._hand_lo, self._hand_hi, (W, len(self._hand_lo)))
+        self.qpos[:, self._subject_qpos] = self._uniform(self._subject_lo, self._subject_hi, (W, len(self._subject_lo)))
         self.qpos[:, self._cambot_qpos] = batched_reset_pose(self._uniform, cfg.cambot_reset_ranges, cfg.camera_pose, W)
-        offset = self._uniform([-0.04, -0.07, 0.05], [0.04, 0.02, 0.09], (W, 3))
-        self.mocap_pos[:, ids.box_mocap] = self._center + offset
+        offset = self._uniform(self._box_lo, self._box_hi, (W, 3))  # drawn for every subject, as on the CPU
+        if ids.box_offset is not None:
+            self.mocap_pos[:, ids.box_mocap] = self._center + offset
+        else:
+            self.mocap_pos[:, ids.box_mocap] = torch.tensor(OUT_OF_SCENE, dtype=self.mocap_pos.dtype, device=self.device)
         self._set_box_size(ids.box_geom, self._uniform(*cfg.box_size_range, (W, 3)))
         yaw = self._uniform(-math.pi, math.pi, (W,))
         zero = torch.zeros_like(yaw)
@@ -384,7 +399,7 @@ class WarpVecEnv(VectorEnv):
             self.target_index = torch.as_tensor(chosen, dtype=torch.long, device=self.device).expand(W).clone()
             if bool(((self.target_index < 0) | (self.target_index >= S)).any()):
                 raise ValueError(f"target_index={chosen!r} is out of range; allowed [0, {S - 1}]")
-        self.ctrl[:, self._hand_act] = self.driver.reset(self.generator, self.qpos[:, self._hand_act_qpos])
+        self.ctrl[:, self._subject_act] = self.driver.reset(self.generator, self.qpos[:, self._servo_qpos])
         self.ctrl[:, self._cambot_act] = 0.0
         self._physics(self.settle_steps)
         self.qvel[:, self._cambot_dof] = 0.0
@@ -439,7 +454,7 @@ class WarpVecEnv(VectorEnv):
         camera bot's controls as they are (no rendering, no readings)."""
         dt = self.substeps_per_control * self.model.opt.timestep
         for _ in range(self.controls_per_step):
-            self.ctrl[:, self._hand_act] = self.driver.step(dt)
+            self.ctrl[:, self._subject_act] = self.driver.step(dt)
             self._physics(self.substeps_per_control)
             self._hold_in_range()
 
@@ -497,6 +512,7 @@ class WarpVecEnv(VectorEnv):
             "cambot_qpos": self.qpos[:, self._cambot_qpos].clone(),
             "camera_pos": cam_pos.clone(),
             "camera_xmat": cam_xmat.reshape(W, 9).clone(),
+            "target_pos": target_loc.clone(),
             "target_uv": uv[:, :, 0],
             "target_visible": visible[:, :, 0],
             "hand_in_view": hand_vis[:, 0].any(dim=-1),

@@ -6,6 +6,8 @@ so both import them from here.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -51,3 +53,12 @@ def episode_metrics(learner: Learner, episode: Episode) -> dict[str, float]:
     return out
 
 
+def own_motion(geometry: Any, camera_pos: np.ndarray, camera_xmat: np.ndarray, target_pos: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(T, 2) the target's own widest-scale image motion per step: its position at t+1
+    projected through the camera of t, minus its image position at t. ``camera_pos`` (T+1, 3),
+    ``camera_xmat`` (T+1, 9), ``target_pos`` (T+1, 3), ``uv`` (T+1, 2): one episode's steps."""
+    out = np.empty((len(uv) - 1, 2))
+    for t in range(len(uv) - 1):
+        seen_from_t, _ = geometry.project(camera_pos[t], camera_xmat[t], target_pos[t + 1][None])
+        out[t] = seen_from_t[0, 0] - uv[t]
+    return out

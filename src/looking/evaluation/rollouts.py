@@ -19,7 +19,7 @@ from looking.config import RunConfig
 from looking.env.gym import LookAtEnv
 from looking.errors import ConfigError, NoWeightAverage
 from looking.evaluation.methods import method_of
-from looking.evaluation.metrics import EPISODE_METRICS, episode_metrics, hand_digest
+from looking.evaluation.metrics import EPISODE_METRICS, episode_metrics, hand_digest, own_motion
 from looking.learner import Learner
 from looking.machine import resolve_device
 from looking.training.actor import Actor, run_episode
@@ -43,11 +43,14 @@ def evaluate_policy(
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
     ... (every :data:`~looking.evaluation.metrics.EPISODE_METRICS`, L in the paper's cross-entropy unit
     and the same with ``_KL``), "end_uv": [...], "end_visible": [...], "end_camera_pos":
-    [...], "visible": [...], "occluded": [...], "trajectories": [...], "hand_digest": [...]}},
+    [...], "visible": [...], "occluded": [...], "trajectories": [...], "hand_digest": [...],
+    "uv_track": [...], "own_motion": [...]}},
     "summary": {name: {metric: mean}}}``; ``visible`` is, per episode, whether the target is
     inside the widest scale at each step (0/1, steps 0 to T), for the finding-the-hand
     analysis, and ``occluded`` whether the occluding board crosses the line of sight to it
-    (0 throughout without a board). Episode k of
+    (0 throughout without a board); ``uv_track`` the target's widest-scale image position at
+    every step and ``own_motion`` its own image motion per step (for
+    :mod:`looking.analysis.tracking`; :func:`~looking.evaluation.metrics.own_motion`). Episode k of
     every target starts from the same environment state for any policy given the same
     ``seed`` (the policy's own randomness has its own generator), so two policies'
     results are paired episode by episode. ``progress``: a bar over the episodes (it draws
@@ -77,6 +80,10 @@ def evaluate_policy(
             rec["occluded"].append([int(o) for o in traj.target_occluded])
             rec["trajectories"].append(np.asarray(traj.camera_pos).round(4).tolist())
             rec["hand_digest"].append(hand_digest(episode.sensors))
+            uv = np.array([u[0] for u in traj.target_uv], float)
+            own = own_motion(env.task.geometry, np.array(traj.camera_pos), np.array(traj.camera_xmat), np.array(traj.target_pos), uv)
+            rec["uv_track"].append(uv.round(4).tolist())
+            rec["own_motion"].append(own.round(4).tolist())
             bar.update()
         per_target[name] = rec
     bar.close()
@@ -85,7 +92,7 @@ def evaluate_policy(
 
 
 def _empty_record() -> dict[str, list]:
-    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "visible", "occluded", "trajectories", "hand_digest")}
+    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "visible", "occluded", "trajectories", "hand_digest", "uv_track", "own_motion")}
 
 
 def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) -> dict[str, Any]:
@@ -111,6 +118,10 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
             rec["visible"].append(host["target_visible"][world, :, 0].astype(int).tolist())
             rec["trajectories"].append(host["camera_pos"][world].round(4).tolist())
             rec["hand_digest"].append(hand_digest(episode.sensors))
+            uv = host["target_uv"][world, :, 0].astype(float)
+            own = own_motion(env.geometry, host["camera_pos"][world], host["camera_xmat"][world], host["target_pos"][world], uv)
+            rec["uv_track"].append(uv.round(4).tolist())
+            rec["own_motion"].append(own.round(4).tolist())
         del rec["occluded"]  # the warp backend does not test the board: an analysis needing it says so
         per_target[name] = rec
     summary = {name: {key: float(np.mean(rec[key])) for key in EPISODE_METRICS} for name, rec in per_target.items()}

@@ -147,7 +147,7 @@ class RowViews:
     def _render_looking_at_hand(self) -> np.ndarray:
         m, d, ids, s = self.task.model, self.task.data, self.task.ids, self._scratch
         p = self._yaw_parent
-        v = d.xmat[p].reshape(3, 3).T @ (d.xpos[ids.hand_key_bodies].mean(axis=0) - d.xpos[p])
+        v = d.xmat[p].reshape(3, 3).T @ (d.xpos[ids.key_bodies].mean(axis=0) - d.xpos[p])
         s.qpos[:] = d.qpos
         s.mocap_pos[:], s.mocap_quat[:] = d.mocap_pos, d.mocap_quat
         s.qpos[ids.cambot_qpos[3]] = math.atan2(-v[1], -v[0])

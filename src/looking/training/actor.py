@@ -150,7 +150,7 @@ class VectorEpisodes:
 
 
 #: The per-step ``info`` fields an evaluation keeps (see :class:`Trajectory`).
-RECORDED_INFO = ("camera_pos", "target_uv", "target_visible")
+RECORDED_INFO = ("camera_pos", "camera_xmat", "target_pos", "target_uv", "target_visible")
 
 
 def run_vector_episodes(
@@ -187,6 +187,8 @@ class Trajectory:
 
     cambot_qpos: list[np.ndarray] = field(default_factory=list)
     camera_pos: list[np.ndarray] = field(default_factory=list)
+    camera_xmat: list[np.ndarray] = field(default_factory=list)
+    target_pos: list[np.ndarray] = field(default_factory=list)
     target_uv: list[np.ndarray] = field(default_factory=list)
     target_visible: list[np.ndarray] = field(default_factory=list)
     target_occluded: list[bool] = field(default_factory=list)
@@ -196,6 +198,8 @@ class Trajectory:
         """Record one step's info."""
         self.cambot_qpos.append(info["cambot_qpos"])
         self.camera_pos.append(info["camera_pos"])
+        self.camera_xmat.append(info["camera_xmat"])
+        self.target_pos.append(info["target_pos"])
         self.target_uv.append(info["target_uv"])
         self.target_visible.append(info["target_visible"])
         self.target_occluded.append(bool(info.get("target_occluded", False)))
