@@ -55,3 +55,12 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     blind, near = (result["points"]["2"][r]["wrist_flexion"] for r in ("blind", "near"))
     assert len(blind["end_L"]) == 2 and blind["hand_digest"] == near["hand_digest"]  # the same episodes
     assert "### after 2 updates" in text and "- blind - near: wrist_flexion:" in text
+
+
+def test_subject_in_view_measures_every_subject_and_its_targets():
+    import json
+
+    result = json.loads(_run("subject_in_view.py", "--subjects", "fetch_gripper", "humanoid", "--resets", "4"))
+    assert set(result) == {"fetch_gripper", "humanoid"}
+    assert set(result["humanoid"]["targets"]) == {"right_elbow", "left_knee", "right_hip"}
+    assert 0.0 <= result["fetch_gripper"]["any_key_body"]["fraction"] <= 1.0

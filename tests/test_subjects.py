@@ -117,11 +117,15 @@ def test_a_seed_repeats_bit_for_bit(subject_env):
 
 
 def test_the_subject_is_in_view_at_about_half_the_resets(subject_env):
-    """docs/environment.md measures the hand's at 200 resets; 60 here keep the test short
-    (the binomial spread at p = 0.5 is 0.065)."""
+    """docs/subjects.md measures it at 3,000 resets (experiments/subject_in_view.py): the
+    target in view at 43 to 51 % of them for every registered subject, some key body at 56 to
+    74 % (the humanoid's 1.6 m of body fills more of the view sphere). 60 resets here keep the
+    test short (the binomial spread at p = 0.5 is 0.065)."""
     name, env = subject_env
-    seen = [env.reset(seed=s)[1]["hand_in_view"] for s in range(60)]
-    assert 0.3 <= np.mean(seen) <= 0.75, f"{name}: in view at {np.mean(seen):.2f} of resets"
+    infos = [env.reset(seed=s)[1] for s in range(60)]
+    target = np.mean([i["target_visible"][0] for i in infos])
+    body = np.mean([i["hand_in_view"] for i in infos])
+    assert 0.3 <= target <= 0.7 and target <= body <= 0.9, f"{name}: target in view at {target:.2f}, some key body at {body:.2f}"
 
 
 def test_other_subjects_default_to_their_own_targets_and_refuse_the_hands(arm_mjcf):

@@ -551,6 +551,7 @@ def experiment(
     num_worlds: int = 64,
     targets: tuple[str, ...] = (),
     no_baselines: bool = False,
+    no_time_to_effect: bool = False,
     no_report: bool = False,
     no_progress: bool = False,
 ) -> None:
@@ -589,6 +590,8 @@ def experiment(
             for a five-target preset).
         no_baselines: demo: train Ours alone, without the Random and Blind baselines (the
             improvement, behaviour and tracking tests need only Ours' own evaluations).
+        no_time_to_effect: demo: skip scanning every milestone for the time to effect (the
+            final policy's tests stay).
         no_report: skip the report at the end.
         no_progress: no progress bars.
     """
@@ -619,6 +622,7 @@ def experiment(
         ray_address=ray_address,
         judge_targets=targets or None,
         first_seed=first_seed,
+        time_to_effect=not no_time_to_effect,
         **kwargs,
     )
     if name == "demo" and not no_report:

@@ -191,6 +191,7 @@ def run_experiment(
     ray_address: str | None = None,
     judge_targets: tuple[str, ...] | None = None,
     first_seed: int = 0,
+    time_to_effect: bool = True,
     **plan_kwargs: Any,
 ) -> dict[str, Any]:
     """Run (or continue) every job of ``experiment`` into ``out``, then ``looking report``.
@@ -204,6 +205,8 @@ def run_experiment(
     rerunning continues from the finished jobs and the runs' checkpoints.
     ``judge_targets`` (``demo``): the targets that must pass for the effect to count as
     observed and for a milestone to count in the time to effect (default: every target).
+    ``time_to_effect=False`` (``demo``): skip the scan of every milestone (the largest cost
+    after training); the tests of the final policy stay.
     """
     preset = preset or experiment_default(experiment, "preset")
     seeds = seeds if seeds is not None else experiment_default(experiment, "seeds")
@@ -254,7 +257,8 @@ def run_experiment(
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
     if experiment == "demo":
         _evaluate_demo_policies(out, seed_list, episodes_per_target)
-        _demo_time_to_effect(out, seed_list, episodes_per_target, progress, judge_targets)
+        if time_to_effect:
+            _demo_time_to_effect(out, seed_list, episodes_per_target, progress, judge_targets)
         if report:
             from looking.analysis.demo import make_demo_report
 
