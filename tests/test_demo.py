@@ -135,6 +135,11 @@ def test_demo_experiment_end_to_end(tmp_path):
         assert 0.0 <= t["swapped_target"]["test"]["p"] <= 1.0
     assert list(behaviours["viewpoints"]) == ["wrist_flexion vs wrist_deviation"]
     assert "the behaviours of section 4" in (out / "report" / "demo.md").read_text()
+    assert "tracking (the paper's open question" in (out / "report" / "demo.md").read_text()
+    assert set(seed1["tracking"]["per_target"]) == {"wrist_flexion", "wrist_deviation"}
+    assert (out / "report" / "tracking_wrist_flexion.png").stat().st_size > 0
+    episodes = json.loads((out / "report" / "episodes-s1.json").read_text())  # the compact evidence
+    assert len(episodes["agent"]["per_target"]["wrist_flexion"]["uv_track"]) == 3 and "uv_track" not in episodes["still_camera"]["per_target"]["wrist_flexion"]
     agent = json.loads((out / "ours-s1" / "eval" / "agent.json").read_text())
     swapped = json.loads((out / "ours-s1" / "eval" / "swapped.json").read_text())
     for name, rec in agent["per_target"].items():
@@ -147,6 +152,18 @@ def test_demo_experiment_end_to_end(tmp_path):
     mtime = (out / "ours-s1" / "eval" / "random.json").stat().st_mtime
     run_experiment("demo", out, preset="smoke", seeds=1, first_seed=1, episodes_per_target=3, progress=False, overrides=overrides)
     assert (out / "ours-s1" / "eval" / "random.json").stat().st_mtime == mtime
+
+
+def test_without_baselines_the_demo_trains_ours_alone_and_judges_the_improvement_only():
+    from looking.analysis.demo import analyse_seed
+    from looking.experiment import plan
+    from looking.presets import preset_config
+
+    assert [j.name for j in plan("demo", preset_config("cpu-demo"), 2, baselines=False)] == ["ours-s0", "ours-s1"]
+    results = _seed(np.random.default_rng(0))
+    del results["random_baseline"], results["blind"]
+    t = analyse_seed(results)["per_target"]["wrist_flexion"]
+    assert set(t["checks"]) == {"improvement_beats_random_policy", "improvement_beats_still_camera"} and t["observed"]
 
 
 def test_demo_defaults_and_help(capsys):

@@ -347,3 +347,31 @@ def test_bench_env_warp_prints_its_json(capsys):
     result = json.loads(out[out.index("{") :])
     assert result["backend"] == "warp" and result["num_worlds"] == 2 and result["renderer"] == "mujoco_warp ray tracer"
     assert result["agent_steps_per_s"] > 0 and result["physics_steps_per_s"] > 0 and 0 < result["render_share"] < 1
+
+
+@pytest.mark.parametrize("subject", ["humanoid"])
+def test_warp_drives_another_subject_as_the_cpu_does(subject):
+    """The same physical state of another subject in both backends, then one step of zero
+    action: the same joints, sensors and camera (the subject's servos, box placement and
+    render groups come from the one subject interface). One subject here: each new model costs
+    warp about 70 s of kernel compiling on a cold cache; fetch_gripper passed the same check on
+    2026-12-23 (docs/subjects.md)."""
+    pytest.importorskip("mujoco_warp")
+    from looking.env.subjects import with_default_targets
+
+    cfg = with_default_targets(EnvConfig(subject=subject, camera=CameraConfig(kind="conventional"), episode_seconds=0.6, **FRONTAL))
+    task = LookAtTask(cfg)
+    task.reset(np.random.default_rng(1))
+    warp_env = looking.make_vec_env(cfg, 2, backend="warp", device=DEVICE)
+    try:
+        warp_env.reset(seed=0)
+        warp_env.load_world(1, task)
+        task.step(np.zeros(4))
+        _, _, _, _, info = warp_env.step(torch.zeros(2, 4))
+        np.testing.assert_allclose(warp_env.qpos[1].cpu().numpy(), task.data.qpos, atol=2e-3)
+        cpu = task.info(task.sensor_values(), task.sensor_values())
+        np.testing.assert_allclose(info["sensors_true"][1].cpu().numpy(), cpu["sensors_true"], atol=2e-3)
+        np.testing.assert_allclose(info["camera_pos"][1].cpu().numpy(), cpu["camera_pos"], atol=1e-3)
+    finally:
+        warp_env.close()
+        task.close()

@@ -313,12 +313,43 @@ def demo_markdown(analysis: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Per-episode fields :func:`demo_episodes` keeps of every role (rounded), and those it keeps of
+#: the agent and the random-action policy only (the tracking tests').
+EPISODE_FIELDS = ("improvement", "start_L", "end_L", "mean_L")
+TRACK_FIELDS = ("uv_track", "own_motion", "visible")
+
+
+def _rounded(x: Any, digits: int) -> Any:
+    if isinstance(x, list):
+        return [_rounded(v, digits) for v in x]
+    return round(float(x), digits) if isinstance(x, float) else x
+
+
+def demo_episodes(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """A seed's per-episode evidence, compact enough to commit beside its report: for every
+    role and target the episode metrics (5 decimals), the hand digests and the end camera
+    positions, and for the agent and the random-action policy the image tracks (3 decimals)."""
+    out: dict[str, Any] = {}
+    for role, result in results.items():
+        per_target = {}
+        for name, rec in result["per_target"].items():
+            keep = {k: _rounded(rec[k], 5) for k in EPISODE_FIELDS if k in rec}
+            keep["hand_digest"] = rec.get("hand_digest")
+            keep["end_camera_pos"] = _rounded(rec.get("end_camera_pos", []), 4)
+            if role in ("agent", "random_policy"):
+                keep.update({k: _rounded(rec[k], 3) for k in TRACK_FIELDS if k in rec})
+            per_target[name] = keep
+        out[role] = {k: result.get(k) for k in ("policy", "env_steps", "updates", "seed")} | {"per_target": per_target}
+    return out
+
+
 def make_demo_report(
     out: Path, seeds: list[int], preset: str, episodes_per_target: int, alpha: float = 0.05, targets: tuple[str, ...] | None = None
 ) -> dict[str, Any]:
     """Analyse every seed (observed when every target in ``targets``, default all, is), draw
-    figures 4a (against the random policy's and the still camera's evaluated levels), 6a and
-    8, and write ``out/report/demo.{json,md}``."""
+    figures 4a (against the random policy's and the still camera's evaluated levels), 6a, 8 and
+    the tracking figure per target, and write ``out/report/demo.{json,md}`` and each seed's
+    compact per-episode evidence, ``out/report/episodes-sK.json`` (:func:`demo_episodes`)."""
     from looking.analysis import paper_figures as pf
     from looking.analysis.report import curve_groups, figure6a, hand_center
 
@@ -380,6 +411,8 @@ def make_demo_report(
             path = report / f"tracking_{s.replace(':', '_')}.png"
             figures.append(str(tracking_figure(rec, random_first[s], path, f"{s}: the target's image track over one episode (seed {seeds[0]})")))
     analysis["figures"] = figures
+    for seed, res in loaded.items():
+        write_atomic_text(report / f"episodes-s{seed}.json", json.dumps(demo_episodes(res), separators=(",", ":")))
     write_atomic_text(report / "demo.json", json.dumps(analysis, indent=2))
     write_atomic_text(report / "demo.md", demo_markdown(analysis))
     return analysis

@@ -182,8 +182,8 @@ def tracking_figure(agent: dict[str, Any], random: dict[str, Any], path: Any, ti
     if episode is None:
         seen = [np.mean(np.asarray(v, bool)[len(v) // 2 :]) for v in agent["visible"]]
         episode = int(np.argmax(seen))
-    fig, axes = plt.subplots(1, 2, figsize=(9, 4.6), sharex=True, sharey=True)
-    for ax, (label, rec) in zip(axes, (("agent", agent), ("random-action policy", random))):
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.8), sharex=True, sharey=True, constrained_layout=True)
+    for ax, (label, rec) in zip(axes, (("agent", agent), ("random actions", random))):
         uv = np.asarray(rec["uv_track"][episode], float)
         seen = np.asarray(rec["visible"][episode], bool)
         steps = np.arange(len(uv))
@@ -195,12 +195,12 @@ def tracking_figure(agent: dict[str, Any], random: dict[str, Any], path: Any, ti
         ax.set_xlim(-1.6, 1.6)
         ax.set_ylim(1.6, -1.6)  # v down, as in the image
         ax.set_aspect("equal")
-        ax.set_title(f"{label}: {int(seen.sum())} of {len(uv)} steps in view")
+        ax.set_title(f"{label} ({int(seen.sum())}/{len(uv)} steps in view)", fontsize=10)
         ax.set_xlabel("u (image)")
     axes[0].set_ylabel("v (image)")
     axes[0].legend(loc="lower left", fontsize=8)
     fig.colorbar(sc, ax=axes, label="step", shrink=0.8)
-    fig.suptitle(title)
+    fig.suptitle(f"{title}, episode {episode}")
     out = make_parent(path)
     fig.savefig(out, dpi=110)
     plt.close(fig)
