@@ -100,7 +100,8 @@ def cpu_paper() -> RunConfig:
 
 def cpu_gripper() -> RunConfig:
     """``cpu-demo`` with Fetch's parallel gripper as the subject: the jaw's opening and the wrist's
-    roll as targets, a frontal reset about the gripper (docs/results-subjects.md)."""
+    roll as targets, a frontal reset about the gripper; it does not learn yet at this scale
+    (docs/results-subjects.md)."""
     base = cpu_demo()
     return dataclasses.replace(
         base,
@@ -111,7 +112,8 @@ def cpu_gripper() -> RunConfig:
 
 def cpu_humanoid() -> RunConfig:
     """``cpu-demo`` with gymnasium's humanoid as the subject: the right elbow and the left knee as
-    targets, a frontal reset at a whole body's distance (docs/results-subjects.md)."""
+    targets, a frontal reset at a whole body's distance; it does not learn yet at this scale
+    (docs/results-subjects.md)."""
     base = cpu_demo()
     return dataclasses.replace(
         base,
