@@ -86,8 +86,11 @@ class SceneIds:
     """Body ids whose positions stand for the subject in view (``Subject.key_bodies``)."""
     center: np.ndarray
     """(3,) world point the camera bot orbits (the hand's: between palm and middle knuckle)."""
-    box_offset: np.ndarray | None
-    """(2, 3) low and high offset of the box prop from the centre at reset; None: out of scene."""
+    box_offset: np.ndarray
+    """(2, 3) low and high offset of the box prop from the centre that reset draws from (zeros
+    for a subject without the box: drawn all the same, so that every reset draws as many numbers)."""
+    box_in_scene: bool
+    """Whether the subject uses the box; without it the box stays at :data:`OUT_OF_SCENE`."""
     subject: str
     """Name of the subject."""
 
@@ -199,7 +202,7 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
     spec = subject.load()
     alone = spec.compile()  # the subject's own joints, actuators and default pose, before ours
     n_joints, n_actuators = alone.njnt, alone.nu
-    center = default_positions(spec, subject.center_bodies).mean(axis=0)
+    center = default_positions(alone, subject.center_bodies).mean(axis=0)
     wb = spec.worldbody
     res = cfg.camera.resolution
     # Offscreen buffer: one tile per scale side by side, and the third-person view.
@@ -351,7 +354,8 @@ def _collect_ids(model: mujoco.MjModel, cfg: EnvConfig, subject: Subject, center
         lights=np.array([_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, n) for n in ("light:key", "light:fill")]),
         key_bodies=np.array([_name2id(model, B, n) for n in subject.key_bodies]),
         center=np.asarray(center, dtype=float).copy(),
-        box_offset=None if subject.box_offset is None else np.array(subject.box_offset, dtype=float),
+        box_offset=np.zeros((2, 3)) if subject.box_offset is None else np.array(subject.box_offset, dtype=float),
+        box_in_scene=subject.box_offset is not None,
         subject=subject.name,
     )
 

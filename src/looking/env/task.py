@@ -138,11 +138,9 @@ class LookAtTask:
         d.qpos[ids.cambot_qpos] = reset_pose(rng, cfg.cambot_reset_ranges if reset_ranges is None else reset_ranges, cfg.camera_pose)
         # Box: where the subject declares (the hand's: above the palm, where curling fingers
         # reach it); drawn for every subject so that the draws after it are the same.
-        box_lo, box_hi = (-0.04, -0.07, 0.05), (0.04, 0.02, 0.09)
-        if ids.box_offset is not None:
-            box_lo, box_hi = tuple(ids.box_offset[0]), tuple(ids.box_offset[1])
+        box_lo, box_hi = ids.box_offset.tolist()
         offset = np.array([rng.uniform(box_lo[k], box_hi[k]) for k in range(3)])
-        box_pos = ids.center + offset if ids.box_offset is not None else np.array(OUT_OF_SCENE)
+        box_pos = ids.center + offset if ids.box_in_scene else np.array(OUT_OF_SCENE)
         half = rng.uniform(*cfg.box_size_range, size=3)
         set_box_size(m, ids.box_geom, half)
         d.mocap_pos[ids.box_mocap] = box_pos

@@ -250,8 +250,7 @@ class WarpVecEnv(VectorEnv):
         self._subject_act = torch.as_tensor(ids.subject_actuators, device=dev)
         self._action_scale = torch.as_tensor(np.asarray(cfg.cambot_max_velocity), dtype=torch.float32, device=dev)
         self._center = torch.as_tensor(ids.center, dtype=torch.float32, device=dev)
-        box = ids.box_offset if ids.box_offset is not None else np.array([[-0.04, -0.07, 0.05], [0.04, 0.02, 0.09]])
-        self._box_lo, self._box_hi = box[0].tolist(), box[1].tolist()
+        self._box_lo, self._box_hi = ids.box_offset.tolist()
         self._key_bodies = torch.as_tensor(ids.key_bodies, device=dev)
         self._sensor_adr = [torch.as_tensor([m.sensor_adr[i] for i in s.sensor_ids], device=dev) for s in self.sensors.specs]
         self.sensor_bounds = torch.as_tensor(self.sensors.bounds, dtype=torch.float32, device=dev)
@@ -374,7 +373,7 @@ class WarpVecEnv(VectorEnv):
         self.qpos[:, self._subject_qpos] = self._uniform(self._subject_lo, self._subject_hi, (W, len(self._subject_lo)))
         self.qpos[:, self._cambot_qpos] = batched_reset_pose(self._uniform, cfg.cambot_reset_ranges, cfg.camera_pose, W)
         offset = self._uniform(self._box_lo, self._box_hi, (W, 3))  # drawn for every subject, as on the CPU
-        if ids.box_offset is not None:
+        if ids.box_in_scene:
             self.mocap_pos[:, ids.box_mocap] = self._center + offset
         else:
             self.mocap_pos[:, ids.box_mocap] = torch.tensor(OUT_OF_SCENE, dtype=self.mocap_pos.dtype, device=self.device)

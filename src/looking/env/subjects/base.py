@@ -165,9 +165,8 @@ def joint_range(spec: mujoco.MjSpec, joint: mujoco.MjsJoint) -> list[float]:
     return [lo, hi]
 
 
-def default_positions(spec: mujoco.MjSpec, bodies: tuple[str, ...]) -> np.ndarray:
-    """(len(bodies), 3) world positions of ``bodies`` at the model's default pose."""
-    model = spec.compile()
+def default_positions(model: mujoco.MjModel, bodies: tuple[str, ...]) -> np.ndarray:
+    """(len(bodies), 3) world positions of ``bodies`` at the compiled ``model``'s default pose."""
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     out = []
