@@ -28,6 +28,19 @@ from looking.evaluation.rollouts import evaluate_learner
 from looking.evaluation.still_rows import StillRow, train_still_rows
 from looking.presets import preset_config
 
+@dataclasses.dataclass(frozen=True)
+class ShiftedRow(StillRow):
+    """A probe's variant of a still row: the same camera, its predictor trained with another
+    random-shift augmentation (``PredictorConfig.augment_shift``, pixels). Not a Table 1 row:
+    the table's rows differ only in where the camera looks."""
+
+    shift: int = 0
+
+    def config(self, base: Any) -> Any:
+        cfg = super().config(base)
+        return dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, augment_shift=self.shift))
+
+
 ROWS = {
     "blind": StillRow("blind", BLIND_POSE),
     "random": StillRow("random"),
@@ -46,12 +59,16 @@ def curve(
     episodes_per_target: int,
     targets: tuple[str, ...] | None,
     extra: dict[str, StillRow] | None = None,
+    reference: tuple[dict[str, Any], str] | None = None,
 ) -> dict[str, Any]:
     """Every row's evaluation at every count of ``at``, and the paired differences against the
-    first row. ``extra``: still rows of other poses, by name, besides :data:`ROWS`."""
+    first row. ``extra``: still rows of other poses, by name, besides :data:`ROWS`.
+    ``reference``: (an earlier curve's result, one of its rows): that row's per-episode values,
+    taken as the first row (it must be the same seed, evaluation episodes and counts; every
+    digest is checked), so that a probe need not refit a row it has already measured."""
     rows_by_name = {**ROWS, **(extra or {})}
     unknown = [n for n in names if n not in rows_by_name]
-    if unknown or len(names) < 2:
+    if unknown or len(names) < (1 if reference else 2):
         raise SystemExit(f"--rows: give two or more of {', '.join(rows_by_name)} (got {names})")
     if sorted(set(at)) != sorted(at) or not all(0 < n <= updates for n in at):
         raise SystemExit(f"--at: distinct update counts in 1..{updates} (got {at})")
@@ -67,6 +84,16 @@ def curve(
 
     with tempfile.TemporaryDirectory(prefix="still-rows-curve-") as tmp:
         train_still_rows(cfg, rows, episodes, updates, seed, Path(tmp), progress=True, after_update=after_update)
+    if reference is not None:
+        earlier, ref_name = reference
+        if (earlier["preset"], earlier["seed"], earlier["episodes_per_target"]) != (preset, seed, episodes_per_target):
+            raise SystemExit(f"--reference: preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes_per_target']} episodes per target; not {preset}, {seed}, {episodes_per_target}")
+        for n in at:
+            row = earlier["points"].get(str(n), {}).get(ref_name)
+            if row is None:
+                raise SystemExit(f"--reference has no row {ref_name!r} after {n} updates")
+            points[n] = {ref_name: row, **points[n]}
+        names = [ref_name, *names]
     differences: dict[int, dict[str, Any]] = {}
     first = names[0]
     for n, by_row in points.items():
@@ -120,11 +147,28 @@ def main(argv: list[str] | None = None) -> None:
         "--pose", nargs=5, action="append", default=[], metavar=("NAME", "AZ", "EL", "DIST", "YAW"),
         help="a still row of another pose (camera bot joints), usable in --rows; repeatable",
     )
+    ap.add_argument(
+        "--shift", nargs=2, action="append", default=[], metavar=("ROW", "PIXELS"),
+        help="a probe row ROW-sPIXELS: ROW's camera, its predictor's random shift PIXELS (usable in --rows); repeatable",
+    )
+    ap.add_argument(
+        "--reference", nargs=2, default=None, metavar=("JSON", "ROW"),
+        help="take ROW's per-episode values from an earlier --out of the same seed as the first row, instead of refitting it",
+    )
     args = ap.parse_args(argv)
-    extra = {p[0]: StillRow(p[0], tuple(float(x) for x in p[1:])) for p in args.pose}
+    extra: dict[str, StillRow] = {p[0]: StillRow(p[0], tuple(float(x) for x in p[1:])) for p in args.pose}
+    for base_name, pixels in args.shift:
+        if base_name not in ROWS:
+            raise SystemExit(f"--shift: {base_name!r} is not one of {', '.join(ROWS)}")
+        base = ROWS[base_name]
+        extra[f"{base_name}-s{pixels}"] = ShiftedRow(f"{base_name}-s{pixels}", base.pose, base.look_at_hand, shift=int(pixels))
     targets = tuple(args.targets) if args.targets else None
-    result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra)
-    result["poses"] = {name: list(row.pose) for name, row in extra.items()}
+    reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1])
+    result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference)
+    result["poses"] = {name: list(row.pose) for name, row in extra.items() if row.pose is not None}
+    result["shifts"] = {name: row.shift for name, row in extra.items() if isinstance(row, ShiftedRow)}
+    if args.reference is not None:
+        result["reference"] = {"file": args.reference[0], "row": args.reference[1]}
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result))

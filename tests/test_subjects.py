@@ -128,6 +128,34 @@ def test_the_subject_is_in_view_at_about_half_the_resets(subject_env):
     assert 0.3 <= target <= 0.7 and target <= body <= 0.9, f"{name}: target in view at {target:.2f}, some key body at {body:.2f}"
 
 
+def test_the_camera_draws_the_subject_from_the_camera_bots_nearest_reset(subject_env):
+    """From 0.25 m in front of the circled point (nearer than any preset's reset distance) the
+    agent's widest scale draws the subject's key bodies: hiding them changes the image. A near
+    clipping plane sized from a scene with a body compiled 50 m away hid everything within
+    0.52 m of the camera for the gripper and the humanoid (2026-12-23)."""
+    import mujoco
+
+    from looking.env.scene import NEAR_CLIP_M
+
+    name, env = subject_env
+    task = env.task
+    m, d, ids = task.model, task.data, task.ids
+    assert m.vis.map.znear * m.stat.extent <= NEAR_CLIP_M + 1e-9, name
+    env.reset(seed=0)
+    d.qpos[ids.cambot_qpos] = (0.0, 0.5, 0.25, 0.0)
+    mujoco.mj_forward(m, d)
+    drawn = task.render_agent()[0].astype(int)
+    key_geoms = np.flatnonzero(np.isin(m.geom_bodyid, ids.key_bodies))
+    groups = m.geom_group[key_geoms].copy()
+    m.geom_group[key_geoms] = 5  # a group no camera of ours draws
+    try:
+        hidden = task.render_agent()[0].astype(int)
+    finally:
+        m.geom_group[key_geoms] = groups
+    changed = np.mean(np.any(drawn != hidden, axis=-1))
+    assert changed >= 0.02, f"{name}: hiding its key bodies changed {changed:.1%} of the near view"
+
+
 def test_other_subjects_default_to_their_own_targets_and_refuse_the_hands(arm_mjcf):
     assert with_default_targets(EnvConfig(subject="humanoid")).target_sensors == SUBJECTS["humanoid"].targets
     chosen = EnvConfig(subject="humanoid", target_sensors=("left_knee",))

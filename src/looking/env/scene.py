@@ -44,6 +44,10 @@ OVERVIEW_CAMERA_NAME = "overview"
 #: Where a piece the subject does not use goes (the box prop of a subject without one): far
 #: below the floor, out of every camera's view and of every line of sight.
 OUT_OF_SCENE = (0.0, 0.0, -50.0)
+#: The farthest the agent's camera's near clipping plane may be (metres): MuJoCo puts it at
+#: ``vis.map.znear`` times the scene's extent (1.2 cm for the hand's scene), and the camera
+#: bot comes within 0.2 m of the subject.
+NEAR_CLIP_M = 0.02
 
 
 @dataclass(frozen=True)
@@ -249,8 +253,12 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
         light.diffuse = [0.5, 0.5, 0.5]
         light.specular = [0.1, 0.1, 0.1]
 
-    box_pos = [center[0], center[1] - 0.04, center[2] + 0.07] if subject.box_offset else list(OUT_OF_SCENE)
-    box = wb.add_body(name="prop:box", pos=box_pos, mocap=True)
+    # Compiled beside the subject for every subject (a subject without the box has it moved to
+    # OUT_OF_SCENE at reset): MuJoCo sizes the near clipping plane from the compiled scene's
+    # extent, and a body compiled 50 m below it put the plane 0.5 m from the camera, so that a
+    # camera closer than that saw nothing of the subject (the gripper's and the humanoid's
+    # first runs, 2026-12-23; docs/notebook/subjects-2026-12-23.md).
+    box = wb.add_body(name="prop:box", pos=[center[0], center[1] - 0.04, center[2] + 0.07], mocap=True)
     box.add_geom(
         name="prop:box",
         type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -284,6 +292,9 @@ def build_scene(cfg: EnvConfig, fast_rendering: bool = True) -> tuple[mujoco.MjM
     wb.add_camera(name=OVERVIEW_CAMERA_NAME, pos=eye, quat=quat, fovy=60)
 
     model = spec.compile()
+    # The near clipping plane, a fraction of the scene's extent: no farther than NEAR_CLIP_M,
+    # whatever a subject's floor or far-flung bodies make of the extent.
+    model.vis.map.znear = min(float(model.vis.map.znear), NEAR_CLIP_M / float(model.stat.extent))
     if [model.joint(j).name for j in range(n_joints)] != [alone.joint(j).name for j in range(n_joints)]:
         raise RuntimeError(f"subject {subject.name!r}: the scene's joints do not follow the subject's")  # ids below assume it
     ids = _collect_ids(model, cfg, subject, center, n_joints, n_actuators)

@@ -12,9 +12,11 @@ What we fix, and why:
   opens and closes as one parallel jaw. The arm's bodies are gravity-compensated, as Fetch's own
   controller does.
 - **The arm's joints are limited to a workspace about its home pose** (straight ahead): the
-  shoulder and elbow move a little (a few tenths of a radian), the forearm roll, wrist flex and
-  wrist roll through most of a turn, so the gripper turns and opens within reach of a camera
-  that circles one point, instead of sweeping a 2 m sphere.
+  shoulder, upper arm and elbow tremble within ±0.02 rad, the forearm roll and wrist flex move
+  within ±0.35 rad, the wrist roll through a whole turn. The Perlin driver's targets spend much
+  of an episode at the ends of their ranges, and with the arm freer (±0.15 to ±0.3 rad, until
+  2026-12-24) the gripper wandered a median 0.44 m from the point the camera circles; now about
+  0.1 m, as the hand's palm moves with its wrist.
 """
 
 from __future__ import annotations
@@ -28,12 +30,12 @@ from looking.errors import MissingInput
 
 #: The arm's joints: workspace (rad) about the home pose, and servo stiffness (N m/rad).
 ARM_JOINTS: dict[str, tuple[tuple[float, float], float]] = {
-    "robot0:shoulder_pan_joint": ((-0.15, 0.15), 400.0),
-    "robot0:shoulder_lift_joint": ((-0.15, 0.15), 400.0),
-    "robot0:upperarm_roll_joint": ((-0.3, 0.3), 400.0),
-    "robot0:elbow_flex_joint": ((-0.3, 0.3), 400.0),
-    "robot0:forearm_roll_joint": ((-1.2, 1.2), 200.0),
-    "robot0:wrist_flex_joint": ((-1.2, 1.2), 200.0),
+    "robot0:shoulder_pan_joint": ((-0.02, 0.02), 400.0),
+    "robot0:shoulder_lift_joint": ((-0.02, 0.02), 400.0),
+    "robot0:upperarm_roll_joint": ((-0.02, 0.02), 400.0),
+    "robot0:elbow_flex_joint": ((-0.02, 0.02), 400.0),
+    "robot0:forearm_roll_joint": ((-0.35, 0.35), 200.0),
+    "robot0:wrist_flex_joint": ((-0.35, 0.35), 200.0),
     "robot0:wrist_roll_joint": ((-math.pi, math.pi), 200.0),
 }
 _FIXED_JOINTS = (
