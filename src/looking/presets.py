@@ -100,12 +100,19 @@ def cpu_paper() -> RunConfig:
 
 def cpu_gripper() -> RunConfig:
     """``cpu-demo`` with Fetch's parallel gripper as the subject: the jaw's opening and the wrist's
-    roll as targets, a frontal reset about the gripper; it does not learn yet at this scale
-    (docs/results-subjects.md)."""
+    roll as targets, a reset from the gripper's side, where the jaw opens across the image (a
+    still-view probe read the opening 3 times better from there than from the front;
+    docs/results-subjects.md)."""
     base = cpu_demo()
+    quarter = math.pi / 4
     return dataclasses.replace(
         base,
-        env=dataclasses.replace(base.env, subject="fetch_gripper", target_sensors=("gripper_opening", "wrist_roll")),
+        env=dataclasses.replace(
+            base.env,
+            subject="fetch_gripper",
+            target_sensors=("gripper_opening", "wrist_roll"),
+            reset_azimuth=(math.pi / 2 - quarter, math.pi / 2 + quarter),
+        ),
         preset="cpu-gripper",
     )
 

@@ -13,7 +13,8 @@ What we fix, and why:
   controller does.
 - **The arm's joints are limited to a workspace about its home pose** (straight ahead): the
   shoulder, upper arm and elbow tremble within ±0.02 rad, the forearm roll and wrist flex move
-  within ±0.35 rad, the wrist roll through a whole turn. The Perlin driver's targets spend much
+  within ±0.35 rad, the wrist roll through a half turn (the jaw looks the same turned by half a
+  turn, so a roll over a whole turn could be read from pixels only up to that half). The Perlin driver's targets spend much
   of an episode at the ends of their ranges, and with the arm freer (±0.15 to ±0.3 rad, until
   2026-12-24) the gripper wandered a median 0.44 m from the point the camera circles; now about
   0.1 m, as the hand's palm moves with its wrist.
@@ -36,7 +37,7 @@ ARM_JOINTS: dict[str, tuple[tuple[float, float], float]] = {
     "robot0:elbow_flex_joint": ((-0.02, 0.02), 400.0),
     "robot0:forearm_roll_joint": ((-0.35, 0.35), 200.0),
     "robot0:wrist_flex_joint": ((-0.35, 0.35), 200.0),
-    "robot0:wrist_roll_joint": ((-math.pi, math.pi), 200.0),
+    "robot0:wrist_roll_joint": ((-math.pi / 2, math.pi / 2), 200.0),
 }
 _FIXED_JOINTS = (
     "robot0:slide0",
