@@ -22,11 +22,14 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from looking.analysis.stats import paired_t, same_episodes
 from looking.evaluation.baselines import BLIND_POSE, EVAL_SEED_OFFSET, ORACLE_POSES
 from looking.evaluation.rollouts import evaluate_learner
 from looking.evaluation.still_rows import StillRow, train_still_rows
 from looking.presets import preset_config
+
 
 @dataclasses.dataclass(frozen=True)
 class ShiftedRow(StillRow):
@@ -80,7 +83,10 @@ def curve(
         if done in points:
             row_cfg = dataclasses.replace(rows_by_name[name].config(cfg), seed=seed)
             result = evaluate_learner(row_cfg, learner, "zero", episodes_per_target, seed + EVAL_SEED_OFFSET, targets=targets)
-            points[done][name] = {t: {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"]} for t, rec in result["per_target"].items()}
+            points[done][name] = {
+                t: {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"], "end_visible": [bool(v[0]) for v in rec["end_visible"]]}
+                for t, rec in result["per_target"].items()
+            }
 
     with tempfile.TemporaryDirectory(prefix="still-rows-curve-") as tmp:
         train_still_rows(cfg, rows, episodes, updates, seed, Path(tmp), progress=True, after_update=after_update)
@@ -117,6 +123,43 @@ def curve(
     }
 
 
+def split_by_view(result: dict[str, Any], row: str) -> dict[str, Any]:
+    """The first row's end L minus ``row``'s, paired, on the held-out episodes where the target
+    is in ``row``'s view at the episode's end and on those where it is not, per count and
+    target: whether a predictor beats the first row where its view shows the target and loses
+    where it does not (a random still view sees the wrist in about a quarter of episodes)."""
+    first = result["rows"][0]
+    out: dict[str, Any] = {}
+    for n, by_row in result["points"].items():
+        out[n] = {}
+        for target, rec in by_row[row].items():
+            seen = np.asarray(rec["end_visible"], bool)
+            ref = by_row[first][target]
+            if not same_episodes(ref["hand_digest"], rec["hand_digest"]):
+                raise SystemExit(f"{first} and {row}, {target}: not the same episodes")
+            a, b = np.asarray(ref["end_L"]), np.asarray(rec["end_L"])
+            out[n][target] = {
+                part: (paired_t(a[mask].tolist(), b[mask].tolist()) if mask.sum() >= 2 else {"n": int(mask.sum())})
+                for part, mask in (("in view", seen), ("out of view", ~seen))
+            }
+    return out
+
+
+def end_visibility(preset: str, row: StillRow, seed: int, episodes_per_target: int, targets: tuple[str, ...] | None) -> dict[str, Any]:
+    """Per target, whether the target is in ``row``'s view at the end of each held-out episode
+    (and the episodes' digests): the held-out episodes played with the still camera and an
+    untrained predictor, for a result written before the curves kept it."""
+    from looking.env.gym import LookAtEnv
+    from looking.learner import Learner
+
+    row_cfg = dataclasses.replace(row.config(preset_config(preset)), seed=seed)
+    env = LookAtEnv(row_cfg.env)
+    bounds = env.task.sensors.bounds
+    env.close()
+    result = evaluate_learner(row_cfg, Learner(row_cfg, bounds), "zero", episodes_per_target, seed + EVAL_SEED_OFFSET, targets=targets)
+    return {t: {"end_visible": [bool(v[0]) for v in rec["end_visible"]], "hand_digest": rec["hand_digest"]} for t, rec in result["per_target"].items()}
+
+
 def markdown(result: dict[str, Any]) -> str:
     """Per count: each row's mean end L per target, then the differences against the first row."""
     lines = []
@@ -128,21 +171,50 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append("")
         for key, test in result["differences"][n].items():
             lines.append(f"- {key}: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
+        for row, by_count in result.get("by_view", {}).items():
+            for target, parts in by_count[n].items():
+                for part, test in parts.items():
+                    if "p" in test:
+                        lines.append(f"- {result['rows'][0]} - {row}: {target}, target {part} at the end: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
         lines.append("")
     return "\n".join(lines)
+
+
+def add_visibility(path: Path) -> None:
+    """:func:`end_visibility` for every random-view row of the result at ``path`` (the same
+    view for each: the reset draw), written into it with the in-view split."""
+    result = json.loads(path.read_text())
+    random_rows = [n for n in result["rows"][1:] if n == "random" or n.startswith("random-s")]
+    if not random_rows:
+        raise SystemExit(f"{path}: no random-view row among {result['rows']}")
+    targets = tuple(next(iter(next(iter(result["points"].values())).values())))
+    seen = end_visibility(result["preset"], ROWS["random"], result["seed"], result["episodes_per_target"], targets)
+    for by_row in result["points"].values():
+        for name in random_rows:
+            for target, rec in by_row[name].items():
+                if not same_episodes(rec["hand_digest"], seen[target]["hand_digest"]):
+                    raise SystemExit(f"{name}, {target}: the replayed episodes are not the evaluation's")
+                rec["end_visible"] = seen[target]["end_visible"]
+    result["by_view"] = {n: split_by_view(result, n) for n in random_rows}
+    path.write_text(json.dumps(result))
+    sys.stdout.write(markdown(result))
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--preset", default="cpu-paper")
     ap.add_argument("--rows", nargs="+", default=["blind", "random"], help=f"two or more of {', '.join(ROWS)}; differences are against the first")
-    ap.add_argument("--episodes", type=int, required=True, help="training episodes per row (one collection for all)")
-    ap.add_argument("--updates", type=int, required=True, help="predictor updates per row")
-    ap.add_argument("--at", type=int, nargs="+", required=True, help="update counts at which every row is evaluated")
+    ap.add_argument("--episodes", type=int, help="training episodes per row (one collection for all)")
+    ap.add_argument("--updates", type=int, help="predictor updates per row")
+    ap.add_argument("--at", type=int, nargs="+", help="update counts at which every row is evaluated")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes-per-target", type=int, default=24)
     ap.add_argument("--targets", nargs="*", default=None, help="evaluate only these targets (default: all)")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
+    ap.add_argument(
+        "--add-visibility", type=Path, default=None, metavar="JSON",
+        help="instead of a run: add the random-view rows' end-of-episode visibility and the in-view split to an earlier --out, and print it",
+    )
     ap.add_argument(
         "--pose", nargs=5, action="append", default=[], metavar=("NAME", "AZ", "EL", "DIST", "YAW"),
         help="a still row of another pose (camera bot joints), usable in --rows; repeatable",
@@ -156,6 +228,11 @@ def main(argv: list[str] | None = None) -> None:
         help="take ROW's per-episode values from an earlier --out of the same seed as the first row, instead of refitting it",
     )
     args = ap.parse_args(argv)
+    if args.add_visibility is not None:
+        add_visibility(args.add_visibility)
+        return
+    if args.episodes is None or args.updates is None or args.at is None:
+        ap.error("--episodes, --updates and --at are required for a run")
     extra: dict[str, StillRow] = {p[0]: StillRow(p[0], tuple(float(x) for x in p[1:])) for p in args.pose}
     for base_name, pixels in args.shift:
         if base_name not in ROWS:
@@ -169,6 +246,9 @@ def main(argv: list[str] | None = None) -> None:
     result["shifts"] = {name: row.shift for name, row in extra.items() if isinstance(row, ShiftedRow)}
     if args.reference is not None:
         result["reference"] = {"file": args.reference[0], "row": args.reference[1]}
+    rows_by_name = {**ROWS, **extra}
+    random_views = [n for n in result["rows"][1:] if rows_by_name.get(n) is not None and rows_by_name[n].pose is None and not rows_by_name[n].look_at_hand]
+    result["by_view"] = {n: split_by_view(result, n) for n in random_views}
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result))
