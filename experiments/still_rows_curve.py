@@ -63,12 +63,15 @@ def curve(
     targets: tuple[str, ...] | None,
     extra: dict[str, StillRow] | None = None,
     reference: tuple[dict[str, Any], str] | None = None,
+    target_sensors: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Every row's evaluation at every count of ``at``, and the paired differences against the
     first row. ``extra``: still rows of other poses, by name, besides :data:`ROWS`.
     ``reference``: (an earlier curve's result, one of its rows): that row's per-episode values,
     taken as the first row (it must be the same seed, evaluation episodes and counts; every
-    digest is checked), so that a probe need not refit a row it has already measured."""
+    digest is checked), so that a probe need not refit a row it has already measured.
+    ``target_sensors``: the predictor's targets instead of the preset's (which sensors a view
+    lets it read)."""
     rows_by_name = {**ROWS, **(extra or {})}
     unknown = [n for n in names if n not in rows_by_name]
     if unknown or len(names) < (1 if reference else 2):
@@ -76,6 +79,8 @@ def curve(
     if sorted(set(at)) != sorted(at) or not all(0 < n <= updates for n in at):
         raise SystemExit(f"--at: distinct update counts in 1..{updates} (got {at})")
     cfg = preset_config(preset)
+    if target_sensors:
+        cfg = dataclasses.replace(cfg, env=cfg.env.replace(target_sensors=tuple(target_sensors)))
     rows = [rows_by_name[n] for n in names]
     points: dict[int, dict[str, Any]] = {n: {} for n in at}
 
@@ -112,6 +117,7 @@ def curve(
                 differences[n][f"{first} - {other}: {target}"] = paired_t(rec["end_L"], theirs["end_L"])
     return {
         "preset": preset,
+        "target_sensors": list(cfg.env.target_sensors),
         "rows": names,
         "episodes": episodes,
         "updates": updates,
@@ -145,14 +151,19 @@ def split_by_view(result: dict[str, Any], row: str) -> dict[str, Any]:
     return out
 
 
-def end_visibility(preset: str, row: StillRow, seed: int, episodes_per_target: int, targets: tuple[str, ...] | None) -> dict[str, Any]:
+def end_visibility(
+    preset: str, row: StillRow, seed: int, episodes_per_target: int, targets: tuple[str, ...] | None, target_sensors: list[str] | None = None
+) -> dict[str, Any]:
     """Per target, whether the target is in ``row``'s view at the end of each held-out episode
     (and the episodes' digests): the held-out episodes played with the still camera and an
     untrained predictor, for a result written before the curves kept it."""
     from looking.env.gym import LookAtEnv
     from looking.learner import Learner
 
-    row_cfg = dataclasses.replace(row.config(preset_config(preset)), seed=seed)
+    base = preset_config(preset)
+    if target_sensors:
+        base = dataclasses.replace(base, env=base.env.replace(target_sensors=tuple(target_sensors)))
+    row_cfg = dataclasses.replace(row.config(base), seed=seed)
     env = LookAtEnv(row_cfg.env)
     bounds = env.task.sensors.bounds
     env.close()
@@ -188,7 +199,7 @@ def add_visibility(path: Path) -> None:
     if not random_rows:
         raise SystemExit(f"{path}: no random-view row among {result['rows']}")
     targets = tuple(next(iter(next(iter(result["points"].values())).values())))
-    seen = end_visibility(result["preset"], ROWS["random"], result["seed"], result["episodes_per_target"], targets)
+    seen = end_visibility(result["preset"], ROWS["random"], result["seed"], result["episodes_per_target"], targets, result.get("target_sensors"))
     for by_row in result["points"].values():
         for name in random_rows:
             for target, rec in by_row[name].items():
@@ -210,6 +221,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes-per-target", type=int, default=24)
     ap.add_argument("--targets", nargs="*", default=None, help="evaluate only these targets (default: all)")
+    ap.add_argument("--target-sensors", nargs="+", default=None, help="the predictor's target sensors instead of the preset's")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     ap.add_argument(
         "--add-visibility", type=Path, default=None, metavar="JSON",
@@ -241,7 +253,7 @@ def main(argv: list[str] | None = None) -> None:
         extra[f"{base_name}-s{pixels}"] = ShiftedRow(f"{base_name}-s{pixels}", base.pose, base.look_at_hand, shift=int(pixels))
     targets = tuple(args.targets) if args.targets else None
     reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1])
-    result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference)
+    result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference, args.target_sensors)
     result["poses"] = {name: list(row.pose) for name, row in extra.items() if row.pose is not None}
     result["shifts"] = {name: row.shift for name, row in extra.items() if isinstance(row, ShiftedRow)}
     if args.reference is not None:
