@@ -79,8 +79,8 @@ def curve(
     if sorted(set(at)) != sorted(at) or not all(0 < n <= updates for n in at):
         raise SystemExit(f"--at: distinct update counts in 1..{updates} (got {at})")
     cfg = preset_config(preset)
-    if target_sensors:
-        cfg = dataclasses.replace(cfg, env=cfg.env.replace(target_sensors=tuple(target_sensors)))
+    if target_sensors:  # the agent's per-target reward contrast goes with the preset's targets; still rows have no reward
+        cfg = dataclasses.replace(cfg, env=cfg.env.replace(target_sensors=tuple(target_sensors)), agent=dataclasses.replace(cfg.agent, reward_contrast=()))
     rows = [rows_by_name[n] for n in names]
     points: dict[int, dict[str, Any]] = {n: {} for n in at}
 
@@ -162,7 +162,7 @@ def end_visibility(
 
     base = preset_config(preset)
     if target_sensors:
-        base = dataclasses.replace(base, env=base.env.replace(target_sensors=tuple(target_sensors)))
+        base = dataclasses.replace(base, env=base.env.replace(target_sensors=tuple(target_sensors)), agent=dataclasses.replace(base.agent, reward_contrast=()))
     row_cfg = dataclasses.replace(row.config(base), seed=seed)
     env = LookAtEnv(row_cfg.env)
     bounds = env.task.sensors.bounds
