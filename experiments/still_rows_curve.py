@@ -78,6 +78,13 @@ def curve(
         raise SystemExit(f"--rows: give two or more of {', '.join(rows_by_name)} (got {names})")
     if sorted(set(at)) != sorted(at) or not all(0 < n <= updates for n in at):
         raise SystemExit(f"--at: distinct update counts in 1..{updates} (got {at})")
+    if reference is not None:  # checked before any work
+        earlier = reference[0]
+        if (earlier["preset"], earlier["seed"], earlier["episodes_per_target"]) != (preset, seed, episodes_per_target):
+            raise SystemExit(f"--reference: preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes_per_target']} episodes per target; not {preset}, {seed}, {episodes_per_target}")
+        missing = [n for n in at if reference[1] not in earlier["points"].get(str(n), {})]
+        if missing:
+            raise SystemExit(f"--reference has no row {reference[1]!r} after {missing} updates")
     cfg = preset_config(preset)
     if target_sensors:  # the agent's per-target reward contrast goes with the preset's targets; still rows have no reward
         cfg = dataclasses.replace(cfg, env=cfg.env.replace(target_sensors=tuple(target_sensors)), agent=dataclasses.replace(cfg.agent, reward_contrast=()))
@@ -97,13 +104,8 @@ def curve(
         train_still_rows(cfg, rows, episodes, updates, seed, Path(tmp), progress=True, after_update=after_update)
     if reference is not None:
         earlier, ref_name = reference
-        if (earlier["preset"], earlier["seed"], earlier["episodes_per_target"]) != (preset, seed, episodes_per_target):
-            raise SystemExit(f"--reference: preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes_per_target']} episodes per target; not {preset}, {seed}, {episodes_per_target}")
         for n in at:
-            row = earlier["points"].get(str(n), {}).get(ref_name)
-            if row is None:
-                raise SystemExit(f"--reference has no row {ref_name!r} after {n} updates")
-            points[n] = {ref_name: row, **points[n]}
+            points[n] = {ref_name: earlier["points"][str(n)][ref_name], **points[n]}
         names = [ref_name, *names]
     differences: dict[int, dict[str, Any]] = {}
     first = names[0]

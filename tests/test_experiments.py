@@ -56,6 +56,27 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     assert len(blind["end_L"]) == 2 and blind["hand_digest"] == near["hand_digest"]  # the same episodes
     assert "### after 2 updates" in text and "- blind - near: wrist_flexion:" in text
 
+    # A probe row (the random view with another shift) against the first curve's Blind, not
+    # refitted; the difference split by whether the random view shows the target at the end.
+    probe = tmp_path / "probe.json"
+    _run(
+        "still_rows_curve.py", "--preset", "smoke", "--rows", "random-s4", "--shift", "random", "4", "--episodes", "1",
+        "--updates", "2", "--at", "1", "2", "--episodes-per-target", "2", "--targets", "wrist_flexion",
+        "--reference", str(out), "blind", "--out", str(probe),
+    )
+    result = json.loads(probe.read_text())
+    assert result["rows"] == ["blind", "random-s4"] and result["shifts"] == {"random-s4": 4}
+    assert result["points"]["2"]["blind"] == json.loads(out.read_text())["points"]["2"]["blind"]
+    split = result["by_view"]["random-s4"]["2"]["wrist_flexion"]
+    seen = result["points"]["2"]["random-s4"]["wrist_flexion"]["end_visible"]
+    assert set(split) == {"in view", "out of view"} and len(seen) == 2
+    proc = subprocess.run(
+        [sys.executable, str(EXPERIMENTS / "still_rows_curve.py"), "--preset", "smoke", "--rows", "random", "--episodes", "1", "--updates", "2",
+         "--at", "2", "--seed", "1", "--episodes-per-target", "2", "--reference", str(out), "blind"],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )
+    assert proc.returncode != 0 and "--reference: preset smoke, seed 0" in proc.stderr  # another seed's episodes are refused
+
 
 def test_subject_in_view_measures_every_subject_and_its_targets():
     import json
