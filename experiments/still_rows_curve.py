@@ -6,10 +6,18 @@ servoed view, Oracle poses), fits each row's predictor as its own job would
 on the same held-out episodes (training seed + 10,000, the table's). Prints, per count and
 target, each row's mean end L (nats of TD cross-entropy) and the paired difference of every
 row against the first (paired t on the same episodes, every hand digest checked). Writes the
-per-episode end L and digests with the tests to ``--out`` (JSON).
+per-episode end L, digests and end-of-episode visibility with the tests to ``--out`` (JSON);
+for a random-view row, the difference is also split by whether its view shows the target at the
+episode's end.
+
+Probe rows change the predictor, not the camera (``--shift``, ``--variant``), and
+``--reference`` takes a row already measured on the same seed instead of refitting it:
 
     python experiments/still_rows_curve.py --preset cpu-paper --rows blind random --episodes 800 \\
         --updates 12000 --at 3000 6000 12000 --seed 12 --out curve.json
+    python experiments/still_rows_curve.py --preset cpu-paper --rows random-lr3e-4 \\
+        --variant random-lr3e-4 random learning_rate=3e-4 --episodes 800 --updates 12000 \\
+        --at 3000 6000 12000 --seed 12 --reference curve.json blind
 """
 
 from __future__ import annotations
@@ -32,16 +40,31 @@ from looking.presets import preset_config
 
 
 @dataclasses.dataclass(frozen=True)
-class ShiftedRow(StillRow):
-    """A probe's variant of a still row: the same camera, its predictor trained with another
-    random-shift augmentation (``PredictorConfig.augment_shift``, pixels). Not a Table 1 row:
-    the table's rows differ only in where the camera looks."""
+class VariantRow(StillRow):
+    """A probe's variant of a still row: the same camera, its predictor configured otherwise
+    (``predictor``: ``PredictorConfig`` fields and values, e.g. ``augment_shift`` or
+    ``learning_rate``). Not a Table 1 row: the table's rows differ only in where the camera
+    looks."""
 
-    shift: int = 0
+    predictor: tuple[tuple[str, Any], ...] = ()
 
     def config(self, base: Any) -> Any:
         cfg = super().config(base)
-        return dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, augment_shift=self.shift))
+        return dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, **dict(self.predictor)))
+
+
+def predictor_setting(text: str) -> tuple[str, Any]:
+    """``FIELD=VALUE`` of ``PredictorConfig``, the value typed as the field's default
+    (``torso_channels=16,32,32``, ``learning_rate=3e-4``)."""
+    from looking.config import PredictorConfig
+
+    name, sep, value = text.partition("=")
+    default = getattr(PredictorConfig(), name, None) if sep else None
+    if default is None:
+        raise SystemExit(f"--variant: {text!r} is not FIELD=VALUE of a PredictorConfig field")
+    if isinstance(default, tuple):
+        return name, tuple(int(v) for v in value.split(",") if v)
+    return name, type(default)(value)
 
 
 ROWS = {
@@ -80,14 +103,23 @@ def curve(
         raise SystemExit(f"--at: distinct update counts in 1..{updates} (got {at})")
     if reference is not None:  # checked before any work
         earlier = reference[0]
-        if (earlier["preset"], earlier["seed"], earlier["episodes_per_target"]) != (preset, seed, episodes_per_target):
-            raise SystemExit(f"--reference: preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes_per_target']} episodes per target; not {preset}, {seed}, {episodes_per_target}")
+        mine = (preset, seed, episodes, episodes_per_target)
+        if (earlier["preset"], earlier["seed"], earlier["episodes"], earlier["episodes_per_target"]) != mine:
+            raise SystemExit(
+                f"--reference: preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes']} training episodes, "
+                f"{earlier['episodes_per_target']} per target held out; not {', '.join(map(str, mine))}"
+            )
         missing = [n for n in at if reference[1] not in earlier["points"].get(str(n), {})]
         if missing:
             raise SystemExit(f"--reference has no row {reference[1]!r} after {missing} updates")
     cfg = preset_config(preset)
     if target_sensors:  # the agent's per-target reward contrast goes with the preset's targets; still rows have no reward
         cfg = dataclasses.replace(cfg, env=cfg.env.replace(target_sensors=tuple(target_sensors)), agent=dataclasses.replace(cfg.agent, reward_contrast=()))
+    if reference is not None:
+        evaluated = set(targets or cfg.env.target_sensors)
+        theirs = {t for n in at for t in reference[0]["points"][str(n)][reference[1]]}
+        if theirs != evaluated:
+            raise SystemExit(f"--reference evaluated {sorted(theirs)}; this run evaluates {sorted(evaluated)} (give the same --targets)")
     rows = [rows_by_name[n] for n in names]
     points: dict[int, dict[str, Any]] = {n: {} for n in at}
 
@@ -197,7 +229,7 @@ def add_visibility(path: Path) -> None:
     """:func:`end_visibility` for every random-view row of the result at ``path`` (the same
     view for each: the reset draw), written into it with the in-view split."""
     result = json.loads(path.read_text())
-    random_rows = [n for n in result["rows"][1:] if n == "random" or n.startswith("random-s")]
+    random_rows = [n for n in result["rows"][1:] if n == "random" or n.startswith("random-")]
     if not random_rows:
         raise SystemExit(f"{path}: no random-view row among {result['rows']}")
     targets = tuple(next(iter(next(iter(result["points"].values())).values())))
@@ -238,6 +270,10 @@ def main(argv: list[str] | None = None) -> None:
         help="a probe row ROW-sPIXELS: ROW's camera, its predictor's random shift PIXELS (usable in --rows); repeatable",
     )
     ap.add_argument(
+        "--variant", nargs="+", action="append", default=[], metavar="NAME ROW FIELD=VALUE",
+        help="a probe row NAME: ROW's camera, its predictor with these PredictorConfig settings (usable in --rows); repeatable",
+    )
+    ap.add_argument(
         "--reference", nargs=2, default=None, metavar=("JSON", "ROW"),
         help="take ROW's per-episode values from an earlier --out of the same seed as the first row, instead of refitting it",
     )
@@ -252,12 +288,20 @@ def main(argv: list[str] | None = None) -> None:
         if base_name not in ROWS:
             raise SystemExit(f"--shift: {base_name!r} is not one of {', '.join(ROWS)}")
         base = ROWS[base_name]
-        extra[f"{base_name}-s{pixels}"] = ShiftedRow(f"{base_name}-s{pixels}", base.pose, base.look_at_hand, shift=int(pixels))
+        extra[f"{base_name}-s{pixels}"] = VariantRow(f"{base_name}-s{pixels}", base.pose, base.look_at_hand, (("augment_shift", int(pixels)),))
+    for variant in args.variant:
+        if len(variant) < 3:
+            ap.error("--variant NAME ROW FIELD=VALUE [FIELD=VALUE ...]")
+        name, base_name, *settings = variant
+        if base_name not in ROWS:
+            raise SystemExit(f"--variant: {base_name!r} is not one of {', '.join(ROWS)}")
+        base = ROWS[base_name]
+        extra[name] = VariantRow(name, base.pose, base.look_at_hand, tuple(predictor_setting(t) for t in settings))
     targets = tuple(args.targets) if args.targets else None
     reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1])
     result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference, args.target_sensors)
     result["poses"] = {name: list(row.pose) for name, row in extra.items() if row.pose is not None}
-    result["shifts"] = {name: row.shift for name, row in extra.items() if isinstance(row, ShiftedRow)}
+    result["variants"] = {name: dict(row.predictor) for name, row in extra.items() if isinstance(row, VariantRow)}
     if args.reference is not None:
         result["reference"] = {"file": args.reference[0], "row": args.reference[1]}
     rows_by_name = {**ROWS, **extra}

@@ -65,7 +65,7 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
         "--reference", str(out), "blind", "--out", str(probe),
     )
     result = json.loads(probe.read_text())
-    assert result["rows"] == ["blind", "random-s4"] and result["shifts"] == {"random-s4": 4}
+    assert result["rows"] == ["blind", "random-s4"] and result["variants"] == {"random-s4": {"augment_shift": 4}}
     assert result["points"]["2"]["blind"] == json.loads(out.read_text())["points"]["2"]["blind"]
     split = result["by_view"]["random-s4"]["2"]["wrist_flexion"]
     seen = result["points"]["2"]["random-s4"]["wrist_flexion"]["end_visible"]
@@ -75,7 +75,7 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
          "--at", "2", "--seed", "1", "--episodes-per-target", "2", "--reference", str(out), "blind"],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )
-    assert proc.returncode != 0 and "--reference: preset smoke, seed 0" in proc.stderr  # another seed's episodes are refused
+    assert proc.returncode != 0 and "--reference: preset smoke, seed 0, 1 training episodes" in proc.stderr  # another seed's episodes are refused
 
 
 def test_subject_in_view_measures_every_subject_and_its_targets():
