@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "experiments"
 RESULTS = ROOT / "docs" / "results"
@@ -40,7 +42,7 @@ def test_curve_table_on_a_short_run(tmp_path):
     assert "little_finger_touch" in out or "wrist" in out, out
 
 
-def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episodes(tmp_path):
+def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episodes(tmp_path, monkeypatch):
     out = tmp_path / "curve.json"
     text = _run(
         "still_rows_curve.py", "--preset", "smoke", "--rows", "blind", "near", "--episodes", "1", "--updates", "2",
@@ -70,12 +72,14 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     split = result["by_view"]["random-s4"]["2"]["wrist_flexion"]
     seen = result["points"]["2"]["random-s4"]["wrist_flexion"]["end_visible"]
     assert set(split) == {"in view", "out of view"} and len(seen) == 2
-    proc = subprocess.run(
-        [sys.executable, str(EXPERIMENTS / "still_rows_curve.py"), "--preset", "smoke", "--rows", "random", "--episodes", "1", "--updates", "2",
-         "--at", "2", "--seed", "1", "--episodes-per-target", "2", "--reference", str(out), "blind"],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
-    )
-    assert proc.returncode != 0 and "--reference: preset smoke, seed 0, 1 training episodes" in proc.stderr  # another seed's episodes are refused
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("still_rows_curve", EXPERIMENTS / "still_rows_curve.py")
+    script = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "still_rows_curve", script)  # its dataclasses look their module up
+    spec.loader.exec_module(script)
+    with pytest.raises(SystemExit, match="--reference: preset smoke, seed 0, 1 training episodes"):  # before any work
+        script.curve("smoke", ["random"], 1, 2, [2], 1, 2, None, reference=(json.loads(out.read_text()), "blind"))
 
 
 def test_subject_in_view_measures_every_subject_and_its_targets():
