@@ -118,13 +118,14 @@ def cpu_gripper() -> RunConfig:
 
 
 def cpu_humanoid() -> RunConfig:
-    """``cpu-demo`` with gymnasium's humanoid as the subject: the right elbow and the left knee as
-    targets, a frontal reset at a whole body's distance; it does not learn yet at this scale
+    """``cpu-demo`` with gymnasium's humanoid as the subject: the right shoulder and the abdomen as
+    targets (the joints a still view reads best: the elbow and the knee hardly read from 1.2 m),
+    a frontal reset at a whole body's distance; no seed run with these targets yet
     (docs/results-subjects.md)."""
     base = cpu_demo()
     return dataclasses.replace(
         base,
-        env=dataclasses.replace(base.env, subject="humanoid", target_sensors=("right_elbow", "left_knee"), reset_distance=(0.8, 1.6)),
+        env=dataclasses.replace(base.env, subject="humanoid", target_sensors=("right_shoulder", "abdomen"), reset_distance=(0.8, 1.6)),
         preset="cpu-humanoid",
     )
 
