@@ -153,6 +153,11 @@ def test_viewpoints_and_swapped_target():
     above = {"end_camera_pos": rng.normal([0.1, 0, 0.5], 0.02, (24, 3)).tolist()}
     assert bh.viewpoints(side, above, permutations=300)["holds"]
     assert not bh.viewpoints(side, {"end_camera_pos": rng.normal([0.5, 0, 0.1], 0.02, (24, 3)).tolist()}, permutations=300)["holds"]
+    # One corner for both targets, half the episodes 0.1 mm off: significant, and the same place.
+    corner = [[1.215, 0.264, 0.786]] * 24
+    nudged = corner[:12] + [[1.215, 0.2641, 0.786]] * 12
+    res = bh.viewpoints({"end_camera_pos": corner}, {"end_camera_pos": nudged}, permutations=300)
+    assert res["p"] < 0.05 and not res["holds"]
     own = {"end_L": (3.0 + rng.normal(0, 0.1, 24)).tolist()}
     worse = {"end_L": (np.array(own["end_L"]) + 0.3 + rng.normal(0, 0.05, 24)).tolist()}
     res = bh.swapped_target(own, worse)

@@ -240,16 +240,26 @@ def fovea_pull(left: dict[str, Any], right: dict[str, Any], left_offset: float, 
     }
 
 
+#: The smallest energy distance (metres) counted as different viewpoints: two places 1 cm apart.
+#: Policies that park the camera in one corner of its range end every episode there to the
+#: stored precision (0.1 mm), so a permutation test alone calls two targets' corners
+#: "different" when a few episodes differ in the fourth decimal (cpu-gripper seed 79,
+#: 2026-12-24: both targets at one corner, energy distance 1e-5 m, p = 0.0005).
+MIN_VIEWPOINT_ENERGY_M = 0.02
+
+
 def viewpoints(a: dict[str, Any], b: dict[str, Any], alpha: float = 0.05, permutations: int = 2000) -> dict[str, Any]:
     """Figure 8's claim for two targets: their end camera positions come from different
-    distributions (energy-distance permutation test)."""
+    distributions (energy-distance permutation test, p < ``alpha``), and differ by at least
+    :data:`MIN_VIEWPOINT_ENERGY_M` (for two points, an energy distance of twice the distance
+    between them)."""
     pa, pb = np.asarray(a["end_camera_pos"], float), np.asarray(b["end_camera_pos"], float)
     test = energy_distance_test(pa, pb, permutations=permutations)
     return {
         "mean_pos": [pa.mean(axis=0).tolist(), pb.mean(axis=0).tolist()],
         "spread_m": [float(np.linalg.norm(pa - pa.mean(0), axis=1).mean()), float(np.linalg.norm(pb - pb.mean(0), axis=1).mean())],
         **test,
-        "holds": bool(test["p"] < alpha),
+        "holds": bool(test["p"] < alpha and test["energy_distance"] >= MIN_VIEWPOINT_ENERGY_M),
     }
 
 
