@@ -53,6 +53,15 @@ class VariantRow(StillRow):
         return dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, **dict(self.predictor)))
 
 
+def probe_config(preset: str, target_sensors: list[str] | tuple[str, ...] | None = None) -> Any:
+    """The preset's config, with the predictor's targets replaced where given (the agent's
+    per-target reward contrast goes with the preset's targets; still rows have no reward)."""
+    cfg = preset_config(preset)
+    if not target_sensors:
+        return cfg
+    return dataclasses.replace(cfg, env=cfg.env.replace(target_sensors=tuple(target_sensors)), agent=dataclasses.replace(cfg.agent, reward_contrast=()))
+
+
 def predictor_setting(text: str) -> tuple[str, Any]:
     """``FIELD=VALUE`` of ``PredictorConfig``, the value typed as the field's default
     (``torso_channels=16,32,32``, ``learning_rate=3e-4``)."""
@@ -112,9 +121,7 @@ def curve(
         missing = [n for n in at if reference[1] not in earlier["points"].get(str(n), {})]
         if missing:
             raise SystemExit(f"--reference has no row {reference[1]!r} after {missing} updates")
-    cfg = preset_config(preset)
-    if target_sensors:  # the agent's per-target reward contrast goes with the preset's targets; still rows have no reward
-        cfg = dataclasses.replace(cfg, env=cfg.env.replace(target_sensors=tuple(target_sensors)), agent=dataclasses.replace(cfg.agent, reward_contrast=()))
+    cfg = probe_config(preset, target_sensors)
     if reference is not None:
         evaluated = set(targets or cfg.env.target_sensors)
         theirs = {t for n in at for t in reference[0]["points"][str(n)][reference[1]]}
@@ -194,10 +201,7 @@ def end_visibility(
     from looking.env.gym import LookAtEnv
     from looking.learner import Learner
 
-    base = preset_config(preset)
-    if target_sensors:
-        base = dataclasses.replace(base, env=base.env.replace(target_sensors=tuple(target_sensors)), agent=dataclasses.replace(base.agent, reward_contrast=()))
-    row_cfg = dataclasses.replace(row.config(base), seed=seed)
+    row_cfg = dataclasses.replace(row.config(probe_config(preset, target_sensors)), seed=seed)
     env = LookAtEnv(row_cfg.env)
     bounds = env.task.sensors.bounds
     env.close()
@@ -229,7 +233,8 @@ def add_visibility(path: Path) -> None:
     """:func:`end_visibility` for every random-view row of the result at ``path`` (the same
     view for each: the reset draw), written into it with the in-view split."""
     result = json.loads(path.read_text())
-    random_rows = [n for n in result["rows"][1:] if n == "random" or n.startswith("random-")]
+    # written by runs since 2026-12-24; for earlier files, the random row and its shift variants
+    random_rows = result.get("random_views") or [n for n in result["rows"][1:] if n == "random" or n.startswith("random-s")]
     if not random_rows:
         raise SystemExit(f"{path}: no random-view row among {result['rows']}")
     targets = tuple(next(iter(next(iter(result["points"].values())).values())))
@@ -305,8 +310,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.reference is not None:
         result["reference"] = {"file": args.reference[0], "row": args.reference[1]}
     rows_by_name = {**ROWS, **extra}
-    random_views = [n for n in result["rows"][1:] if rows_by_name.get(n) is not None and rows_by_name[n].pose is None and not rows_by_name[n].look_at_hand]
-    result["by_view"] = {n: split_by_view(result, n) for n in random_views}
+    result["random_views"] = [n for n in result["rows"][1:] if n in rows_by_name and rows_by_name[n].pose is None and not rows_by_name[n].look_at_hand]
+    result["by_view"] = {n: split_by_view(result, n) for n in result["random_views"]}
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result))

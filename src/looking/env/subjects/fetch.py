@@ -14,10 +14,10 @@ What we fix, and why:
 - **The arm's joints are limited to a workspace about its home pose** (straight ahead): the
   shoulder, upper arm and elbow tremble within ±0.02 rad, the forearm roll and wrist flex move
   within ±0.35 rad, the wrist roll through a half turn (the jaw looks the same turned by half a
-  turn, so a roll over a whole turn could be read from pixels only up to that half). The Perlin driver's targets spend much
-  of an episode at the ends of their ranges, and with the arm freer (±0.15 to ±0.3 rad, until
-  2026-12-24) the gripper wandered a median 0.44 m from the point the camera circles; now about
-  0.1 m, as the hand's palm moves with its wrist.
+  turn, so a roll over a whole turn could be read from pixels only up to that half). The Perlin
+  driver's targets spend much of an episode at the ends of their ranges, and with the arm freer
+  (±0.15 to ±0.3 rad, until 2026-12-24) the gripper wandered a median 0.44 m from the point the
+  camera circles; now about 0.1 m, as the hand's palm moves with its wrist.
 """
 
 from __future__ import annotations
