@@ -113,6 +113,8 @@ def cpu_gripper() -> RunConfig:
             target_sensors=("gripper_opening", "wrist_roll"),
             reset_azimuth=(math.pi / 2 - quarter, math.pi / 2 + quarter),
         ),
+        # 70,000 steps passed both targets on one seed of three (docs/results-subjects.md).
+        total_env_steps=120_000,
         preset="cpu-gripper",
     )
 
