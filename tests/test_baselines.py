@@ -83,3 +83,62 @@ def test_an_oracle_sweep_splits_over_processes(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(baselines, "ORACLE_POSES", poses)
     main(["baseline", "oracle", "--poses", "1", "--out", str(tmp_path / "o3"), "--no-progress"])
     assert json.loads(capsys.readouterr().out) == {"out": str(tmp_path / "o3"), "method": "oracle", "poses_done": [1], "poses_left": [0, 2]}
+
+
+def test_the_agents_end_view_is_the_medoid_episodes_pose_and_needs_end_poses():
+    """Per target, the pose of the episode whose end position is nearest all the others: with
+    two ends at one corner and one far away, a corner's pose (a per-joint mean would fall in
+    between, a pose the agent never took). An evaluation without end poses gets a clear error."""
+    from looking.evaluation import baselines
+
+    corner, far = [3.1, 0.0, 0.2, 0.1], [0.0, 1.2, 0.6, -0.2]
+    ours = {
+        "per_target": {
+            "a": {"end_camera_pos": [[1.0, 0.0, 0.0], [0.0, 0.0, 2.0], [1.0, 0.0, 0.01]], "end_pose": [corner, far, corner]},
+            "b": {"end_camera_pos": [[0.0, 0.0, 2.0]], "end_pose": [far]},
+        }
+    }
+    assert baselines.agent_end_poses(ours) == {"a": tuple(corner), "b": tuple(far)}
+    assert baselines.agent_end_poses(ours, targets=("b",)) == {"b": tuple(far)}
+    del ours["per_target"]["a"]["end_pose"]
+    with pytest.raises(ValueError, match="has no end_pose"):
+        baselines.agent_end_poses(ours)
+
+
+def test_the_oracle_takes_an_agent_view_as_a_pose_when_it_is_best(tmp_path, monkeypatch):
+    """The still job with agent views: each is a row of the one-hand collection; two targets
+    ending at one pose share one fit (two files); the Oracle's per-target choice spans the
+    sweep and the agent views, and its result keeps each view's episodes beside the sweep's best."""
+    from looking.evaluation import baselines, still_rows
+
+    poses = baselines.ORACLE_POSES[:2]
+    view = (3.1, 0.0, 0.2, 0.0)
+    fitted: list[list[str]] = []
+
+    def fake_train(base, rows, episodes, updates, seed, state_dir, progress):
+        fitted.append([r.name for r in rows])
+        return {r.name: r for r in rows}
+
+    def fake_result(cfg, learner, episodes_per_target, seed):
+        # a is read best from the agent view, b from sweep pose 1
+        end = {"a": 1.0 if learner.name.startswith("agent") else 2.0 + (learner.name == "pose-1"), "b": 1.5 - 0.5 * (learner.name == "pose-1")}
+        return {
+            "per_target": {s: {"end_L": [v, v + 0.1], "hand_digest": [7.0, 8.0]} for s, v in end.items()},
+            "summary": {s: {"end_L": v + 0.05} for s, v in end.items()},
+            "env_steps": 10,
+            "updates": 2,
+            "pose": list(cfg.env.camera_pose),
+        }
+
+    monkeypatch.setattr(still_rows, "train_still_rows", fake_train)
+    monkeypatch.setattr(baselines, "_fixed_pose_result", fake_result)
+    blind, oracle = tmp_path / "blind", tmp_path / "oracle"
+    baselines.run_still_rows(PRESETS["smoke"], "foveal", 0, blind, oracle, 2, False, poses, agent_poses={"a": view, "b": view})
+    assert fitted == [["blind", "pose-0", "pose-1", "agent-a"]]  # one fit for the view both targets share
+    assert sorted(p.name for p in (oracle / "poses").iterdir()) == ["0.json", "1.json", "agent-a.json", "agent-b.json"]
+    result = json.loads((oracle / "eval" / "agent.json").read_text())
+    assert result["best_pose"]["a"] == {"pose_index": "agent-a", "pose": list(view)}
+    assert result["best_pose"]["b"]["pose_index"] == 1
+    assert result["per_target"]["a"]["end_L"] == [1.0, 1.1] and result["env_steps"] == 30  # the shared fit counted once
+    a = result["agent_views"]["a"]
+    assert a["end_L"] == [1.0, 1.1] and a["sweep_best"] == {"pose_index": 0, "end_L": [2.0, 2.1], "hand_digest": [7.0, 8.0]}

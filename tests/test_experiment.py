@@ -25,9 +25,16 @@ def test_plan_lists_every_run_the_table_and_figures_need():
     jobs = plan("table1", base, seeds=2)
     names = [j.name for j in jobs]
     assert len(names) == 2 * 2 * 4 and "still-conventional-s0" in names and "ours-foveal-s1" in names
-    # Blind and the Oracle's poses are one job that watches one hand, writing both rows' directories
+    # Blind and the Oracle's poses are one job that watches one hand, writing both rows' directories;
+    # it needs Ours (its end views are Oracle poses), listed before it, and starts only once Ours is done
     still = next(j for j in jobs if j.name == "still-foveal-s1")
     assert still.method == "still" and still.still_directories == ("blind-foveal-s1", "oracle-foveal-s1")
+    assert still.needs == ("ours-foveal-s1",) and names.index("ours-foveal-s1") < names.index("still-foveal-s1")
+    from looking.experiment import next_ready
+
+    pending = [still, next(j for j in jobs if j.name == "random-foveal-s1")]
+    assert next_ready(pending, set()).name == "random-foveal-s1"
+    assert next_ready(pending[:1], set()) is None and next_ready(pending[:1], {"ours-foveal-s1"}) is still
     noise = plan("noise", base, seeds=1, alphas=(0.0, 0.4))
     assert [j.base.env.sensor_noise_alpha for j in noise] == [0.0, 0.4]
     assert all(j.base.env.camera.kind == "conventional" and j.base.env.camera.resolution == 47 for j in noise)
@@ -64,15 +71,23 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
             "table1", exp, "smoke", 1, episodes_per_target=1, progress=False, report=False, overrides=OVERRIDES, cameras=("foveal",)
         )
     done = {p.parent.parent.name: p.stat().st_mtime_ns for p in exp.glob("*/eval/agent.json")}
-    assert set(done) == {"blind-foveal-s0", "oracle-foveal-s0", "random-foveal-s0", "geometric-foveal-s0"}
-    assert not (exp / "oracle-foveal-s0" / "partial").exists()  # the still rows' collection is removed once written
+    assert set(done) == {"random-foveal-s0", "geometric-foveal-s0"}  # Ours failed; the still job waits for it
     monkeypatch.setattr(experiment_module, "run_baseline", real)
     main(["experiment", "table1", "--out", str(exp), "--cameras", "foveal", "--no-report", *TINY])
     results = {p.parent.parent.name: p for p in exp.glob("*/eval/agent.json")}
     assert set(results) == {f"{m}-foveal-s0" for m in ("blind", "random", "geometric", "ours", "oracle")}
     assert all(results[k].stat().st_mtime_ns == t for k, t in done.items()), "finished jobs were run again"
+    assert not (exp / "oracle-foveal-s0" / "partial").exists()  # the still rows' collection is removed once written
     oracle = json.loads(results["oracle-foveal-s0"].read_text())
     assert len(oracle["poses"]) == 2 and set(oracle["best_pose"]) == set(oracle["per_target"])
+    # Ours' typical end view of every target is a still pose of the Oracle's, on the same episodes
+    ours = json.loads(results["ours-foveal-s0"].read_text())
+    assert set(oracle["agent_views"]) == set(ours["per_target"])
+    for target, view in oracle["agent_views"].items():
+        assert view["pose"] == pytest.approx(baselines.agent_end_poses(ours)[target], abs=1e-4)
+        assert view["hand_digest"] == ours["per_target"][target]["hand_digest"] == view["sweep_best"]["hand_digest"]
+    best = {t: b["pose_index"] for t, b in oracle["best_pose"].items()}
+    assert all(k in (0, 1) or k.startswith("agent-") for k in best.values())
     status = json.loads((exp / "experiment.json").read_text())["jobs"]
     assert status["still-foveal-s0"] == "done"
     for name, path in results.items():

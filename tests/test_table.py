@@ -176,3 +176,35 @@ def test_a_run_judged_by_its_weight_average_enters_the_table_with_that_evaluatio
     write(plain, "agent.json", "agent", None)
     found = {Path(r["path"]).parent.parent.name: r["policy"] for r in find_results([tmp_path])}
     assert found == {"averaged": "ema", "plain": "agent"}
+
+
+def test_agent_view_steps_pair_ours_and_the_sweep_with_the_agents_still_view(tmp_path):
+    """Ours − the still camera at Ours' end view, and the sweep's best − that view, on each
+    target's own episodes pooled over seeds; episodes that differ are refused."""
+    from looking.analysis.table import agent_view_markdown, agent_view_steps
+
+    rng = np.random.default_rng(1)
+    results = []
+    for seed in (4, 5):
+        base = rng.normal(3.0, 1.0, size=5)
+        digest = list(rng.uniform(0, 100, size=5))
+        ours = _result("ours", "foveal", seed, {"a": list(base + 0.4 + rng.normal(0.0, 0.01, size=5))})
+        ours["per_target"]["a"]["hand_digest"] = digest
+        view = {"pose": [0.0, 0.0, 0.2, 0.0], "end_L": list(base), "hand_digest": digest, "sweep_best": {"pose_index": 0, "end_L": list(base - 0.2 + rng.normal(0.0, 0.01, size=5)), "hand_digest": digest}}
+        oracle = _result("oracle", "foveal", seed, {"a": list(base - 0.2)}) | {"agent_views": {"a": view}}
+        results += [ours, oracle]
+    steps = {(s.upper, s.sensor): s for s in agent_view_steps(results)}
+    assert set(steps) == {("ours", "a"), ("sweep", "a")}
+    assert steps[("ours", "a")].test["mean_diff"] == pytest.approx(0.4, abs=0.02) and steps[("ours", "a")].test["n"] == 10
+    assert steps[("sweep", "a")].test["mean_diff"] == pytest.approx(-0.2, abs=0.02) and steps[("sweep", "a")].seeds == [4, 5]
+    md = agent_view_markdown(list(steps.values()))
+    assert "| Ours − still at Ours' end view (f) | **+0.4" in md and "The sweep's best still pose − still at Ours' end view (f)" in md
+    assert agent_view_steps([r for r in results if r["method"] == "ours"]) == []  # no agent views, no steps
+    from looking.analysis.report import _write_table1
+
+    files: list[Path] = []
+    table_md, _, _ = _write_table1(results, results, tmp_path, files)
+    assert "The Oracle's agent views" in table_md and tmp_path / "table1_agent_views.json" in files
+    results[0]["per_target"]["a"]["hand_digest"] = digest[::-1]
+    with pytest.raises(ValueError, match="not the same evaluation episodes"):
+        agent_view_steps(results)

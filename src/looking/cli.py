@@ -587,7 +587,8 @@ def experiment(
         num_worlds: worlds per warp run.
         targets: demo: the targets that must pass for the effect to count as observed and in
             the time to effect (default: all the preset's; e.g. wrist_flexion wrist_deviation
-            for a five-target preset).
+            for a five-target preset). table1: the targets whose Ours end view becomes a
+            still pose of the Oracle's (one predictor fit each; default all).
         no_baselines: demo: train Ours alone, without the Random and Blind baselines (the
             improvement, behaviour and tracking tests need only Ours' own evaluations).
         no_time_to_effect: demo: skip scanning every milestone for the time to effect (the

@@ -6,7 +6,10 @@ Experiments (each job is one directory under ``OUT``; a job is done when it hold
 * ``table1``: Blind, Random, Geometric, Ours and Oracle for each camera and seed. Blind and
   the Oracle's poses are one job, ``still-CAMERA-sSEED``, that plays their episodes once and
   fits each row's predictor (:mod:`looking.evaluation.still_rows`); it writes the
-  ``blind-`` and ``oracle-`` directories as those baselines alone would.
+  ``blind-`` and ``oracle-`` directories as those baselines alone would. It runs after
+  Ours: besides its sweep, the Oracle has Ours' typical end view of each target (``targets``)
+  as a still pose (:func:`~looking.evaluation.baselines.agent_end_poses`), so Table 1 can tell
+  a worse view from a worse predictor at a good one.
 * ``noise``: Ours at sensor noise alpha in ``alphas`` (figure 5; the paper used a
   conventional 47 x 47 camera).
 * ``fovea``: Ours with the fovea at horizontal offsets ``offsets`` (figure 7).
@@ -82,6 +85,9 @@ class Job:
     camera: str
     seed: int
     base: RunConfig
+    needs: tuple[str, ...] = ()
+    """Jobs whose results this one reads (``table1``'s still job reads Ours' end views): it
+    starts only once they are done, in process and as Ray tasks alike."""
 
     @property
     def directory(self) -> str:
@@ -127,10 +133,11 @@ def plan(
     for seed in seed_range(first_seed, seeds):
         if experiment == "table1":
             for camera in cameras:
-                # Blind and every Oracle pose watch one hand: one job (evaluation/still_rows.py).
-                jobs.append(Job(f"still-{camera}-s{seed}", "still", camera, seed, base))
                 for method in ("random", "geometric", "ours"):
                     jobs.append(Job(f"{method}-{camera}-s{seed}", method, camera, seed, base))
+                # Blind and every Oracle pose watch one hand: one job (evaluation/still_rows.py),
+                # after Ours, whose typical end view per target is one of the Oracle's poses.
+                jobs.append(Job(f"still-{camera}-s{seed}", "still", camera, seed, base, needs=(f"ours-{camera}-s{seed}",)))
         elif experiment == "noise":
             camera = dataclasses.replace(env.camera, kind="conventional", resolution=noise_resolution)
             for alpha in alphas:
@@ -163,14 +170,22 @@ def _clear_unstarted(path: Path) -> None:
         shutil.rmtree(path)
 
 
-def _run_job(job: Job, path: Path, episodes_per_target: int, progress: bool) -> dict[str, Any]:
-    """Run (or continue) one job into ``path``; returns where and when it ran."""
+def _run_job(job: Job, path: Path, episodes_per_target: int, progress: bool, targets: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Run (or continue) one job into ``path``; returns where and when it ran. ``targets``
+    (``table1``): the targets whose Ours end view becomes an Oracle pose (default all)."""
     start = time.time()
     if job.method in TRAINED_METHODS:
         _clear_unstarted(path)
     if job.method == "still":
         blind, oracle = (path.parent / d for d in job.still_directories)
-        baselines.run_still_rows(job.base, job.camera, job.seed, blind, oracle, episodes_per_target, progress)
+        agent_poses = None
+        for name in job.needs:
+            ours = path.parent / name / "eval" / "agent.json"
+            if ours.exists():
+                agent_poses = baselines.agent_end_poses(json.loads(ours.read_text()), targets)
+            else:
+                log.warning("%s has no result: the Oracle of %s gets no agent views", ours.parent.parent, job.name)
+        baselines.run_still_rows(job.base, job.camera, job.seed, blind, oracle, episodes_per_target, progress, agent_poses=agent_poses)
     else:
         run_baseline(job.method, job.base, job.camera, job.seed, path, episodes_per_target, progress=progress)
     return {"start": start, "end": time.time(), "host": socket.gethostname(), "pid": os.getpid()}
@@ -204,7 +219,8 @@ def run_experiment(
     stops the sweep: no new job starts, those running finish, then the error is raised;
     rerunning continues from the finished jobs and the runs' checkpoints.
     ``judge_targets`` (``demo``): the targets that must pass for the effect to count as
-    observed and for a milestone to count in the time to effect (default: every target).
+    observed and for a milestone to count in the time to effect (default: every target);
+    (``table1``) the targets whose Ours end view is an Oracle pose (default: every target).
     ``time_to_effect=False`` (``demo``): skip the scan of every milestone (the largest cost
     after training); the tests of the final policy stay.
     """
@@ -247,11 +263,14 @@ def run_experiment(
 
     try:
         if parallel_jobs == 1:
-            for job in todo:
+            for job in todo:  # (the plan lists a job after those it needs)
                 bar.set_postfix_str(job.name)
-                finished(job, _run_job(job, out / job.directory, episodes_per_target, progress))
+                finished(job, _run_job(job, out / job.directory, episodes_per_target, progress, judge_targets))
         elif todo:  # (nothing left to do needs no Ray)
-            _run_parallel(todo, out, episodes_per_target, parallel_jobs, cpus_per_job, ray_address, finished, bar.set_postfix_str)
+            _run_parallel(
+                todo, out, episodes_per_target, parallel_jobs, cpus_per_job, ray_address, finished, bar.set_postfix_str, judge_targets,
+                done={name for name, state in status["jobs"].items() if state == "done"},
+            )
     finally:
         bar.close()
     result: dict[str, Any] = {"out": str(out), "jobs": len(jobs)}
@@ -346,6 +365,11 @@ def jobs_progress(out: Path, jobs: list[Job]) -> str:
     return ", ".join(parts)
 
 
+def next_ready(pending: list[Job], done: set[str]) -> Job | None:
+    """The first of ``pending`` whose every needed job is in ``done``; None when none is."""
+    return next((job for job in pending if set(job.needs) <= done), None)
+
+
 def _run_parallel(
     todo: list[Job],
     out: Path,
@@ -355,11 +379,15 @@ def _run_parallel(
     ray_address: str | None,
     finished: Callable[[Job, dict[str, Any]], None],
     show: Callable[[str], None] = lambda line: None,
+    targets: tuple[str, ...] | None = None,
+    done: set[str] | None = None,
 ) -> None:
     """Run ``todo`` (not empty) as Ray tasks, at most ``parallel_jobs`` at once, calling ``finished``
     as each ends; the first failure stops new submissions and is raised once the running
-    tasks are done. ``show`` gets, every few seconds, where the running jobs are (the tasks
-    run without progress bars of their own: their output would interleave)."""
+    tasks are done. A job starts once every job it ``needs`` is in ``done`` (the jobs
+    finished before) or has finished here. ``show`` gets, every few seconds, where the
+    running jobs are (the tasks run without progress bars of their own: their output would
+    interleave)."""
     import ray
 
     from looking.training.distributed import init_ray
@@ -386,11 +414,17 @@ def _run_parallel(
         error: BaseException | None = None
         shown_at = 0.0
         try:
+            done = set(done or ())
             while pending or running:
-                while pending and error is None and len(running) < parallel_jobs:
-                    job = pending.pop(0)
-                    running[remote_job.remote(job, out / job.directory, episodes_per_target, False)] = job
+                while error is None and len(running) < parallel_jobs:
+                    job = next_ready(pending, done)
+                    if job is None:
+                        break
+                    pending.remove(job)
+                    running[remote_job.remote(job, out / job.directory, episodes_per_target, False, targets)] = job
                 if not running:
+                    if pending and error is None:  # (a plan lists what a job needs: this is a bug)
+                        raise RuntimeError(f"jobs {[j.name for j in pending]} need jobs that are neither done nor planned")
                     break
                 # A timeout, so that Ctrl-C reaches this loop while the jobs run.
                 ready, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
@@ -401,6 +435,7 @@ def _run_parallel(
                     job = running.pop(ref)
                     try:
                         finished(job, ray.get(ref))
+                        done.add(job.name)
                     except ray.exceptions.RayError as exc:
                         log.error("job %s failed: %s", job.name, exc)
                         error = error or exc

@@ -327,8 +327,8 @@ def _rounded(x: Any, digits: int) -> Any:
 
 def demo_episodes(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """A seed's per-episode evidence, compact enough to commit beside its report: for every
-    role and target the episode metrics (5 decimals), the hand digests and the end camera
-    positions, and for the agent and the random-action policy the image tracks (3 decimals)."""
+    role and target the episode metrics (5 decimals), the hand digests, the end camera
+    positions and the camera bot's end poses, and for the agent and the random-action policy the image tracks (3 decimals)."""
     out: dict[str, Any] = {}
     for role, result in results.items():
         per_target = {}
@@ -336,6 +336,8 @@ def demo_episodes(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
             keep = {k: _rounded(rec[k], 5) for k in EPISODE_FIELDS if k in rec}
             keep["hand_digest"] = rec.get("hand_digest")
             keep["end_camera_pos"] = _rounded(rec.get("end_camera_pos", []), 4)
+            if rec.get("end_pose"):
+                keep["end_pose"] = _rounded(rec["end_pose"], 4)
             if role in ("agent", "random_policy"):
                 keep.update({k: _rounded(rec[k], 3) for k in TRACK_FIELDS if k in rec})
             per_target[name] = keep

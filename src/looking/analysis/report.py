@@ -19,6 +19,8 @@ import numpy as np
 from looking.analysis import paper_figures as pf
 from looking.analysis.episodes import record_run_episodes
 from looking.analysis.table import (
+    agent_view_markdown,
+    agent_view_steps,
     build_table,
     camera_label,
     find_results,
@@ -277,6 +279,13 @@ def _write_table1(in_table: list[dict[str, Any]], results: list[dict[str, Any]],
         )
     except ValueError as error:  # results of one seed on different episodes: no paired steps
         steps_md = f"(no paired steps: {error})\n"
+    try:
+        views = agent_view_steps(in_table)
+        if views:
+            steps_md += "\nThe Oracle's agent views (Ours' typical end view of each target as a still pose):\n\n" + agent_view_markdown(views)
+            files.append(_write(out / "table1_agent_views.json", json.dumps([dataclasses.asdict(st) for st in views], indent=2)))
+    except ValueError as error:
+        steps_md += f"\n(no agent-view steps: {error})\n"
     table_md = (
         to_markdown(table, note)
         + "\nPaired steps between neighbouring rows:\n\n"

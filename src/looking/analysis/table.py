@@ -227,6 +227,76 @@ def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[
     return steps
 
 
+#: Row names of the steps about the Oracle's agent views (:func:`agent_view_steps`).
+AGENT_VIEW_ROWS = {"agent_view": "Still at Ours' end view", "sweep": "The sweep's best still pose"}
+
+
+def agent_view_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[Step]:
+    """Where an Oracle result has agent views (``looking experiment table1``: Ours' typical end
+    view of each target as a still pose), two paired tests per camera and target, on that
+    target's evaluation episodes pooled over seeds: Ours − the still camera at Ours' end view
+    (positive: at its own view the moving camera predicts worse than a still one; the paper's
+    second possibility for the gap to the Oracle) and the sweep's best pose − that view
+    (positive: the agent's view is the better still view; negative: it picks a worse one).
+    Refuses episodes whose hand digests differ, as :func:`neighbour_steps` does."""
+    ours = {(camera_label(r), int(r.get("seed", 0))): r for r in results if r["method"] == "ours"}
+    pooled: dict[tuple[str, str, str], tuple[list[int], list[np.ndarray], list[np.ndarray]]] = {}
+    for r in results:
+        if r["method"] != "oracle" or not r.get("agent_views"):
+            continue
+        camera, seed = camera_label(r), int(r.get("seed", 0))
+        for target, view in r["agent_views"].items():
+            view_L, view_d = np.asarray(view["end_L"], float), view.get("hand_digest")
+            pairs = [("sweep", view["sweep_best"])]
+            if (camera, seed) in ours and target in ours[(camera, seed)]["per_target"]:
+                pairs.insert(0, ("ours", ours[(camera, seed)]["per_target"][target]))
+            for upper, rec in pairs:
+                a, da = np.asarray(rec["end_L"], float), rec.get("hand_digest")
+                if a.shape != view_L.shape or da is None or view_d is None or not same_episodes(np.asarray(da, float), np.asarray(view_d, float)):
+                    raise InputError(
+                        f"{upper} and the agent view of {target} ({camera}), seed {seed}: not the same evaluation episodes "
+                        f"({_differing(a, view_L, None if da is None else np.asarray(da, float), None if view_d is None else np.asarray(view_d, float))})"
+                    )
+                seeds, uppers, lowers = pooled.setdefault((camera, upper, target), ([], [], []))
+                seeds.append(seed)
+                uppers.append(a)
+                lowers.append(view_L)
+    steps = []
+    for (camera, upper, target), (seeds, uppers, lowers) in pooled.items():
+        if sum(len(a) for a in uppers) >= 2:
+            steps.append(Step(upper, "agent_view", camera, target, sorted(seeds), paired_t(np.concatenate(uppers), np.concatenate(lowers)), alpha))
+    return steps
+
+
+def agent_view_markdown(steps: list[Step]) -> str:
+    """:func:`agent_view_steps` as a Markdown table (the differences in nats, upper minus the agent view)."""
+    if not steps:
+        return ""
+    sensors = list(dict.fromkeys(s.sensor for s in steps))
+    rows: dict[tuple[str, str], dict[str, Step]] = {}
+    for s in steps:
+        rows.setdefault((s.camera, s.upper), {})[s.sensor] = s
+    lines = ["| step | " + " | ".join(sensors) + " |", "|---|" + "---|" * len(sensors)]
+    for (camera, upper), cells in rows.items():
+        name = ROW_NAMES.get(upper, AGENT_VIEW_ROWS.get(upper, upper))
+        label = f"{name} − still at Ours' end view ({CAMERA_TAG.get(camera, camera)})"
+        lines.append(f"| {label} | " + " | ".join(_agent_cell(cells.get(s)) for s in sensors) + " |")
+    return (
+        "\n".join(lines)
+        + "\n\nEach target's episodes only, paired, pooled over seeds (two-sided paired t). Ours − the still camera at "
+        "Ours' end view > 0: at its own view the moving camera predicts worse than a still one there. The sweep's best − "
+        "that view > 0: the agent's view is the better still view (the sweep misses it); < 0: the agent picks a worse one.\n"
+    )
+
+
+def _agent_cell(step: Step | None) -> str:
+    if step is None:
+        return "n/a"
+    t = step.test
+    text = f"{t['mean_diff']:+.3f} (p = {t['p']:.2g}, n = {t['n']})"
+    return f"**{text}**" if t["p"] < step.alpha else text
+
+
 def _step_cell(step: Step | None) -> str:
     if step is None:
         return "n/a"

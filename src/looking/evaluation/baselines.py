@@ -7,7 +7,10 @@
 * ``geometric``: ``random`` with the yaw servoed to point the camera at the hand every step
   (``EnvConfig.yaw_control = "look_at_hand"``); only the position is random.
 * ``oracle``: for each of several hand-chosen fixed poses around and facing the hand, a
-  predictor of its own; per sensor, the minimum error over poses (a lower bound).
+  predictor of its own; per sensor, the minimum error over poses (a lower bound). In
+  ``looking experiment table1`` the poses also include Ours' typical end view per target
+  (:func:`agent_end_poses`; the sweep alone missed the best wrist-flexion view at
+  ``cpu-paper`` scale, docs/notebook/table1-2026-12-23.md).
 * ``ours``: the method itself, the preset's training run.
 
 Every method writes ``OUT/eval/agent.json`` in the format of ``looking evaluate`` with
@@ -27,8 +30,10 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from looking.config import RunConfig, config_to_dict
-from looking.errors import ConfigError, RunExists
+from looking.errors import ConfigError, InputError, RunExists
 from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config
 from looking.training.checkpoint import latest_checkpoint, write_atomic_text
 
@@ -50,6 +55,30 @@ ORACLE_POSES: tuple[tuple[float, float, float, float], ...] = (
     (0.0, math.pi / 2, 0.3, 0.0),
     (math.pi / 4, 0.8, 0.5, 0.0),
 )
+
+
+def agent_end_poses(ours: dict[str, Any], targets: tuple[str, ...] | None = None) -> dict[str, tuple[float, float, float, float]]:
+    """Per target of an Ours evaluation (its ``eval/agent.json``), the camera bot's pose at the
+    end of its most typical episode: the medoid of the episodes' end camera positions (the one
+    nearest, summed, to all the others). A pose the agent did take, where a per-joint mean
+    could fall between two corners of the bot's range that it ends at. These are the Oracle's
+    agent-view poses (a seventh still pose per target: does the agent pick a worse view than
+    the sweep's best, or is its predictor worse at a good view because the camera moves?).
+    ``targets``: only these (default every target evaluated)."""
+    poses: dict[str, tuple[float, float, float, float]] = {}
+    for name, rec in ours["per_target"].items():
+        if targets is not None and name not in targets:
+            continue
+        if not rec.get("end_pose"):
+            raise InputError(
+                f"the Ours evaluation of {name!r} has no end_pose (evaluated before 2026-12-24?); "
+                "evaluate the run again (looking evaluate RUN) to give the Oracle its agent views"
+            )
+        pos = np.asarray(rec["end_camera_pos"], dtype=float)
+        k = int(np.argmin(np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1).sum(axis=1)))
+        azimuth, elevation, distance, yaw = (float(x) for x in rec["end_pose"][k])
+        poses[name] = (azimuth, elevation, distance, yaw)
+    return poses
 
 
 def predictor_updates(cfg: RunConfig) -> int:
@@ -159,32 +188,44 @@ def run_still_rows(
     episodes_per_target: int = 5,
     progress: bool = True,
     poses: tuple[tuple[float, float, float, float], ...] | None = None,
+    agent_poses: dict[str, tuple[float, float, float, float]] | None = None,
 ) -> tuple[Path, Path]:
     """The Blind row and every Oracle pose of one camera and seed from one hand
     (:mod:`looking.evaluation.still_rows`): one collection for all of them, each row's fit
     its own. Writes what :func:`run_baseline` writes for ``blind`` into ``blind_out`` and for
     ``oracle`` into ``oracle_out`` (its ``poses/K.json`` and result), the same rows as those
     jobs alone. Resumable like them: rows already done are not computed again, and the
-    shared collection and each fit continue from ``oracle_out/partial/still/``."""
+    shared collection and each fit continue from ``oracle_out/partial/still/``.
+
+    ``agent_poses`` (target -> pose, :func:`agent_end_poses`): the Ours run's typical end view
+    per target, each a still pose of the Oracle's besides the sweep (``poses/agent-T.json``;
+    targets that end at the same pose share one fit)."""
     from looking.evaluation.still_rows import StillRow, train_still_rows
 
     poses = poses or ORACLE_POSES
     blind_out, oracle_out = Path(blind_out), Path(oracle_out)
     blind_path = blind_out / "eval" / "agent.json"
-    # Each row's name, and where its result goes.
-    rows = {StillRow(f"pose-{k}", tuple(poses[k])): _pose_path(oracle_out, k) for k in oracle_poses_left(oracle_out, len(poses))}
+    # Each row's name, and where its results go (an agent view that two targets share: both files).
+    rows = {StillRow(f"pose-{k}", tuple(poses[k])): [_pose_path(oracle_out, k)] for k in oracle_poses_left(oracle_out, len(poses))}
+    by_pose: dict[tuple[float, ...], list[str]] = {}
+    for target, pose in (agent_poses or {}).items():
+        if not _agent_pose_path(oracle_out, target).exists():
+            by_pose.setdefault(tuple(round(float(x), 4) for x in pose), []).append(target)
+    for pose, targets in by_pose.items():
+        rows[StillRow(f"agent-{targets[0]}", pose)] = [_agent_pose_path(oracle_out, t) for t in targets]
     if not blind_path.exists():
-        rows = {StillRow("blind", BLIND_POSE): blind_path, **rows}
+        rows = {StillRow("blind", BLIND_POSE): [blind_path], **rows}
     if rows:
         row_base = dataclasses.replace(base, env=base.env.replace(camera=dataclasses.replace(base.env.camera, kind=camera)), seed=seed)
         state_dir = _partial_dir(oracle_out, "still")
         learners = train_still_rows(row_base, list(rows), predictor_episodes(base), predictor_updates(base), seed, state_dir, progress)
-        for row, path in rows.items():
+        for row, paths in rows.items():
             cfg = row.config(row_base)
             result = _fixed_pose_result(cfg, learners[row.name], episodes_per_target, seed)
             if row.name == "blind":
                 result.update(config=config_to_dict(cfg), method="blind", camera=camera, seed=seed, preset=base.preset)
-            write_atomic_text(path, json.dumps(result))
+            for path in paths:
+                write_atomic_text(path, json.dumps(result))
         _remove_partial(oracle_out, "still")
     oracle = run_baseline("oracle", base, camera, seed, oracle_out, episodes_per_target, progress, poses)  # every pose is done: assembles
     return blind_path, oracle
@@ -203,11 +244,13 @@ def _remove_partial(out: Path, name: str) -> None:
         (Path(out) / "partial").rmdir()
 
 
-def oracle_best_pose(pose_results: dict[int, dict[str, Any]], sensor: str) -> int:
+def oracle_best_pose(pose_results: dict[Any, dict[str, Any]], sensor: str) -> Any:
     """The Oracle's pose for one sensor: of the poses measured (index -> that pose's result,
-    as ``OUT/poses/K.json`` holds it), the one with the lowest mean end-of-episode L; the
-    lowest index on a tie."""
-    return min(sorted(pose_results), key=lambda k: pose_results[k]["summary"][sensor]["end_L"])
+    as ``OUT/poses/K.json`` holds it; an agent view's key is its file's name, ``agent-T``),
+    the one with the lowest mean end-of-episode L; on a tie the lowest index, the sweep's
+    poses before the agent views."""
+    order = sorted(pose_results, key=lambda k: (1, 0, k) if isinstance(k, str) else (0, k, ""))
+    return min(order, key=lambda k: pose_results[k]["summary"][sensor]["end_L"])
 
 
 def _pose_path(out: Path, k: int) -> Path:
@@ -215,9 +258,34 @@ def _pose_path(out: Path, k: int) -> Path:
     return Path(out) / "poses" / f"{k}.json"
 
 
+def _agent_pose_path(out: Path, target: str) -> Path:
+    """Where an Oracle in ``out`` keeps the result of ``target``'s agent view (:func:`agent_end_poses`)."""
+    return Path(out) / "poses" / f"agent-{target}.json"
+
+
+def _agent_views(out: Path) -> dict[str, dict[str, Any]]:
+    """The agent views measured in an Oracle's ``out`` (``agent-T`` -> result), by name."""
+    return {p.stem: json.loads(p.read_text()) for p in sorted((Path(out) / "poses").glob("agent-*.json"))}
+
+
 def oracle_poses_left(out: Path, num_poses: int) -> list[int]:
     """The poses of an Oracle sweep in ``out`` whose result file (``out/poses/K.json``) is not written yet."""
     return [k for k in range(num_poses) if not _pose_path(out, k).exists()]
+
+
+def _agent_view_record(view: dict[str, Any], target: str, sweep: list[dict[str, Any]]) -> dict[str, Any]:
+    """An agent view's entry in the Oracle's result: its pose, its end L per sensor (mean), and on
+    its own target's episodes the per-episode end L and hand digests, its own and those of the
+    sweep's best pose for that target."""
+    k = oracle_best_pose(dict(enumerate(sweep)), target)
+    rec, best = view["per_target"][target], sweep[k]["per_target"][target]
+    return {
+        "pose": view["pose"],
+        "mean_end_L": {n: v["end_L"] for n, v in view["summary"].items()},
+        "end_L": rec["end_L"],
+        "hand_digest": rec.get("hand_digest"),
+        "sweep_best": {"pose_index": k, "end_L": best["end_L"], "hand_digest": best.get("hand_digest")},
+    }
 
 
 def _oracle(
@@ -250,8 +318,10 @@ def _oracle(
         log.info("oracle poses %s of %d not done yet", ", ".join(map(str, left)), len(poses))
         return None
     per_pose = [json.loads(_pose_path(out, k).read_text()) for k in range(len(poses))]
+    agent = _agent_views(out)
+    candidates: dict[Any, dict[str, Any]] = {**dict(enumerate(per_pose)), **agent}
     # Shares computed by other processes must be the same experiment: budget and episodes.
-    shapes = {(p["env_steps"], p["updates"], tuple((n, len(r["end_L"])) for n, r in p["per_target"].items())) for p in per_pose}
+    shapes = {(p["env_steps"], p["updates"], tuple((n, len(r["end_L"])) for n, r in p["per_target"].items())) for p in candidates.values()}
     if len(shapes) > 1:
         raise ConfigError(
             f"the pose files in {out / 'poses'} disagree on budget, targets or episodes per target "
@@ -260,18 +330,23 @@ def _oracle(
     names = list(per_pose[0]["per_target"])
     per_target, summary, best = {}, {}, {}
     for name in names:
-        k = oracle_best_pose(dict(enumerate(per_pose)), name)
-        per_target[name] = per_pose[k]["per_target"][name]
-        summary[name] = per_pose[k]["summary"][name]
-        best[name] = {"pose_index": k, "pose": list(poses[k])}
+        k = oracle_best_pose(candidates, name)
+        per_target[name] = candidates[k]["per_target"][name]
+        summary[name] = candidates[k]["summary"][name]
+        best[name] = {"pose_index": k, "pose": list(poses[k]) if isinstance(k, int) else candidates[k]["pose"]}
     cfg = _fixed_pose(base, camera, seed, poses[0])
+    # A fit that two agent views share is counted once.
+    distinct = {**dict(enumerate(per_pose)), **{tuple(r["pose"]): r for r in agent.values()}}
     return {
         "per_target": per_target,
         "summary": summary,
         "best_pose": best,
         "poses": [list(p) for p in poses],
         "pose_end_L": [{n: p["summary"][n]["end_L"] for n in names} for p in per_pose],
-        "env_steps": sum(p["env_steps"] for p in per_pose),
-        "updates": sum(p["updates"] for p in per_pose),
+        # The Ours run's typical end view per target as a still pose of its own (agent_end_poses),
+        # with the sweep's best on the same episodes, for Table 1's report (analysis.table.agent_view_steps).
+        "agent_views": {k.removeprefix("agent-"): _agent_view_record(r, k.removeprefix("agent-"), per_pose) for k, r in agent.items()},
+        "env_steps": sum(p["env_steps"] for p in distinct.values()),
+        "updates": sum(p["updates"] for p in distinct.values()),
         "config": config_to_dict(cfg),
     }

@@ -43,11 +43,13 @@ def evaluate_policy(
     Returns ``{"per_target": {name: {"end_L": [...], "improvement": [...], "mean_L": [...],
     ... (every :data:`~looking.evaluation.metrics.EPISODE_METRICS`, L in the paper's cross-entropy unit
     and the same with ``_KL``), "end_uv": [...], "end_visible": [...], "end_camera_pos":
-    [...], "visible": [...], "occluded": [...], "trajectories": [...], "hand_digest": [...],
+    [...], "end_pose": [...], "visible": [...], "occluded": [...], "trajectories": [...], "hand_digest": [...],
     "uv_track": [...], "own_motion": [...]}},
     "summary": {name: {metric: mean}}}``; ``visible`` is, per episode, whether the target is
     inside the widest scale at each step (0/1, steps 0 to T), for the finding-the-hand
-    analysis, and ``occluded`` whether the occluding board crosses the line of sight to it
+    analysis, ``end_pose`` the camera bot's joints (azimuth, elevation, distance, yaw) at the
+    episode's end (a still pose that reproduces its end view: the Oracle's agent-view pose,
+    :func:`~looking.evaluation.baselines.agent_end_poses`), and ``occluded`` whether the occluding board crosses the line of sight to it
     (0 throughout without a board); ``uv_track`` the target's widest-scale image position at
     every step and ``own_motion`` its own image motion per step (for
     :mod:`looking.analysis.tracking`; :func:`~looking.evaluation.metrics.own_motion`). Episode k of
@@ -76,6 +78,7 @@ def evaluate_policy(
             rec["end_uv"].append(np.asarray(traj.target_uv[-1]).tolist())
             rec["end_visible"].append(np.asarray(traj.target_visible[-1]).tolist())
             rec["end_camera_pos"].append(np.asarray(traj.camera_pos[-1]).tolist())
+            rec["end_pose"].append(np.asarray(traj.cambot_qpos[-1], float).round(6).tolist())
             rec["visible"].append([int(v[0]) for v in traj.target_visible])
             rec["occluded"].append([int(o) for o in traj.target_occluded])
             rec["trajectories"].append(np.asarray(traj.camera_pos).round(4).tolist())
@@ -92,7 +95,7 @@ def evaluate_policy(
 
 
 def _empty_record() -> dict[str, list]:
-    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "visible", "occluded", "trajectories", "hand_digest", "uv_track", "own_motion")}
+    return {k: [] for k in (*EPISODE_METRICS, "end_uv", "end_visible", "end_camera_pos", "end_pose", "visible", "occluded", "trajectories", "hand_digest", "uv_track", "own_motion")}
 
 
 def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) -> dict[str, Any]:
@@ -115,6 +118,7 @@ def evaluate_policy_vector(learner: Learner, env: Any, actor: Any, seed: int) ->
             rec["end_uv"].append(host["target_uv"][world, -1].tolist())
             rec["end_visible"].append(host["target_visible"][world, -1].tolist())
             rec["end_camera_pos"].append(host["camera_pos"][world, -1].tolist())
+            rec["end_pose"].append(host["cambot_qpos"][world, -1].astype(float).round(6).tolist())
             rec["visible"].append(host["target_visible"][world, :, 0].astype(int).tolist())
             rec["trajectories"].append(host["camera_pos"][world].round(4).tolist())
             rec["hand_digest"].append(hand_digest(episode.sensors))

@@ -150,7 +150,7 @@ class VectorEpisodes:
 
 
 #: The per-step ``info`` fields an evaluation keeps (see :class:`Trajectory`).
-RECORDED_INFO = ("camera_pos", "camera_xmat", "target_pos", "target_uv", "target_visible")
+RECORDED_INFO = ("cambot_qpos", "camera_pos", "camera_xmat", "target_pos", "target_uv", "target_visible")
 
 
 def run_vector_episodes(
