@@ -73,7 +73,10 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     done = {p.parent.parent.name: p.stat().st_mtime_ns for p in exp.glob("*/eval/agent.json")}
     assert set(done) == {"random-foveal-s0", "geometric-foveal-s0"}  # Ours failed; the still job waits for it
     monkeypatch.setattr(experiment_module, "run_baseline", real)
-    main(["experiment", "table1", "--out", str(exp), "--cameras", "foveal", "--no-report", *TINY])
+    agent_targets = ["wrist_flexion", "thumb_root"]  # the targets whose Ours end view is an Oracle pose
+    with pytest.raises(ValueError, match="not the preset's targets"):  # a typo is refused before any job starts
+        run_experiment("table1", exp, "smoke", 1, progress=False, overrides=OVERRIDES, judge_targets=("wrist_flex",))
+    main(["experiment", "table1", "--out", str(exp), "--cameras", "foveal", "--no-report", "--targets", *agent_targets, *TINY])
     results = {p.parent.parent.name: p for p in exp.glob("*/eval/agent.json")}
     assert set(results) == {f"{m}-foveal-s0" for m in ("blind", "random", "geometric", "ours", "oracle")}
     assert all(results[k].stat().st_mtime_ns == t for k, t in done.items()), "finished jobs were run again"
@@ -82,7 +85,7 @@ def test_commands_end_to_end(tmp_path, monkeypatch, capsys):
     assert len(oracle["poses"]) == 2 and set(oracle["best_pose"]) == set(oracle["per_target"])
     # Ours' typical end view of every target is a still pose of the Oracle's, on the same episodes
     ours = json.loads(results["ours-foveal-s0"].read_text())
-    assert set(oracle["agent_views"]) == set(ours["per_target"])
+    assert set(oracle["agent_views"]) == set(agent_targets) and set(agent_targets) < set(ours["per_target"])
     for target, view in oracle["agent_views"].items():
         assert view["pose"] == pytest.approx(baselines.agent_end_poses(ours)[target], abs=1e-4)
         assert view["hand_digest"] == ours["per_target"][target]["hand_digest"] == view["sweep_best"]["hand_digest"]

@@ -234,6 +234,9 @@ def run_experiment(
         raise ConfigError(f"cpus_per_job={cpus_per_job} is out of range; allowed > 0")
     # ray_address also reaches the runs, for their actors when the jobs run one by one here.
     base = preset_config(preset, actors=actors, ray_address=ray_address, **(overrides or {}))
+    unknown = [t for t in judge_targets or () if t not in base.env.target_sensors]
+    if unknown:  # checked before any job starts: a typo would otherwise judge (or give views to) nothing
+        raise ConfigError(f"targets {unknown} are not the preset's targets; allowed {', '.join(base.env.target_sensors)}")
     jobs = plan(experiment, base, seeds, first_seed=first_seed, **plan_kwargs)
     seed_list = seed_range(first_seed, seeds)
     out = Path(out)
