@@ -105,3 +105,14 @@ def test_experiment_passes_the_warp_backend_to_every_run(monkeypatch, tmp_path, 
     assert seen["overrides"] == {"backend": "warp", "num_worlds": 8} and seen["preset"] == "cpu-demo"
     main(["experiment", "demo", "--no-report", "--total-env-steps", "100", "--out", str(tmp_path)])
     assert seen["overrides"] == {"total_env_steps": 100}
+    # --env.* flags change the preset's environment (the experiment's default preset, or --preset's)
+    main(["experiment", "demo", "--no-report", "--env.reset-distance", "0.2", "0.4", "--out", str(tmp_path)])
+    from looking.presets import PRESETS
+
+    assert seen["overrides"] == {"env": PRESETS["cpu-demo"].env.replace(reset_distance=(0.2, 0.4))}
+    main(["experiment", "demo", "--preset", "cpu-gripper", "--env.reset-distance", "0.2", "0.4", "--no-report", "--out", str(tmp_path)])
+    env = seen["overrides"]["env"]
+    assert env.subject == "fetch_gripper" and env.reset_distance == (0.2, 0.4) and env.reset_azimuth == PRESETS["cpu-gripper"].env.reset_azimuth
+    with pytest.raises(SystemExit) as exc:  # a bad value gets the one-line error, naming the flag
+        main(["experiment", "demo", "--env.reset-distance", "0.2", "--out", str(tmp_path)])
+    assert exc.value.code == 2 and "--env.reset-distance" in capsys.readouterr().err

@@ -6,6 +6,7 @@ flags through ``tyro``; ``looking SUBCOMMAND --help`` lists them.
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import io
 import json
@@ -554,8 +555,12 @@ def experiment(
     no_time_to_effect: bool = False,
     no_report: bool = False,
     no_progress: bool = False,
+    env: Annotated[EnvConfig | None, tyro.conf.Suppress] = None,
 ) -> None:
     """Launch every run a table or figure needs (resumable: rerun to continue), then report.
+
+    Environment flags of ``looking train`` (``--env.reset-distance 0.2 0.4``,
+    ``--env.camera.kind foveal``, ...) change the preset's environment for every run.
 
     table1: Blind, Random, Geometric, Ours, Oracle per camera and seed. noise: Ours at
     each sensor-noise alpha (figure 5, conventional 47 px camera). fovea: Ours at each
@@ -595,6 +600,7 @@ def experiment(
             final policy's tests stay).
         no_report: skip the report at the end.
         no_progress: no progress bars.
+        env: the preset's environment with the ``--env.*`` flags applied (:func:`experiment_cli` parses them).
     """
     from looking.experiment import experiment_default, run_experiment
     from looking.presets import PRESETS
@@ -605,6 +611,8 @@ def experiment(
         raise UserError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     path = out or Path("runs") / "experiments" / f"{name}-{preset}"
     overrides: dict[str, object] = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
+    if env is not None:
+        overrides["env"] = env
     if backend == "warp":
         overrides.update(backend="warp", num_worlds=num_worlds)
     kwargs = {"table1": {"cameras": cameras}, "noise": {"alphas": alphas}, "fovea": {"offsets": offsets}, "demo": {"baselines": not no_baselines}}.get(name, {})
@@ -715,7 +723,6 @@ def train_cli(argv: list[str]) -> dict:
         raise UserError(f"unknown --preset {known.preset!r}; choose one of {names}")
     base = PRESETS[known.preset]
     cfg = tyro.cli(RunConfig, default=base, args=rest, prog="looking train")
-    import dataclasses
 
     from looking.env.subjects import with_default_targets
 
@@ -798,9 +805,56 @@ def main(argv: list[str] | None = None) -> None:
             sys.stderr.write(parsing.getvalue())  # e.g. --help's output, when tyro writes it here
 
 
+@dataclasses.dataclass
+class _EnvFlags:
+    """The ``--env.*`` flags of ``looking experiment``, parsed against the preset's environment."""
+
+    env: EnvConfig
+
+
+def _split_env_flags(args: list[str]) -> tuple[list[str], list[str]]:
+    """``args`` without its ``--env.*`` flags (each with the values after it), and those flags."""
+    rest: list[str] = []
+    env: list[str] = []
+    into = rest
+    for arg in args:
+        if arg.startswith("--"):
+            into = env if arg.startswith("--env.") else rest
+        into.append(arg)
+    return rest, env
+
+
+def experiment_cli(args: list[str]) -> None:
+    """``looking experiment``: its own flags through tyro, and ``--env.*`` flags applied to the
+    preset's environment (as ``looking train`` applies them) for every run of the experiment."""
+    import argparse
+    import functools
+
+    from looking.experiment import experiment_default
+    from looking.presets import PRESETS
+
+    rest, env_args = _split_env_flags(args)
+    command = experiment
+    if env_args and not {"-h", "--help"} & set(rest):
+        name = next((a for a in rest if not a.startswith("-")), None)
+        parser = argparse.ArgumentParser(add_help=False)
+        parser.add_argument("--preset", default=None)
+        preset = parser.parse_known_args(rest)[0].preset or (experiment_default(name, "preset") if name else "smoke")
+        if preset not in PRESETS:
+            raise UserError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        from looking.env.subjects import with_default_targets
+
+        env = tyro.cli(_EnvFlags, default=_EnvFlags(PRESETS[preset].env), args=env_args, prog="looking experiment").env
+        command = functools.partial(experiment, env=with_default_targets(env))
+    tyro.cli(command, args=rest, prog="looking experiment")
+
+
 def _main(args: list[str]) -> None:
     if args and args[0] == "train":
         train_cli(args[1:])
+        return
+    if args and args[0] == "experiment":
+        experiment_cli(args[1:])
         return
     commands = {
         "view": view,
