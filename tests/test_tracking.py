@@ -86,3 +86,21 @@ def test_an_evaluation_records_the_track_and_a_still_cameras_image_motion_is_the
     assert uv.shape == (cfg.env.steps_per_episode + 1, 2) and own.shape == (cfg.env.steps_per_episode, 2)
     assert np.abs(own).max() > 1e-3  # the wrist moves
     np.testing.assert_allclose(np.diff(uv, axis=0), own, atol=2e-4)  # 4-decimal rounding
+
+
+def test_a_target_that_hardly_moves_by_itself_has_no_follow_gain():
+    """The hand's wrist joints sit on its fixed forearm: their own image motion is about zero,
+    and a gain (a ratio over that motion) would be noise. Below MIN_OWN_MOTION it is not
+    measured, and the report says why; the framing test stands."""
+    from looking.analysis.tracking import MIN_OWN_MOTION
+
+    def nearly_still(kind):
+        rec = _records(kind)
+        rec["own_motion"] = (np.asarray(rec["own_motion"]) * (0.5 * MIN_OWN_MOTION / 0.05)).tolist()
+        return rec
+
+    t = tracking(nearly_still("follow"), nearly_still("still"))
+    assert t["follow_gain"]["agent"] is None and "moving by itself" in t["follow_gain"]["test"]["reason"] and not t["follows"]
+    assert t["holds"]  # the follower's track sits at one point; the still camera's wanders
+    lines = "\n".join(tracking_markdown({"per_target": {"wrist": t}}, "Tracking"))
+    assert "- wrist: follow gain not tested: fewer than 3 episodes" in lines

@@ -17,7 +17,11 @@ is the camera's doing. Per target, over each episode's second half:
   episode mean, averaged over u and v;
 - **follow gain** g: per episode, the least-squares fit through the origin of the image motion
   Δuv_t = uv_{t+1} − uv_t on the own motion o_t, Δuv ≈ (1 − g) o. A still camera has g = 0; a
-  camera that cancels the target's motion, keeping it where it was, has g = 1;
+  camera that cancels the target's motion, keeping it where it was, has g = 1. Measured only
+  in episodes whose target moves by itself (own motion of at least :data:`MIN_OWN_MOTION` per
+  step, RMS): of a target that hardly moves, g is a ratio of noise (the hand's wrist joints sit
+  on its fixed forearm: own motion 0.000 to 0.003 per step on ``cpu-demo`` seed 54, gains
+  from −6 to 33);
 - **error against own speed**: the framing error at t+1 against the own speed |o_t|, binned at
   the speed terciles of the two policies together, with the slope of a line through them: if
   the camera follows, the error grows less with speed than the random policy's.
@@ -34,6 +38,10 @@ from looking.errors import InputError
 
 #: The per-episode fields the tracking analysis reads from an evaluation record.
 TRACKING_INPUTS = ("uv_track", "own_motion", "visible", "hand_digest")
+
+#: The least own motion (RMS per step over an episode's in-view second half, image units: a
+#: tenth of a pixel at 21 px) at which an episode's follow gain is measured.
+MIN_OWN_MOTION = 0.01
 
 
 def _second_half(rec: dict[str, Any], k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -64,7 +72,7 @@ def _policy_tracking(rec: dict[str, Any], min_steps: int) -> dict[str, Any]:
         if both.sum() >= min_steps:
             o, d = own[both], (uv[1:] - uv[:-1])[both]
             denom = float((o * o).sum())
-            if denom > 0:
+            if denom > 0 and np.sqrt(denom / len(o)) >= MIN_OWN_MOTION:
                 gain[k] = 1.0 - float((d * o).sum()) / denom
             for speed, after in zip(np.linalg.norm(o, axis=1), uv[1:][both]):
                 speed_err.append((float(speed), float(np.linalg.norm(after - point))))
@@ -91,10 +99,10 @@ def _by_speed(pairs: np.ndarray, edges: np.ndarray) -> dict[str, Any]:
     return {"bins": bins, "slope": slope}
 
 
-def _paired(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
+def _paired(a: np.ndarray, b: np.ndarray, why: str = "with the target in view") -> dict[str, Any]:
     keep = np.isfinite(a) & np.isfinite(b)
     if keep.sum() < 3:
-        return {"pairs": int(keep.sum()), "reason": "fewer than 3 episodes with the target in view in both"}
+        return {"pairs": int(keep.sum()), "reason": f"fewer than 3 episodes {why} in both"}
     return {"pairs": int(keep.sum()), **paired_t(a[keep], b[keep])}
 
 
@@ -112,7 +120,7 @@ def tracking(agent: dict[str, Any], random: dict[str, Any], alpha: float = 0.05,
     speeds = np.concatenate([a["speed_error"][:, 0], r["speed_error"][:, 0]])
     edges = np.quantile(speeds, [0, 1 / 3, 2 / 3, 1]) if len(speeds) >= 3 else np.array([0.0, 1.0])
     error_test = _paired(a["error"], r["error"])
-    gain_test = _paired(a["gain"], r["gain"])
+    gain_test = _paired(a["gain"], r["gain"], f"with the target in view and moving by itself (own motion >= {MIN_OWN_MOTION} per step)")
     out = {
         "framing_point": {"agent": a["framing_point"], "random_policy": r["framing_point"]},
         "in_view_second_half": {"agent": a["in_view_second_half"], "random_policy": r["in_view_second_half"]},
@@ -147,7 +155,11 @@ def run_tracking(results: dict[str, dict[str, Any]], alpha: float = 0.05) -> dic
 def tracking_markdown(t: dict[str, Any], title: str) -> list[str]:
     """Lines of a markdown section for :func:`run_tracking`."""
     lines = [f"## {title}", "", "Second half of each episode, widest scale, image units (1 = half the image); agent against the random-action policy on the same episodes.", ""]
-    lines += ["| target | framing error agent / random (paired p) | spread agent / random | follow gain agent / random (paired p) | error-vs-own-speed slope agent / random | tracks |", "|---|---|---|---|---|---|"]
+    lines += [
+        "| target | framing error agent / random (paired p) | spread agent / random | follow gain agent / random (paired p) | error-vs-own-speed slope agent / random | holds it framed (follows) |",
+        "|---|---|---|---|---|---|",
+    ]
+    notes = []
 
     def num(x: Any) -> str:
         return "n/a" if x is None else f"{x:.3f}"
@@ -164,7 +176,9 @@ def tracking_markdown(t: dict[str, Any], title: str) -> list[str]:
             f"{num(fg['agent'])} / {num(fg['random_policy'])} ({pg}) | {num(bs['agent']['slope'])} / {num(bs['random_policy']['slope'])} | "
             f"{'yes' if e['holds'] else 'no'}{', follows' if e['follows'] else ''} |"
         )
-    return lines + [""]
+        if "reason" in fg["test"]:
+            notes.append(f"- {name}: follow gain not tested: {fg['test']['reason']}.")
+    return lines + [""] + (notes + [""] if notes else [])
 
 
 def tracking_figure(agent: dict[str, Any], random: dict[str, Any], path: Any, title: str, episode: int | None = None) -> Any:
