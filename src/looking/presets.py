@@ -101,8 +101,8 @@ def cpu_paper() -> RunConfig:
 def cpu_gripper() -> RunConfig:
     """``cpu-demo`` with Fetch's parallel gripper as the subject: the jaw's opening and the wrist's
     roll as targets, a reset from the gripper's side, where the jaw opens across the image (a
-    still-view probe read the opening 3 times better from there than from the front;
-    docs/results-subjects.md)."""
+    still-view probe read the opening 3 times better from there than from the front), 120,000
+    steps; it learns on one seed in three (docs/results-subjects.md)."""
     base = cpu_demo()
     quarter = math.pi / 4
     return dataclasses.replace(
@@ -113,7 +113,8 @@ def cpu_gripper() -> RunConfig:
             target_sensors=("gripper_opening", "wrist_roll"),
             reset_azimuth=(math.pi / 2 - quarter, math.pi / 2 + quarter),
         ),
-        # 70,000 steps passed both targets on one seed of three (docs/results-subjects.md).
+        # One seed of three passes at 70,000 steps and at 120,000: the predictor leaves the prior
+        # after 70,000 steps on some seeds, after 120,000 on others (docs/results-subjects.md).
         total_env_steps=120_000,
         preset="cpu-gripper",
     )
