@@ -555,7 +555,7 @@ def experiment(
     no_time_to_effect: bool = False,
     no_report: bool = False,
     no_progress: bool = False,
-    env: Annotated[EnvConfig | None, tyro.conf.Suppress] = None,
+    env_flags: Annotated[tuple[str, ...], tyro.conf.Suppress] = (),
 ) -> None:
     """Launch every run a table or figure needs (resumable: rerun to continue), then report.
 
@@ -600,7 +600,7 @@ def experiment(
             final policy's tests stay).
         no_report: skip the report at the end.
         no_progress: no progress bars.
-        env: the preset's environment with the ``--env.*`` flags applied (:func:`experiment_cli` parses them).
+        env_flags: the ``--env.*`` flags, applied to the preset's environment (:func:`experiment_cli` sets them apart).
     """
     from looking.experiment import experiment_default, run_experiment
     from looking.presets import PRESETS
@@ -611,8 +611,11 @@ def experiment(
         raise UserError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     path = out or Path("runs") / "experiments" / f"{name}-{preset}"
     overrides: dict[str, object] = {"total_env_steps": total_env_steps} if total_env_steps is not None else {}
-    if env is not None:
-        overrides["env"] = env
+    if env_flags:
+        from looking.env.subjects import with_default_targets
+
+        env = tyro.cli(_EnvFlags, default=_EnvFlags(PRESETS[preset].env), args=list(env_flags), prog="looking experiment").env
+        overrides["env"] = with_default_targets(env)
     if backend == "warp":
         overrides.update(backend="warp", num_worlds=num_worlds)
     kwargs = {"table1": {"cameras": cameras}, "noise": {"alphas": alphas}, "fovea": {"offsets": offsets}, "demo": {"baselines": not no_baselines}}.get(name, {})
@@ -827,25 +830,10 @@ def _split_env_flags(args: list[str]) -> tuple[list[str], list[str]]:
 def experiment_cli(args: list[str]) -> None:
     """``looking experiment``: its own flags through tyro, and ``--env.*`` flags applied to the
     preset's environment (as ``looking train`` applies them) for every run of the experiment."""
-    import argparse
     import functools
 
-    from looking.experiment import experiment_default
-    from looking.presets import PRESETS
-
-    rest, env_args = _split_env_flags(args)
-    command = experiment
-    if env_args and not {"-h", "--help"} & set(rest):
-        name = next((a for a in rest if not a.startswith("-")), None)
-        parser = argparse.ArgumentParser(add_help=False)
-        parser.add_argument("--preset", default=None)
-        preset = parser.parse_known_args(rest)[0].preset or (experiment_default(name, "preset") if name else "smoke")
-        if preset not in PRESETS:
-            raise UserError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
-        from looking.env.subjects import with_default_targets
-
-        env = tyro.cli(_EnvFlags, default=_EnvFlags(PRESETS[preset].env), args=env_args, prog="looking experiment").env
-        command = functools.partial(experiment, env=with_default_targets(env))
+    rest, env_flags = _split_env_flags(args)
+    command = functools.partial(experiment, env_flags=tuple(env_flags)) if env_flags else experiment
     tyro.cli(command, args=rest, prog="looking experiment")
 
 

@@ -170,9 +170,19 @@ STEP_ORDER = ("blind", "random", "geometric", "ours", "oracle")
 
 
 def _episodes(r: dict[str, Any], sensor: str) -> tuple[np.ndarray, np.ndarray | None]:
-    rec = r["per_target"][sensor]
-    digest = np.asarray(rec["hand_digest"], dtype=float) if "hand_digest" in rec else None
+    return _record_episodes(r["per_target"][sensor])
+
+
+def _record_episodes(rec: dict[str, Any]) -> tuple[np.ndarray, np.ndarray | None]:
+    """One evaluation record's per-episode end L and hand digests (None where it has none)."""
+    digest = np.asarray(rec["hand_digest"], dtype=float) if rec.get("hand_digest") is not None else None
     return np.asarray(rec["end_L"], dtype=float), digest
+
+
+def _check_paired(a: np.ndarray, b: np.ndarray, da: np.ndarray | None, db: np.ndarray | None, what: str, advice: str = "") -> None:
+    """Refuse two rows' episodes unless they are the same ones: as many, each with an equal digest."""
+    if a.shape != b.shape or da is None or db is None or not same_episodes(da, db):
+        raise InputError(f"{what}: not the same evaluation episodes ({_differing(a, b, da, db)}){advice}")
 
 
 def _differing(a: np.ndarray, b: np.ndarray, da: np.ndarray | None, db: np.ndarray | None) -> str:
@@ -212,12 +222,11 @@ def neighbour_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list[
                 a_all, b_all = [], []
                 for seed in seeds:
                     (a, da), (b, db) = _episodes(by_key[(upper, camera, seed)], sensor), _episodes(by_key[(lower, camera, seed)], sensor)
-                    if a.shape != b.shape or da is None or db is None or not same_episodes(da, db):
-                        raise InputError(
-                            f"{upper} and {lower} ({camera}), seed {seed}, {sensor}: not the same evaluation episodes "
-                            f"({_differing(a, b, da, db)}); evaluate every method of a seed with the same --seed and "
-                            "--episodes-per-target, with this version (see analysis.table.same_episodes)"
-                        )
+                    _check_paired(
+                        a, b, da, db, f"{upper} and {lower} ({camera}), seed {seed}, {sensor}",
+                        "; evaluate every method of a seed with the same --seed and --episodes-per-target, with this version "
+                        "(see analysis.table.same_episodes)",
+                    )
                     a_all.append(a)
                     b_all.append(b)
                 if sum(len(a) for a in a_all) < 2:
@@ -246,17 +255,13 @@ def agent_view_steps(results: list[dict[str, Any]], alpha: float = 0.05) -> list
             continue
         camera, seed = camera_label(r), int(r.get("seed", 0))
         for target, view in r["agent_views"].items():
-            view_L, view_d = np.asarray(view["end_L"], float), view.get("hand_digest")
+            view_L, view_d = _record_episodes(view)
             pairs = [("sweep", view["sweep_best"])]
             if (camera, seed) in ours and target in ours[(camera, seed)]["per_target"]:
                 pairs.insert(0, ("ours", ours[(camera, seed)]["per_target"][target]))
             for upper, rec in pairs:
-                a, da = np.asarray(rec["end_L"], float), rec.get("hand_digest")
-                if a.shape != view_L.shape or da is None or view_d is None or not same_episodes(np.asarray(da, float), np.asarray(view_d, float)):
-                    raise InputError(
-                        f"{upper} and the agent view of {target} ({camera}), seed {seed}: not the same evaluation episodes "
-                        f"({_differing(a, view_L, None if da is None else np.asarray(da, float), None if view_d is None else np.asarray(view_d, float))})"
-                    )
+                a, da = _record_episodes(rec)
+                _check_paired(a, view_L, da, view_d, f"{upper} and the agent view of {target} ({camera}), seed {seed}")
                 seeds, uppers, lowers = pooled.setdefault((camera, upper, target), ([], [], []))
                 seeds.append(seed)
                 uppers.append(a)
