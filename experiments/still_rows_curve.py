@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -96,6 +97,7 @@ def curve(
     extra: dict[str, StillRow] | None = None,
     reference: tuple[dict[str, Any], str] | None = None,
     target_sensors: tuple[str, ...] | None = None,
+    state_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Every row's evaluation at every count of ``at``, and the paired differences against the
     first row. ``extra``: still rows of other poses, by name, besides :data:`ROWS`.
@@ -103,7 +105,9 @@ def curve(
     taken as the first row (it must be the same seed, evaluation episodes and counts; every
     digest is checked), so that a probe need not refit a row it has already measured.
     ``target_sensors``: the predictor's targets instead of the preset's (which sensors a view
-    lets it read)."""
+    lets it read). ``state_dir``: where the collection, the fits' checkpoints and the points
+    evaluated so far are kept, so that a call interrupted after hours continues where it stopped
+    (the same arguments are required; default: a temporary directory, nothing resumable)."""
     rows_by_name = {**ROWS, **(extra or {})}
     unknown = [n for n in names if n not in rows_by_name]
     if unknown or len(names) < (1 if reference else 2):
@@ -129,6 +133,16 @@ def curve(
             raise SystemExit(f"--reference evaluated {sorted(theirs)}; this run evaluates {sorted(evaluated)} (give the same --targets)")
     rows = [rows_by_name[n] for n in names]
     points: dict[int, dict[str, Any]] = {n: {} for n in at}
+    run_args = {"preset": preset, "rows": names, "episodes": episodes, "updates": updates, "at": at, "seed": seed,
+                "episodes_per_target": episodes_per_target, "targets": None if targets is None else list(targets),
+                "target_sensors": None if target_sensors is None else list(target_sensors),
+                "extra": {n: repr(r) for n, r in (extra or {}).items() if n in names}}
+    points_file = None if state_dir is None else Path(state_dir) / "points.json"
+    if points_file is not None and points_file.exists():  # a resumed call: the points already evaluated
+        saved = json.loads(points_file.read_text())
+        if saved["args"] != run_args:
+            raise SystemExit(f"--state-dir {state_dir} holds a curve with other arguments ({saved['args']}); give another directory")
+        points = {int(n): v for n, v in saved["points"].items()}
 
     def after_update(name: str, done: int, learner: Any) -> None:
         if done in points:
@@ -138,9 +152,20 @@ def curve(
                 t: {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"], "end_visible": [bool(v[0]) for v in rec["end_visible"]]}
                 for t, rec in result["per_target"].items()
             }
+            if points_file is not None:  # written whole, then renamed: never half a file
+                tmp_file = points_file.with_suffix(".tmp")
+                tmp_file.write_text(json.dumps({"args": run_args, "points": {str(k): v for k, v in points.items()}}))
+                tmp_file.replace(points_file)
 
-    with tempfile.TemporaryDirectory(prefix="still-rows-curve-") as tmp:
-        train_still_rows(cfg, rows, episodes, updates, seed, Path(tmp), progress=True, after_update=after_update)
+    if state_dir is None:
+        with tempfile.TemporaryDirectory(prefix="still-rows-curve-") as tmp:
+            train_still_rows(cfg, rows, episodes, updates, seed, Path(tmp), progress=True, after_update=after_update)
+    else:
+        Path(state_dir).mkdir(parents=True, exist_ok=True)
+        train_still_rows(cfg, rows, episodes, updates, seed, Path(state_dir), progress=True, after_update=after_update)
+        missing = [(n, r) for n in at for r in names if r not in points[n]]
+        if missing:  # a fit resumed past a count whose point was never saved: cannot be recomputed
+            raise SystemExit(f"--state-dir {state_dir}: no evaluation saved for {missing}; start with a fresh directory")
     if reference is not None:
         earlier, ref_name = reference
         for n in at:
@@ -263,6 +288,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--target-sensors", nargs="+", default=None, help="the predictor's target sensors instead of the preset's")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     ap.add_argument(
+        "--state-dir", type=Path, default=None,
+        help="keep the collection, checkpoints and points here, so that an interrupted run resumes (same arguments); removed once --out is written",
+    )
+    ap.add_argument(
         "--add-visibility", type=Path, default=None, metavar="JSON",
         help="instead of a run: add the random-view rows' end-of-episode visibility and the in-view split to an earlier --out, and print it",
     )
@@ -304,7 +333,10 @@ def main(argv: list[str] | None = None) -> None:
         extra[name] = VariantRow(name, base.pose, base.look_at_hand, tuple(predictor_setting(t) for t in settings))
     targets = tuple(args.targets) if args.targets else None
     reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1])
-    result = curve(args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference, args.target_sensors)
+    result = curve(
+        args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference, args.target_sensors,
+        args.state_dir,
+    )
     result["poses"] = {name: list(row.pose) for name, row in extra.items() if row.pose is not None}
     result["variants"] = {name: dict(row.predictor) for name, row in extra.items() if isinstance(row, VariantRow)}
     if args.reference is not None:
@@ -315,6 +347,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result))
+        if args.state_dir is not None:  # its results are written: the collection and checkpoints go
+            shutil.rmtree(args.state_dir)
     sys.stdout.write(markdown(result))
 
 

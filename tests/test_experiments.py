@@ -89,3 +89,12 @@ def test_subject_in_view_measures_every_subject_and_its_targets():
     assert set(result) == {"fetch_gripper", "humanoid"}
     assert set(result["humanoid"]["targets"]) == {"right_elbow", "left_knee", "right_hip"}
     assert 0.0 <= result["fetch_gripper"]["any_key_body"]["fraction"] <= 1.0
+    # With a state directory the points and the fits are kept: a second call (an interrupted run
+    # resumed) refits nothing and gives the same points; other arguments there are refused.
+    state = tmp_path / "state"
+    first = script.curve("smoke", ["blind", "random"], 1, 2, [1, 2], 0, 2, ("wrist_flexion",), state_dir=state)
+    assert (state / "points.json").exists() and (state / "blind" / "job.json").exists()
+    again = script.curve("smoke", ["blind", "random"], 1, 2, [1, 2], 0, 2, ("wrist_flexion",), state_dir=state)
+    assert again["points"] == first["points"]
+    with pytest.raises(SystemExit, match="holds a curve with other arguments"):
+        script.curve("smoke", ["blind", "random"], 1, 2, [2], 0, 2, ("wrist_flexion",), state_dir=state)
