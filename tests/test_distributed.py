@@ -41,9 +41,10 @@ def _train(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
 
 
-def _start(run, total: int) -> subprocess.Popen:
-    """The driver in a session of its own, as a shell's foreground job would be."""
-    cmd = [sys.executable, "-m", "looking.cli", "train", "--no-progress", "--actors", "2", "--run-dir", str(run)]
+def _start(run, total: int, resume: bool = False) -> subprocess.Popen:
+    """The driver in a session of its own, as a shell's foreground job would be (``resume``:
+    continuing the run in ``run``)."""
+    cmd = [sys.executable, "-m", "looking.cli", "train", "--no-progress", "--actors", "2", "--resume" if resume else "--run-dir", str(run)]
     return subprocess.Popen(
         [*cmd, "--total-env-steps", str(total)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
     )
@@ -58,13 +59,15 @@ def _assert_no_ray_left(before: set[int]) -> None:
     raise AssertionError(f"Ray processes left behind: {sorted(left)}")
 
 
-def _acting_actor_pid(run, proc: subprocess.Popen, timeout: float) -> int:
-    """Pid of the run's actor 0 once it has been acting a few seconds (mid-run)."""
+def _acting_actor_pid(run, proc: subprocess.Popen, timeout: float, skip: int = 0) -> int:
+    """Pid of the run's actor 0 once it has been acting a few seconds (mid-run); ``skip``:
+    the actor records of the run before this process started (a resumed run)."""
     victim = None
     deadline = time.monotonic() + timeout
     while victim is None and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.5)
-        actors = [r for r in read_metrics(run) if r["kind"] == "actor" and r["index"] == 0] if run.exists() else []
+        records = [r for r in read_metrics(run) if r["kind"] == "actor"][skip:] if run.exists() else []
+        actors = [r for r in records if r["index"] == 0]
         victim = actors[0]["pid"] if actors else None
     assert victim is not None, "no actor started"
     time.sleep(3.0)  # mid-run: it is acting now
@@ -76,7 +79,11 @@ def _limiter_gap(rec: dict) -> float:
     return R.samples_per_insert * (rec["replay_inserted"] - R.min_size) - rec["replay_sampled"]
 
 
-def test_two_actor_run_limits_its_ratio_resumes_and_leaves_no_processes(tmp_path):
+def test_two_actor_run_limits_its_ratio_resumes_survives_a_killed_actor_and_ctrl_c(tmp_path):
+    """One run, then its resumption: the limiter across processes and the in-process run's
+    artifacts; in the resumed part an actor killed mid-run and restarted, then Ctrl-C; no Ray
+    process outlives either. (One test, two Ray runs: each run costs half a minute of
+    starting and stopping, so these are not three tests of their own.)"""
     before = _ray_pids()
     run = tmp_path / "run"
     first = _train("--run-dir", str(run), "--total-env-steps", "300", "--eval-every-s", "5")
@@ -114,53 +121,39 @@ def test_two_actor_run_limits_its_ratio_resumes_and_leaves_no_processes(tmp_path
     state = load_state(latest_checkpoint(run))
     predictor_steps = {int(v["step"]) for v in state["learner"]["predictor_opt"]["state"].values()}
     assert predictor_steps == {state["learner"]["updates"]}  # one predictor step per learner update
-    second = _train("--resume", str(run), "--total-env-steps", "500")
-    assert second.returncode == 0, second.stderr[-3000:]
+    # Resume the distributed run; kill its actor 0 once it acts; once the restarted actor acts
+    # too, Ctrl-C, which in a terminal signals the whole process group: the driver and the Ray
+    # daemons it started (gcs_server, raylet) alike. The run checkpoints and stops cleanly.
+    first_actors = len([r for r in read_metrics(run) if r["kind"] == "actor"])
+    proc = _start(run, 100_000, resume=True)
+    try:
+        victim = _acting_actor_pid(run, proc, timeout=120, skip=first_actors)
+        os.kill(victim, signal.SIGKILL)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None and not _restarted(run, first_actors):
+            time.sleep(0.5)
+        assert proc.poll() is None and _restarted(run, first_actors), "the killed actor was not restarted"
+        time.sleep(2.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err[-3000:]
     _assert_no_ray_left(before)
     after = json.loads((run / "summary.json").read_text())
-    assert after["env_steps"] >= 500 and after["updates"] > state["learner"]["updates"]
+    assert after["stopped_early"] and after["env_steps"] < 100_000 and after["actor_restarts"] >= 1
+    assert after["updates"] > state["learner"]["updates"]
+    assert load_state(latest_checkpoint(run))["learner"]["updates"] > state["learner"]["updates"]  # the stop's checkpoint
+    restarted = _restarted(run, first_actors)
+    assert restarted[0]["pid"] != victim
     steps = [r["env_steps"] for r in read_metrics(run) if r["kind"] == "update"]
     assert steps == sorted(steps), "curves double back after the resume"
 
 
-def test_killed_actor_is_restarted_and_the_run_finishes(tmp_path):
-    before = _ray_pids()
-    run = tmp_path / "run"
-    proc = _start(run, 600)
-    try:
-        victim = _acting_actor_pid(run, proc, timeout=120)
-        os.kill(victim, signal.SIGKILL)
-        out, err = proc.communicate(timeout=300)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, err[-3000:]
-    summary = json.loads((run / "summary.json").read_text())
-    assert summary["actor_restarts"] >= 1 and summary["env_steps"] >= 600
-    restarted = [r for r in read_metrics(run) if r["kind"] == "actor" and r["index"] == 0 and r["incarnation"] >= 1]
-    assert restarted and restarted[0]["pid"] != victim
-    _assert_no_ray_left(before)
-
-
-def test_ctrl_c_checkpoints_and_stops_cleanly(tmp_path):
-    before = _ray_pids()
-    run = tmp_path / "run"
-    proc = _start(run, 100_000)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not any(r["kind"] == "actor" for r in read_metrics(run)):
-            time.sleep(0.5)
-        time.sleep(4.0)
-        # Ctrl-C in a terminal signals the whole process group: the driver and the Ray
-        # daemons it started (gcs_server, raylet) alike.
-        os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=120)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, err[-3000:]
-    summary = json.loads((run / "summary.json").read_text())
-    assert summary["stopped_early"] and summary["env_steps"] < 100000
-    assert latest_checkpoint(run) is not None
-    _assert_no_ray_left(before)
+def _restarted(run, skip: int) -> list[dict]:
+    """Actor 0's records of a later incarnation, after the first ``skip`` actor records."""
+    records = [r for r in read_metrics(run) if r["kind"] == "actor"][skip:]
+    return [r for r in records if r["index"] == 0 and r["incarnation"] >= 1]
 
 
 def test_ctrl_c_stops_a_parallel_sweep_and_its_runs_checkpoint(tmp_path):

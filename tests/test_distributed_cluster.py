@@ -42,14 +42,18 @@ def _node_of(cluster: Cluster, pid: int):
 
 def test_a_run_survives_the_loss_of_a_worker_node(tmp_path):
     before = _ray_pids()
-    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False})
+    # The GCS declares a node dead after missed health checks: Ray's defaults (a check every 3 s,
+    # 5 misses) leave the run a single actor for 15 s or more; checks every 0.5 s let the run
+    # (and so the test) be half as long with the same margin after the restart.
+    health = {"health_check_initial_delay_ms": 1000, "health_check_period_ms": 500, "health_check_failure_threshold": 3}
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False, "_system_config": health})
     try:
         for _ in range(2):
             cluster.add_node(num_cpus=2)
         cluster.wait_for_nodes()
         run = tmp_path / "run"
         cmd = [sys.executable, "-m", "looking.cli", "train", "--preset", "smoke", "--no-progress", "--actors", "2"]
-        cmd += ["--ray-address", cluster.address, "--total-env-steps", "2400", "--run-dir", str(run)]
+        cmd += ["--ray-address", cluster.address, "--total-env-steps", "1200", "--run-dir", str(run)]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         try:
             victim = _acting_actor_pid(run, proc, timeout=180)
@@ -60,7 +64,7 @@ def test_a_run_survives_the_loss_of_a_worker_node(tmp_path):
             proc.kill()
         assert proc.returncode == 0, err[-3000:]
         summary = json.loads((run / "summary.json").read_text())
-        assert summary["env_steps"] >= 2400 and summary["actor_restarts"] >= 1
+        assert summary["env_steps"] >= 1200 and summary["actor_restarts"] >= 1
         restarted = [r for r in read_metrics(run) if r["kind"] == "actor" and r["incarnation"] >= 1]
         assert restarted and all(r["pid"] != victim for r in restarted)
     finally:

@@ -81,14 +81,6 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     with pytest.raises(SystemExit, match="--reference: preset smoke, seed 0, 1 training episodes"):  # before any work
         script.curve("smoke", ["random"], 1, 2, [2], 1, 2, None, reference=(json.loads(out.read_text()), "blind"))
 
-
-def test_subject_in_view_measures_every_subject_and_its_targets():
-    import json
-
-    result = json.loads(_run("subject_in_view.py", "--subjects", "fetch_gripper", "humanoid", "--resets", "4"))
-    assert set(result) == {"fetch_gripper", "humanoid"}
-    assert set(result["humanoid"]["targets"]) == {"right_elbow", "left_knee", "right_hip"}
-    assert 0.0 <= result["fetch_gripper"]["any_key_body"]["fraction"] <= 1.0
     # With a state directory the points and the fits are kept: a second call (an interrupted run
     # resumed) refits nothing and gives the same points; other arguments there are refused.
     state = tmp_path / "state"
@@ -98,3 +90,12 @@ def test_subject_in_view_measures_every_subject_and_its_targets():
     assert again["points"] == first["points"]
     with pytest.raises(SystemExit, match="holds a curve with other arguments"):
         script.curve("smoke", ["blind", "random"], 1, 2, [2], 0, 2, ("wrist_flexion",), state_dir=state)
+
+
+def test_subject_in_view_measures_every_subject_and_its_targets():
+    import json
+
+    result = json.loads(_run("subject_in_view.py", "--subjects", "fetch_gripper", "humanoid", "--resets", "4"))
+    assert set(result) == {"fetch_gripper", "humanoid"}
+    assert set(result["humanoid"]["targets"]) == {"right_elbow", "left_knee", "right_hip"}
+    assert 0.0 <= result["fetch_gripper"]["any_key_body"]["fraction"] <= 1.0
