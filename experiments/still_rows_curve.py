@@ -10,6 +10,9 @@ per-episode end L, digests and end-of-episode visibility with the tests to ``--o
 for a random-view row, the difference is also split by whether its view shows the target at the
 episode's end.
 
+Each row's end L after each count is also paired against its own end L after the last count
+(``against_last``: whether a fit is done before its budget); ``--show`` prints a written result.
+
 Probe rows change the predictor, not the camera (``--shift``, ``--variant``), and
 ``--reference`` takes a row already measured on the same seed instead of refitting it:
 
@@ -192,7 +195,25 @@ def curve(
         "episodes_per_target": episodes_per_target,
         "points": {str(n): v for n, v in points.items()},
         "differences": {str(n): v for n, v in differences.items()},
-    }
+    } | {"against_last": against_last({"points": {str(n): v for n, v in points.items()}})}
+
+
+def against_last(result: dict[str, Any]) -> dict[str, Any]:
+    """Each row's end L after each count minus its end L after the last count, paired on the
+    same held-out episodes (every digest checked), per row and target: whether a row's fit is
+    done before its whole budget (a difference not above zero: the fewer updates lose nothing)."""
+    counts = sorted(result["points"], key=int)
+    last = result["points"][counts[-1]]
+    out: dict[str, Any] = {}
+    for n in counts[:-1]:
+        out[n] = {}
+        for row, recs in result["points"][n].items():
+            for target, rec in recs.items():
+                end = last[row][target]
+                if not same_episodes(rec["hand_digest"], end["hand_digest"]):
+                    raise SystemExit(f"{row}, {target}: the episodes after {n} and {counts[-1]} updates differ")
+                out[n][f"{row}: {target}"] = paired_t(rec["end_L"], end["end_L"])
+    return out
 
 
 def split_by_view(result: dict[str, Any], row: str) -> dict[str, Any]:
@@ -245,6 +266,8 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append("")
         for key, test in result["differences"][n].items():
             lines.append(f"- {key}: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
+        for key, test in result.get("against_last", {}).get(n, {}).items():
+            lines.append(f"- {key}: this count - the last: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
         for row, by_count in result.get("by_view", {}).items():
             for target, parts in by_count[n].items():
                 for part, test in parts.items():
@@ -296,6 +319,10 @@ def main(argv: list[str] | None = None) -> None:
         help="instead of a run: add the random-view rows' end-of-episode visibility and the in-view split to an earlier --out, and print it",
     )
     ap.add_argument(
+        "--show", type=Path, default=None, metavar="JSON",
+        help="instead of a run: print an earlier --out, adding each row's steps against its last count (files written before they were kept)",
+    )
+    ap.add_argument(
         "--pose", nargs=5, action="append", default=[], metavar=("NAME", "AZ", "EL", "DIST", "YAW"),
         help="a still row of another pose (camera bot joints), usable in --rows; repeatable",
     )
@@ -314,6 +341,13 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     if args.add_visibility is not None:
         add_visibility(args.add_visibility)
+        return
+    if args.show is not None:
+        result = json.loads(args.show.read_text())
+        if "against_last" not in result:
+            result["against_last"] = against_last(result)
+            args.show.write_text(json.dumps(result))
+        sys.stdout.write(markdown(result))
         return
     if args.episodes is None or args.updates is None or args.at is None:
         ap.error("--episodes, --updates and --at are required for a run")

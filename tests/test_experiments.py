@@ -42,7 +42,7 @@ def test_curve_table_on_a_short_run(tmp_path):
     assert "little_finger_touch" in out or "wrist" in out, out
 
 
-def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episodes(tmp_path, monkeypatch):
+def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episodes(tmp_path, monkeypatch, capsys):
     out = tmp_path / "curve.json"
     text = _run(
         "still_rows_curve.py", "--preset", "smoke", "--rows", "blind", "near", "--episodes", "1", "--updates", "2",
@@ -57,6 +57,8 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     blind, near = (result["points"]["2"][r]["wrist_flexion"] for r in ("blind", "near"))
     assert len(blind["end_L"]) == 2 and blind["hand_digest"] == near["hand_digest"]  # the same episodes
     assert "### after 2 updates" in text and "- blind - near: wrist_flexion:" in text
+    assert set(result["against_last"]) == {"1"} and set(result["against_last"]["1"]) == {"blind: wrist_flexion", "near: wrist_flexion"}
+    assert "- near: wrist_flexion: this count - the last:" in text
 
     # A probe row (the random view with another shift) against the first curve's Blind, not
     # refitted; the difference split by whether the random view shows the target at the end.
@@ -80,6 +82,11 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     spec.loader.exec_module(script)
     with pytest.raises(SystemExit, match="--reference: preset smoke, seed 0, 1 training episodes"):  # before any work
         script.curve("smoke", ["random"], 1, 2, [2], 1, 2, None, reference=(json.loads(out.read_text()), "blind"))
+    old_file = json.loads(out.read_text())
+    del old_file["against_last"]  # a file written before it was kept: --show adds it and prints
+    out.write_text(json.dumps(old_file))
+    script.main(["--show", str(out)])
+    assert "this count - the last" in capsys.readouterr().out and "against_last" in json.loads(out.read_text())
 
     # With a state directory the points and the fits are kept: a second call (an interrupted run
     # resumed) refits nothing and gives the same points; other arguments there are refused.
