@@ -22,6 +22,9 @@ def test_baseline_configs_are_the_papers():
     assert predictor_updates(base) == int(
         base.replay.samples_per_insert * (base.total_env_steps - base.replay.min_size) / base.replay.batch_size
     )
+    assert predictor_updates(dataclasses.replace(base, still_row_updates=7)) == 7  # a preset's shorter fit of its still rows
+    with pytest.raises(ValueError, match="still_row_updates=-1 is out of range"):
+        dataclasses.replace(base, still_row_updates=-1)
     with pytest.raises(ValueError, match="not a training run"):
         method_config("oracle", base, "foveal", 0)
 

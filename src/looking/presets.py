@@ -93,6 +93,10 @@ def cpu_paper() -> RunConfig:
         replay=dataclasses.replace(base.replay, capacity=100_000),
         curriculum=CurriculumConfig(widen_from_updates=2_500, widen_until_updates=20_000),
         total_env_steps=240_000,
+        # Blind's and the Oracle's fits, a fifth of the run's 59,500 updates: on one collection
+        # (seed 14, two poses, both wrists) 12,000 updates were no worse than 59,500
+        # (docs/notebook/table1-2026-12-24.md, "does a still row need the preset's 59,500 updates?")
+        still_row_updates=12_000,
         milestone_every_steps=20_000,
         preset="cpu-paper",
     )

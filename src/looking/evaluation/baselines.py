@@ -82,7 +82,10 @@ def agent_end_poses(ours: dict[str, Any], targets: tuple[str, ...] | None = None
 
 
 def predictor_updates(cfg: RunConfig) -> int:
-    """Learner updates a training run of ``cfg`` takes (the limiter's budget at its end)."""
+    """Predictor updates of a predictor-only row of ``cfg``: ``cfg.still_row_updates`` where
+    set, else as many as a training run of ``cfg`` takes (the limiter's budget at its end)."""
+    if cfg.still_row_updates:
+        return cfg.still_row_updates
     r = cfg.replay
     return max(1, int(r.samples_per_insert * max(0, cfg.total_env_steps - r.min_size) / r.batch_size))
 
