@@ -9,7 +9,7 @@ behind by counting the machine's Ray processes before and after. The warp tests 
 ``warp``, so that warp's kernels are compiled once per suite, by one worker.
 
 The longest units go first (:func:`pytest_collection_modifyitems`): the ``ray`` group (about
-five minutes of one worker, measured idle) and then the slow learning tests, so that the short tests fill the
+three minutes of one worker, measured idle on 2026-12-24) and then the slow learning tests, so that the short tests fill the
 other worker around them instead of one long test starting last on an otherwise idle suite.
 """
 
