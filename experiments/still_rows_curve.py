@@ -26,6 +26,7 @@ Probe rows change the predictor, not the camera (``--shift``, ``--variant``), an
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import shutil
@@ -41,6 +42,7 @@ from looking.evaluation.baselines import BLIND_POSE, EVAL_SEED_OFFSET, ORACLE_PO
 from looking.evaluation.rollouts import evaluate_learner
 from looking.evaluation.still_rows import StillRow, train_still_rows
 from looking.presets import preset_config
+from looking.training.checkpoint import write_atomic_text
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,20 +157,15 @@ def curve(
                 t: {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"], "end_visible": [bool(v[0]) for v in rec["end_visible"]]}
                 for t, rec in result["per_target"].items()
             }
-            if points_file is not None:  # written whole, then renamed: never half a file
-                tmp_file = points_file.with_suffix(".tmp")
-                tmp_file.write_text(json.dumps({"args": run_args, "points": {str(k): v for k, v in points.items()}}))
-                tmp_file.replace(points_file)
+            if points_file is not None:
+                write_atomic_text(points_file, json.dumps({"args": run_args, "points": {str(k): v for k, v in points.items()}}))
 
-    if state_dir is None:
-        with tempfile.TemporaryDirectory(prefix="still-rows-curve-") as tmp:
-            train_still_rows(cfg, rows, episodes, updates, seed, Path(tmp), progress=True, after_update=after_update)
-    else:
-        Path(state_dir).mkdir(parents=True, exist_ok=True)
-        train_still_rows(cfg, rows, episodes, updates, seed, Path(state_dir), progress=True, after_update=after_update)
-        missing = [(n, r) for n in at for r in names if r not in points[n]]
-        if missing:  # a fit resumed past a count whose point was never saved: cannot be recomputed
-            raise SystemExit(f"--state-dir {state_dir}: no evaluation saved for {missing}; start with a fresh directory")
+    keep = tempfile.TemporaryDirectory(prefix="still-rows-curve-") if state_dir is None else contextlib.nullcontext(state_dir)
+    with keep as directory:
+        train_still_rows(cfg, rows, episodes, updates, seed, Path(directory), progress=True, after_update=after_update)
+    missing = [(n, r) for n in at for r in names if r not in points[n]]
+    if missing:  # a fit resumed past a count whose point was never saved: cannot be recomputed
+        raise SystemExit(f"--state-dir {state_dir}: no evaluation saved for {missing}; start with a fresh directory")
     if reference is not None:
         earlier, ref_name = reference
         for n in at:
@@ -184,6 +181,7 @@ def curve(
                 if not same_episodes(rec["hand_digest"], theirs["hand_digest"]):
                     raise SystemExit(f"{first} and {other}, {target}: not the same episodes (a bug: the rows watch one hand)")
                 differences[n][f"{first} - {other}: {target}"] = paired_t(rec["end_L"], theirs["end_L"])
+    by_count = {str(n): v for n, v in points.items()}
     return {
         "preset": preset,
         "target_sensors": list(cfg.env.target_sensors),
@@ -193,9 +191,10 @@ def curve(
         "seed": seed,
         "eval_seed": seed + EVAL_SEED_OFFSET,
         "episodes_per_target": episodes_per_target,
-        "points": {str(n): v for n, v in points.items()},
+        "points": by_count,
         "differences": {str(n): v for n, v in differences.items()},
-    } | {"against_last": against_last({"points": {str(n): v for n, v in points.items()}})}
+        "against_last": against_last({"points": by_count}),
+    }
 
 
 def against_last(result: dict[str, Any]) -> dict[str, Any]:
