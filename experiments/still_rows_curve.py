@@ -11,7 +11,9 @@ for a random-view row, the difference is also split by whether its view shows th
 episode's end.
 
 Each row's end L after each count is also paired against its own end L after the last count
-(``against_last``: whether a fit is done before its budget); ``--show`` prints a written result.
+(``against_last``: whether a fit is done before its budget), and with ``--against`` against the
+same row of an earlier curve with another number of training episodes (whether a smaller
+collection loses anything); ``--show`` prints a written result.
 
 Probe rows change the predictor, not the camera (``--shift``, ``--variant``), and
 ``--reference`` takes a row already measured on the same seed instead of refitting it:
@@ -215,6 +217,39 @@ def against_last(result: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def against_earlier(result: dict[str, Any], earlier: dict[str, Any]) -> dict[str, Any]:
+    """Each row of ``result`` against the same row of ``earlier``, a curve of the same preset,
+    seed and held-out episodes with another training budget (its number of episodes), at the
+    counts both evaluated: this end L minus the earlier one, paired per row and target (every
+    digest checked), and pooled over every row and target of a count (the test with the most
+    episodes behind it: whether the smaller collection loses anything)."""
+    mine = (result["preset"], result["seed"], result["episodes_per_target"])
+    theirs = (earlier["preset"], earlier["seed"], earlier["episodes_per_target"])
+    if mine != theirs:
+        raise SystemExit(f"--against: preset, seed and held-out episodes per target {theirs}; not {mine}")
+    tests: dict[str, Any] = {}
+    pooled: dict[str, Any] = {}
+    for n, by_row in result["points"].items():
+        before = earlier["points"].get(n, {})
+        a: list[float] = []
+        b: list[float] = []
+        for row in (r for r in by_row if r in before):
+            for target, rec in by_row[row].items():
+                if target not in before[row]:
+                    continue
+                old = before[row][target]
+                if not same_episodes(rec["hand_digest"], old["hand_digest"]):
+                    raise SystemExit(f"--against: {row}, {target}: the held-out episodes differ from the earlier curve's")
+                tests.setdefault(n, {})[f"{row}: {target}"] = paired_t(rec["end_L"], old["end_L"])
+                a += rec["end_L"]
+                b += old["end_L"]
+        if a:
+            pooled[n] = paired_t(a, b)
+    if not tests:
+        raise SystemExit("--against: no row, target and count in common with the earlier curve")
+    return {"episodes": earlier["episodes"], "tests": tests, "pooled": pooled}
+
+
 def split_by_view(result: dict[str, Any], row: str) -> dict[str, Any]:
     """The first row's end L minus ``row``'s, paired, on the held-out episodes where the target
     is in ``row``'s view at the episode's end and on those where it is not, per count and
@@ -267,6 +302,12 @@ def markdown(result: dict[str, Any]) -> str:
             lines.append(f"- {key}: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
         for key, test in result.get("against_last", {}).get(n, {}).items():
             lines.append(f"- {key}: this count - the last: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
+        earlier = result.get("against_earlier", {})
+        for key, test in earlier.get("tests", {}).get(n, {}).items():
+            lines.append(f"- {key}: these {result['episodes']:,} episodes - the earlier {earlier['episodes']:,}: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
+        if n in earlier.get("pooled", {}):
+            test = earlier["pooled"][n]
+            lines.append(f"- every row and target pooled: these episodes - the earlier: {test['mean_diff']:+.3f} (p = {test['p']:.2g}, n = {test['n']})")
         for row, by_count in result.get("by_view", {}).items():
             for target, parts in by_count[n].items():
                 for part, test in parts.items():
@@ -337,6 +378,10 @@ def main(argv: list[str] | None = None) -> None:
         "--reference", nargs=2, default=None, metavar=("JSON", "ROW"),
         help="take ROW's per-episode values from an earlier --out of the same seed as the first row, instead of refitting it",
     )
+    ap.add_argument(
+        "--against", type=Path, default=None, metavar="JSON",
+        help="pair every row with the same row of an earlier --out of the same seed and held-out episodes, but another number of training episodes",
+    )
     args = ap.parse_args(argv)
     if args.add_visibility is not None:
         add_visibility(args.add_visibility)
@@ -366,6 +411,9 @@ def main(argv: list[str] | None = None) -> None:
         extra[name] = VariantRow(name, base.pose, base.look_at_hand, tuple(predictor_setting(t) for t in settings))
     targets = tuple(args.targets) if args.targets else None
     reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1])
+    earlier = None if args.against is None else json.loads(args.against.read_text())
+    if earlier is not None and (earlier["preset"], earlier["seed"], earlier["episodes_per_target"]) != (args.preset, args.seed, args.episodes_per_target):
+        raise SystemExit(f"--against: {args.against} is preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes_per_target']} held out per target")
     result = curve(
         args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference, args.target_sensors,
         args.state_dir,
@@ -377,6 +425,8 @@ def main(argv: list[str] | None = None) -> None:
     rows_by_name = {**ROWS, **extra}
     result["random_views"] = [n for n in result["rows"][1:] if n in rows_by_name and rows_by_name[n].pose is None and not rows_by_name[n].look_at_hand]
     result["by_view"] = {n: split_by_view(result, n) for n in result["random_views"]}
+    if earlier is not None:
+        result["against_earlier"] = {"file": str(args.against), **against_earlier(result, earlier)}
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result))

@@ -88,6 +88,20 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     script.main(["--show", str(out)])
     assert "this count - the last" in capsys.readouterr().out and "against_last" in json.loads(out.read_text())
 
+    # Against the same rows of an earlier curve with another collection: the same held-out
+    # episodes, paired per row and target and pooled; another seed's curve is refused.
+    larger = tmp_path / "larger.json"
+    _run(
+        "still_rows_curve.py", "--preset", "smoke", "--rows", "blind", "near", "--episodes", "2", "--updates", "2",
+        "--pose", "near", "0.0", "0.4", "0.25", "0.0", "--at", "2", "--episodes-per-target", "2", "--targets", "wrist_flexion",
+        "--against", str(out), "--out", str(larger),
+    )
+    earlier = json.loads(larger.read_text())["against_earlier"]
+    assert earlier["episodes"] == 1 and set(earlier["tests"]["2"]) == {"blind: wrist_flexion", "near: wrist_flexion"}
+    assert earlier["pooled"]["2"]["n"] == 4
+    with pytest.raises(SystemExit, match="--against: preset, seed and held-out episodes"):
+        script.against_earlier({**json.loads(larger.read_text()), "seed": 1}, json.loads(out.read_text()))
+
     # With a state directory the points and the fits are kept: a second call (an interrupted run
     # resumed) refits nothing and gives the same points; other arguments there are refused.
     state = tmp_path / "state"
