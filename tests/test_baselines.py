@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from looking.evaluation.baselines import predictor_updates
+from looking.evaluation.baselines import predictor_episodes, predictor_updates
 from looking.evaluation.methods import method_config, method_of
 from looking.presets import PRESETS
 
@@ -25,6 +25,10 @@ def test_baseline_configs_are_the_papers():
     assert predictor_updates(dataclasses.replace(base, still_row_updates=7)) == 7  # a preset's shorter fit of its still rows
     with pytest.raises(ValueError, match="still_row_updates=-1 is out of range"):
         dataclasses.replace(base, still_row_updates=-1)
+    assert predictor_episodes(base) == base.total_env_steps // base.env.steps_per_episode  # as much as the run acts
+    assert predictor_episodes(dataclasses.replace(base, still_row_episodes=5)) == 5  # a preset's smaller collection
+    with pytest.raises(ValueError, match="still_row_episodes=True is out of range"):
+        dataclasses.replace(base, still_row_episodes=True)
     with pytest.raises(ValueError, match="not a training run"):
         method_config("oracle", base, "foveal", 0)
 

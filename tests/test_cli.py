@@ -70,7 +70,9 @@ def test_bench_rows_times_the_still_rows_alone_and_from_one_hand(capsys):
     result = json.loads(capsys.readouterr().out)
     collect, per_hour = result["collect_s_per_episode_all_rows"], result["rows_per_hour"]
     assert result["rows"] == 7 and collect["grouped"] < collect["alone"]
-    assert per_hour["grouped"] > per_hour["alone"] > 0 and 0 < result["fit_share_grouped"] < 1
+    assert per_hour["new"] >= per_hour["old"] > 0 and per_hour["one_hand_alone"] > 1 and 0 < result["fit_share_new"] < 1
+    hours = result["hours_for_the_rows_of_one_seed"]
+    assert hours["alone_run_budget"] > hours["grouped_run_budget"] >= hours["grouped_preset_budget"] > 0
 
 
 def test_bench_train_times_each_variant_asked_for_once_and_names_its_departures(capsys):

@@ -4,8 +4,10 @@ Times, side by side in one process, the two parts of a predictor-only row at a p
 settings: collecting an episode (alone: the row's own world, physics and render; grouped:
 one world for all rows, each rendering its view, :mod:`looking.evaluation.still_rows`) and a
 predictor update (the same code either way; the rows' fits are not shared). Rows per hour
-follow for the preset's budget (its episodes and updates per row), for the rows of one seed
-(Blind and the Oracle's poses).
+follow for the rows of one seed (Blind and the Oracle's poses), old against new: each row
+alone with the training run's budget (its experience and its updates, as before 2026-12-23)
+against all from one hand with the preset's still-row budget (``RunConfig.still_row_episodes``
+and ``still_row_updates``), and the part that one hand alone gives.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from looking.evaluation.baselines import BLIND_POSE, ORACLE_POSES, predictor_updates
+from looking.evaluation.baselines import BLIND_POSE, ORACLE_POSES, predictor_episodes, predictor_updates
 from looking.presets import preset_config
 
 
@@ -71,19 +73,34 @@ def run(preset: str = "cpu-paper", episodes: int = 3, updates: int = 30, seed: i
     update_s = (time.perf_counter() - t0) / updates
 
     n = len(rows)
-    per_row_episodes = max(1, cfg.total_env_steps // T)
-    per_row_updates = predictor_updates(cfg)
-    fit_h = per_row_updates * update_s / 3600
-    alone_h = per_row_episodes * alone_s / 3600 + n * fit_h  # every row of the seed, one after another
-    grouped_h = per_row_episodes * grouped_s / 3600 + n * fit_h
+    # Old: each row alone with the run's own budget (as before 2026-12-23); new: from one hand
+    # with the preset's still-row budget (``still_row_episodes``, ``still_row_updates``).
+    run_budget = dataclasses.replace(cfg, still_row_episodes=0, still_row_updates=0)
+    budgets = {"run": (predictor_episodes(run_budget), predictor_updates(run_budget)), "preset": (predictor_episodes(cfg), predictor_updates(cfg))}
+
+    def hours(collect_s: float, budget: str) -> float:
+        episodes_per_row, updates_per_row = budgets[budget]
+        return episodes_per_row * collect_s / 3600 + n * updates_per_row * update_s / 3600  # every row of the seed, one after another
+
+    h = {
+        "alone_run_budget": hours(alone_s, "run"),
+        "grouped_run_budget": hours(grouped_s, "run"),
+        "grouped_preset_budget": hours(grouped_s, "preset"),
+    }
+    new_fit_h = n * budgets["preset"][1] * update_s / 3600
     return {
         "preset": preset,
         "rows": n,
         "threads": threads,
         "collect_s_per_episode_all_rows": {"alone": round(alone_s, 3), "grouped": round(grouped_s, 3), "ratio": round(alone_s / grouped_s, 2)},
         "update_s": round(update_s, 4),
-        "budget_per_row": {"episodes": per_row_episodes, "updates": per_row_updates},
-        "hours_for_the_rows_of_one_seed": {"alone": round(alone_h, 2), "grouped": round(grouped_h, 2)},
-        "rows_per_hour": {"alone": round(n / alone_h, 2), "grouped": round(n / grouped_h, 2), "ratio": round(alone_h / grouped_h, 2)},
-        "fit_share_grouped": round(n * fit_h / grouped_h, 2),
+        "budget_per_row": {k: {"episodes": e, "updates": u} for k, (e, u) in budgets.items()},
+        "hours_for_the_rows_of_one_seed": {k: round(v, 2) for k, v in h.items()},
+        "rows_per_hour": {
+            "old": round(n / h["alone_run_budget"], 2),
+            "new": round(n / h["grouped_preset_budget"], 2),
+            "ratio": round(h["alone_run_budget"] / h["grouped_preset_budget"], 2),
+            "one_hand_alone": round(h["alone_run_budget"] / h["grouped_run_budget"], 2),
+        },
+        "fit_share_new": round(new_fit_h / h["grouped_preset_budget"], 2),
     }

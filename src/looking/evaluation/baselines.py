@@ -111,7 +111,10 @@ def evaluate_fixed_pose(
 
 
 def predictor_episodes(cfg: RunConfig) -> int:
-    """Episodes a predictor-only row of ``cfg`` collects: the training run's experience."""
+    """Episodes a predictor-only row of ``cfg`` collects: ``cfg.still_row_episodes`` where
+    set, else the training run's experience."""
+    if cfg.still_row_episodes:
+        return cfg.still_row_episodes
     return max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
 
 
