@@ -26,9 +26,6 @@ def test_baseline_configs_are_the_papers():
     with pytest.raises(ValueError, match="still_row_updates=-1 is out of range"):
         dataclasses.replace(base, still_row_updates=-1)
     assert predictor_episodes(base) == base.total_env_steps // base.env.steps_per_episode  # as much as the run acts
-    assert predictor_episodes(dataclasses.replace(base, still_row_episodes=5)) == 5  # a preset's smaller collection
-    with pytest.raises(ValueError, match="still_row_episodes=True is out of range"):
-        dataclasses.replace(base, still_row_episodes=True)
     with pytest.raises(ValueError, match="not a training run"):
         method_config("oracle", base, "foveal", 0)
 

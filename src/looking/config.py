@@ -463,12 +463,6 @@ class RunConfig:
     which collect ``total_env_steps`` of experience with a still camera (0: as many updates as
     this run's learner takes, ``spi * (total_env_steps - min_size) / batch``). A still view's
     fit is done long before that budget; the presets that set it say where that was measured."""
-    still_row_episodes: int = 0
-    """Episodes that each of Table 1's predictor-only rows collects with its still camera
-    (0: ``total_env_steps`` of experience, as much as this run acts). Blind and the Oracle's
-    poses are the table's bounds: a smaller collection is right where it does not make them
-    worse; the presets that set it say where that was measured. (Random and Geometric are
-    training runs and always act ``total_env_steps``.)"""
     seed: int = 0
     """Seed of everything (environment, networks, sampling)."""
     device: str = "auto"
@@ -523,10 +517,8 @@ class RunConfig:
         if not isinstance(self.num_envs, int) or not 1 <= self.num_envs <= 1024:
             raise ConfigError(f"RunConfig.num_envs={self.num_envs!r} is out of range; allowed [1, 1024]")
         _check_range(self, "checkpoint_every_s", 0.0, 1e9)
-        for name in ("still_row_updates", "still_row_episodes"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ConfigError(f"RunConfig.{name}={value!r} is out of range; allowed integers >= 0 (0: the run's own count)")
+        if not isinstance(self.still_row_updates, int) or isinstance(self.still_row_updates, bool) or self.still_row_updates < 0:
+            raise ConfigError(f"RunConfig.still_row_updates={self.still_row_updates!r} is out of range; allowed integers >= 0 (0: the run's own count)")
         if not isinstance(self.milestone_every_steps, int) or self.milestone_every_steps < 0:
             raise ConfigError(f"RunConfig.milestone_every_steps={self.milestone_every_steps!r} is out of range; allowed integers >= 0")
         if not isinstance(self.log_every_updates, int) or self.log_every_updates < 1:

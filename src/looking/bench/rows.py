@@ -6,8 +6,8 @@ one world for all rows, each rendering its view, :mod:`looking.evaluation.still_
 predictor update (the same code either way; the rows' fits are not shared). Rows per hour
 follow for the rows of one seed (Blind and the Oracle's poses), old against new: each row
 alone with the training run's budget (its experience and its updates, as before 2026-12-23)
-against all from one hand with the preset's still-row budget (``RunConfig.still_row_episodes``
-and ``still_row_updates``), and the part that one hand alone gives.
+against all from one hand with the preset's still-row budget (the run's experience and
+``RunConfig.still_row_updates``), and the part that one hand alone gives.
 """
 
 from __future__ import annotations
@@ -74,8 +74,8 @@ def run(preset: str = "cpu-paper", episodes: int = 3, updates: int = 30, seed: i
 
     n = len(rows)
     # Old: each row alone with the run's own budget (as before 2026-12-23); new: from one hand
-    # with the preset's still-row budget (``still_row_episodes``, ``still_row_updates``).
-    run_budget = dataclasses.replace(cfg, still_row_episodes=0, still_row_updates=0)
+    # with the preset's still-row budget (``still_row_updates``).
+    run_budget = dataclasses.replace(cfg, still_row_updates=0)
     budgets = {"run": (predictor_episodes(run_budget), predictor_updates(run_budget)), "preset": (predictor_episodes(cfg), predictor_updates(cfg))}
 
     def hours(collect_s: float, budget: str) -> float:

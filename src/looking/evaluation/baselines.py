@@ -111,10 +111,8 @@ def evaluate_fixed_pose(
 
 
 def predictor_episodes(cfg: RunConfig) -> int:
-    """Episodes a predictor-only row of ``cfg`` collects: ``cfg.still_row_episodes`` where
-    set, else the training run's experience."""
-    if cfg.still_row_episodes:
-        return cfg.still_row_episodes
+    """Episodes a predictor-only row of ``cfg`` collects: the training run's experience (a
+    quarter of it made a still pose's fit worse, docs/notebook/table1-2026-12-24.md)."""
     return max(1, cfg.total_env_steps // cfg.env.steps_per_episode)
 
 
