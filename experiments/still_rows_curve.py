@@ -16,7 +16,7 @@ same row of an earlier curve with another number of training episodes (whether a
 collection loses anything); ``--show`` prints a written result.
 
 Probe rows change the predictor, not the camera (``--shift``, ``--variant``), and
-``--reference`` takes a row already measured on the same seed instead of refitting it:
+``--reference`` takes rows already measured on the same seed instead of refitting them:
 
     python experiments/still_rows_curve.py --preset cpu-paper --rows blind random --episodes 800 \\
         --updates 12000 --at 3000 6000 12000 --seed 12 --out curve.json
@@ -102,15 +102,16 @@ def curve(
     episodes_per_target: int,
     targets: tuple[str, ...] | None,
     extra: dict[str, StillRow] | None = None,
-    reference: tuple[dict[str, Any], str] | None = None,
+    reference: tuple[dict[str, Any], str | list[str]] | None = None,
     target_sensors: tuple[str, ...] | None = None,
     state_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Every row's evaluation at every count of ``at``, and the paired differences against the
     first row. ``extra``: still rows of other poses, by name, besides :data:`ROWS`.
-    ``reference``: (an earlier curve's result, one of its rows): that row's per-episode values,
-    taken as the first row (it must be the same seed, evaluation episodes and counts; every
-    digest is checked), so that a probe need not refit a row it has already measured.
+    ``reference``: (an earlier curve's result, one or more of its rows): those rows' per-episode
+    values, taken as the first rows, the first of them the one every row is paired against (it
+    must be the same seed, evaluation episodes and counts; every digest is checked), so that a
+    probe need not refit rows it has already measured.
     ``target_sensors``: the predictor's targets instead of the preset's (which sensors a view
     lets it read). ``state_dir``: where the collection, the fits' checkpoints and the points
     evaluated so far are kept, so that a call interrupted after hours continues where it stopped
@@ -121,6 +122,8 @@ def curve(
         raise SystemExit(f"--rows: give two or more of {', '.join(rows_by_name)} (got {names})")
     if sorted(set(at)) != sorted(at) or not all(0 < n <= updates for n in at):
         raise SystemExit(f"--at: distinct update counts in 1..{updates} (got {at})")
+    if reference is not None and isinstance(reference[1], str):
+        reference = (reference[0], [reference[1]])
     if reference is not None:  # checked before any work
         earlier = reference[0]
         mine = (preset, seed, episodes, episodes_per_target)
@@ -129,13 +132,16 @@ def curve(
                 f"--reference: preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes']} training episodes, "
                 f"{earlier['episodes_per_target']} per target held out; not {', '.join(map(str, mine))}"
             )
-        missing = [n for n in at if reference[1] not in earlier["points"].get(str(n), {})]
+        missing = [(r, n) for r in reference[1] for n in at if r not in earlier["points"].get(str(n), {})]
         if missing:
-            raise SystemExit(f"--reference has no row {reference[1]!r} after {missing} updates")
+            raise SystemExit(f"--reference has no row {missing[0][0]!r} after {missing[0][1]} updates")
+        clash = [r for r in reference[1] if r in names]
+        if clash:
+            raise SystemExit(f"--reference rows {clash} are also in --rows: give each row once")
     cfg = probe_config(preset, target_sensors)
     if reference is not None:
         evaluated = set(targets or cfg.env.target_sensors)
-        theirs = {t for n in at for t in reference[0]["points"][str(n)][reference[1]]}
+        theirs = {t for n in at for r in reference[1] for t in reference[0]["points"][str(n)][r]}
         if theirs != evaluated:
             raise SystemExit(f"--reference evaluated {sorted(theirs)}; this run evaluates {sorted(evaluated)} (give the same --targets)")
     rows = [rows_by_name[n] for n in names]
@@ -169,10 +175,10 @@ def curve(
     if missing:  # a fit resumed past a count whose point was never saved: cannot be recomputed
         raise SystemExit(f"--state-dir {state_dir}: no evaluation saved for {missing}; start with a fresh directory")
     if reference is not None:
-        earlier, ref_name = reference
+        earlier, ref_names = reference
         for n in at:
-            points[n] = {ref_name: earlier["points"][str(n)][ref_name], **points[n]}
-        names = [ref_name, *names]
+            points[n] = {**{r: earlier["points"][str(n)][r] for r in ref_names}, **points[n]}
+        names = [*ref_names, *names]
     differences: dict[int, dict[str, Any]] = {}
     first = names[0]
     for n, by_row in points.items():
@@ -375,8 +381,8 @@ def main(argv: list[str] | None = None) -> None:
         help="a probe row NAME: ROW's camera, its predictor with these PredictorConfig settings (usable in --rows); repeatable",
     )
     ap.add_argument(
-        "--reference", nargs=2, default=None, metavar=("JSON", "ROW"),
-        help="take ROW's per-episode values from an earlier --out of the same seed as the first row, instead of refitting it",
+        "--reference", nargs="+", default=None, metavar="JSON ROW",
+        help="take these rows' per-episode values from an earlier --out of the same seed, instead of refitting them; the first ROW is the first row",
     )
     ap.add_argument(
         "--against", type=Path, default=None, metavar="JSON",
@@ -410,7 +416,9 @@ def main(argv: list[str] | None = None) -> None:
         base = ROWS[base_name]
         extra[name] = VariantRow(name, base.pose, base.look_at_hand, tuple(predictor_setting(t) for t in settings))
     targets = tuple(args.targets) if args.targets else None
-    reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1])
+    if args.reference is not None and len(args.reference) < 2:
+        ap.error("--reference JSON ROW [ROW ...]")
+    reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1:])
     earlier = None if args.against is None else json.loads(args.against.read_text())
     if earlier is not None and (earlier["preset"], earlier["seed"], earlier["episodes_per_target"]) != (args.preset, args.seed, args.episodes_per_target):
         raise SystemExit(f"--against: {args.against} is preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes_per_target']} held out per target")
@@ -421,7 +429,7 @@ def main(argv: list[str] | None = None) -> None:
     result["poses"] = {name: list(row.pose) for name, row in extra.items() if row.pose is not None}
     result["variants"] = {name: dict(row.predictor) for name, row in extra.items() if isinstance(row, VariantRow)}
     if args.reference is not None:
-        result["reference"] = {"file": args.reference[0], "row": args.reference[1]}
+        result["reference"] = {"file": args.reference[0], "rows": args.reference[1:]}
     rows_by_name = {**ROWS, **extra}
     result["random_views"] = [n for n in result["rows"][1:] if n in rows_by_name and rows_by_name[n].pose is None and not rows_by_name[n].look_at_hand]
     result["by_view"] = {n: split_by_view(result, n) for n in result["random_views"]}

@@ -80,6 +80,14 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     script = importlib.util.module_from_spec(spec)
     monkeypatch.setitem(sys.modules, "still_rows_curve", script)  # its dataclasses look their module up
     spec.loader.exec_module(script)
+    # Two rows of it: the first is the one every row is paired against.
+    both = tmp_path / "both.json"
+    _run(
+        "still_rows_curve.py", "--preset", "smoke", "--rows", "random", "--episodes", "1", "--updates", "2", "--at", "2",
+        "--episodes-per-target", "2", "--targets", "wrist_flexion", "--reference", str(out), "near", "blind", "--out", str(both),
+    )
+    result = json.loads(both.read_text())
+    assert result["rows"] == ["near", "blind", "random"] and set(result["differences"]["2"]) == {"near - blind: wrist_flexion", "near - random: wrist_flexion"}
     with pytest.raises(SystemExit, match="--reference: preset smoke, seed 0, 1 training episodes"):  # before any work
         script.curve("smoke", ["random"], 1, 2, [2], 1, 2, None, reference=(json.loads(out.read_text()), "blind"))
     old_file = json.loads(out.read_text())
