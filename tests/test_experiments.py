@@ -32,12 +32,19 @@ def test_plot_time_to_effect_on_committed_scans(tmp_path):
     assert (tmp_path / "tte.png").stat().st_size > 1000 and "| run | first passing" in out
 
 
-def test_curve_table_on_a_short_run(tmp_path):
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """A smoke run of 240 steps with a milestone every 100, shared by the scripts that read a trained run."""
     from looking.presets import PRESETS
     from looking.training import train
 
-    run = tmp_path / "run"
-    train(dataclasses.replace(PRESETS["smoke"], total_env_steps=240), run, progress=False)
+    run = tmp_path_factory.mktemp("short") / "run"
+    train(dataclasses.replace(PRESETS["smoke"], total_env_steps=240, milestone_every_steps=100), run, progress=False)
+    return run
+
+
+def test_curve_table_on_a_short_run(short_run):
+    run = short_run
     out = _run("curve_table.py", str(run))
     assert "little_finger_touch" in out or "wrist" in out, out
 
@@ -119,6 +126,27 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
     assert again["points"] == first["points"]
     with pytest.raises(SystemExit, match="holds a curve with other arguments"):
         script.curve("smoke", ["blind", "random"], 1, 2, [2], 0, 2, ("wrist_flexion",), state_dir=state)
+
+
+def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still_trained_one(short_run, tmp_path):
+    """The three evaluations see the same held-out episodes (the script checks every digest),
+    at the agent's own end view per target, and give the two steps per target."""
+    import json
+
+    out = tmp_path / "cost.json"
+    text = _run(
+        "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
+        "--episodes", "1", "--updates", "2", "--milestone", "100", "--out", str(out), "--state-dir", str(tmp_path / "state"),
+    )
+    result = json.loads(out.read_text())
+    assert set(result["targets"]) == {"wrist_flexion", "wrist_deviation"} and result["eval_seed"] == result["seed"] + 10_000
+    assert result["checkpoint"] == "step_0000000100" and result["env_steps"] == 100  # the milestone asked for, not the latest
+    flexion = result["targets"]["wrist_flexion"]
+    assert len(flexion["pose"]) == 4 and flexion["agent"]["hand_digest"] == flexion["held"]["hand_digest"] == flexion["still"]["hand_digest"]
+    assert set(result["steps"]) == {f"{t}: {a}" for t in ("wrist_flexion", "wrist_deviation") for a in ("agent - held", "held - still")}
+    assert "| wrist_flexion |" in text and not (tmp_path / "state").exists()  # its collection goes once the result is written
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode != 0 and "is not a run directory" in proc.stderr
 
 
 def test_subject_in_view_measures_every_subject_and_its_targets():
