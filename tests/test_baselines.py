@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import pytest
 
@@ -104,6 +105,13 @@ def test_the_agents_end_view_is_the_medoid_episodes_pose_and_needs_end_poses():
     }
     assert baselines.agent_end_poses(ours) == {"a": tuple(corner), "b": tuple(far)}
     assert baselines.agent_end_poses(ours, targets=("b",)) == {"b": tuple(far)}
+    # An end at the range's corner, recorded to 6 decimals (azimuth 3.141593 > pi): clipped
+    # back into the range, a still pose that EnvConfig accepts.
+    from looking.config import EnvConfig
+
+    ours["per_target"]["b"]["end_pose"] = [[3.141593, 0.0, 0.2, -3.141593]]
+    pose = baselines.agent_end_poses(ours, targets=("b",))["b"]
+    assert pose == (math.pi, 0.0, 0.2, -math.pi) and EnvConfig(camera_pose=pose).camera_pose == pose
     del ours["per_target"]["a"]["end_pose"]
     with pytest.raises(ValueError, match="has no end_pose"):
         baselines.agent_end_poses(ours)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from looking.config import RunConfig, config_to_dict
+from looking.config import CAMBOT_RANGES, RunConfig, config_to_dict
 from looking.errors import ConfigError, InputError, RunExists
 from looking.evaluation.methods import METHODS, TRAINED_METHODS, method_config
 from looking.training.checkpoint import latest_checkpoint, write_atomic_text
@@ -76,7 +76,9 @@ def agent_end_poses(ours: dict[str, Any], targets: tuple[str, ...] | None = None
             )
         pos = np.asarray(rec["end_camera_pos"], dtype=float)
         k = int(np.argmin(np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1).sum(axis=1)))
-        azimuth, elevation, distance, yaw = (float(x) for x in rec["end_pose"][k])
+        # Recorded to 6 decimals, a pose at an end of the bot's range (azimuth pi, a corner the
+        # agent drives to) can lie 1e-6 outside it; clipped back, it is the pose the bot held.
+        azimuth, elevation, distance, yaw = (min(max(float(x), lo), hi) for x, (lo, hi) in zip(rec["end_pose"][k], CAMBOT_RANGES))
         poses[name] = (azimuth, elevation, distance, yaw)
     return poses
 
