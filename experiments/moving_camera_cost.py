@@ -23,6 +23,7 @@ per-episode end L, digests and poses with the tests to ``--out`` (JSON) and prin
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import shutil
@@ -33,7 +34,7 @@ from typing import Any
 
 from looking.analysis.stats import paired_t, same_episodes
 from looking.evaluation.baselines import EVAL_SEED_OFFSET, agent_end_poses
-from looking.evaluation.rollouts import evaluate_learner, evaluate_run, load_run, milestone_at
+from looking.evaluation.rollouts import evaluate_learner, evaluation_policy, load_run, milestone_at
 from looking.evaluation.still_rows import StillRow, train_still_rows
 from looking.training.checkpoint import write_atomic_text
 
@@ -65,8 +66,9 @@ def moving_camera_cost(
     chosen = tuple(targets or cfg.env.target_sensors)
     eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
     # Each evaluation covers every chosen target, in the run's order, so that episode k of a
-    # target is the same episode in all three (evaluate_policy pairs evaluations of the same targets).
-    agent = evaluate_run(str(run_dir), episodes_per_target, None, eval_seed, checkpoint=checkpoint, targets=chosen, progress=True)
+    # target is the same episode in all three (evaluate_policy pairs evaluations of the same
+    # targets). The agent as `looking evaluate` scores it: the run's evaluation policy.
+    agent = evaluate_learner(cfg, learner, evaluation_policy(cfg), episodes_per_target, eval_seed, targets=chosen, progress=True)
     poses = agent_end_poses(agent, chosen)
     rows: dict[str, Any] = {t: {"pose": list(poses[t]), "agent": _record(agent, t)} for t in chosen}
     for t in chosen:
@@ -74,16 +76,12 @@ def moving_camera_cost(
         rows[t]["held"] = _record(evaluate_learner(held_cfg, learner, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
     if still_updates:
         still = [StillRow(f"agent-{t}", poses[t]) for t in chosen]
-        keep = tempfile.TemporaryDirectory(prefix="moving-camera-cost-") if state_dir is None else None
-        directory = Path(keep.name if keep is not None else state_dir)
-        try:
-            learners = train_still_rows(cfg, still, still_episodes, still_updates, cfg.seed, directory, progress=True)
-            for t, row in zip(chosen, still):
-                row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
-                rows[t]["still"] = _record(evaluate_learner(row_cfg, learners[row.name], "zero", episodes_per_target, eval_seed, targets=chosen), t)
-        finally:
-            if keep is not None:
-                keep.cleanup()
+        keep = tempfile.TemporaryDirectory(prefix="moving-camera-cost-") if state_dir is None else contextlib.nullcontext(state_dir)
+        with keep as directory:
+            learners = train_still_rows(cfg, still, still_episodes, still_updates, cfg.seed, Path(directory), progress=True)
+        for t, row in zip(chosen, still):
+            row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
+            rows[t]["still"] = _record(evaluate_learner(row_cfg, learners[row.name], "zero", episodes_per_target, eval_seed, targets=chosen), t)
     steps: dict[str, Any] = {}
     for t, rec in rows.items():
         names = [n for n in ("agent", "held", "still") if n in rec]

@@ -223,16 +223,20 @@ def against_last(result: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def same_held_out(earlier: dict[str, Any], preset: str, seed: int, episodes_per_target: int) -> None:
+    """Refuse an ``--against`` curve of another preset, seed or number of held-out episodes."""
+    mine, theirs = (preset, seed, episodes_per_target), (earlier["preset"], earlier["seed"], earlier["episodes_per_target"])
+    if mine != theirs:
+        raise SystemExit(f"--against: preset, seed and held-out episodes per target {theirs}; not {mine}")
+
+
 def against_earlier(result: dict[str, Any], earlier: dict[str, Any]) -> dict[str, Any]:
     """Each row of ``result`` against the same row of ``earlier``, a curve of the same preset,
     seed and held-out episodes with another training budget (its number of episodes), at the
     counts both evaluated: this end L minus the earlier one, paired per row and target (every
     digest checked), and pooled over every row and target of a count (the test with the most
     episodes behind it: whether the smaller collection loses anything)."""
-    mine = (result["preset"], result["seed"], result["episodes_per_target"])
-    theirs = (earlier["preset"], earlier["seed"], earlier["episodes_per_target"])
-    if mine != theirs:
-        raise SystemExit(f"--against: preset, seed and held-out episodes per target {theirs}; not {mine}")
+    same_held_out(earlier, result["preset"], result["seed"], result["episodes_per_target"])
     tests: dict[str, Any] = {}
     pooled: dict[str, Any] = {}
     for n, by_row in result["points"].items():
@@ -420,8 +424,8 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("--reference JSON ROW [ROW ...]")
     reference = None if args.reference is None else (json.loads(Path(args.reference[0]).read_text()), args.reference[1:])
     earlier = None if args.against is None else json.loads(args.against.read_text())
-    if earlier is not None and (earlier["preset"], earlier["seed"], earlier["episodes_per_target"]) != (args.preset, args.seed, args.episodes_per_target):
-        raise SystemExit(f"--against: {args.against} is preset {earlier['preset']}, seed {earlier['seed']}, {earlier['episodes_per_target']} held out per target")
+    if earlier is not None:  # before any work
+        same_held_out(earlier, args.preset, args.seed, args.episodes_per_target)
     result = curve(
         args.preset, args.rows, args.episodes, args.updates, args.at, args.seed, args.episodes_per_target, targets, extra, reference, args.target_sensors,
         args.state_dir,

@@ -78,16 +78,16 @@ def run(preset: str = "cpu-paper", episodes: int = 3, updates: int = 30, seed: i
     run_budget = dataclasses.replace(cfg, still_row_updates=0)
     budgets = {"run": (predictor_episodes(run_budget), predictor_updates(run_budget)), "preset": (predictor_episodes(cfg), predictor_updates(cfg))}
 
+    fit_h = {k: n * updates_per_row * update_s / 3600 for k, (_, updates_per_row) in budgets.items()}  # every row's fit, one after another
+
     def hours(collect_s: float, budget: str) -> float:
-        episodes_per_row, updates_per_row = budgets[budget]
-        return episodes_per_row * collect_s / 3600 + n * updates_per_row * update_s / 3600  # every row of the seed, one after another
+        return budgets[budget][0] * collect_s / 3600 + fit_h[budget]
 
     h = {
         "alone_run_budget": hours(alone_s, "run"),
         "grouped_run_budget": hours(grouped_s, "run"),
         "grouped_preset_budget": hours(grouped_s, "preset"),
     }
-    new_fit_h = n * budgets["preset"][1] * update_s / 3600
     return {
         "preset": preset,
         "rows": n,
@@ -102,5 +102,5 @@ def run(preset: str = "cpu-paper", episodes: int = 3, updates: int = 30, seed: i
             "ratio": round(h["alone_run_budget"] / h["grouped_preset_budget"], 2),
             "one_hand_alone": round(h["alone_run_budget"] / h["grouped_run_budget"], 2),
         },
-        "fit_share_new": round(new_fit_h / h["grouped_preset_budget"], 2),
+        "fit_share_new": round(fit_h["preset"] / h["grouped_preset_budget"], 2),
     }
