@@ -13,7 +13,13 @@ per target:
 
 The paired steps split the gap: ``agent - held`` is what the moving camera costs the same
 predictor at the view the agent ends in; ``held - still`` is what the predictor's training data
-cost it (the agent's replay, which moves, against still episodes at that view). Writes the
+cost it (the agent's replay, which moves, against still episodes at that view).
+
+``--refit U [U ...]`` asks whether more updates close ``held - still``: the run's predictor, with
+its optimizer's state, continues alone on the replay saved with the checkpoint (the policy is not
+touched) for U updates, scored as ``held`` at each U; ``--refit-data all`` samples the whole
+replay as training did, ``target`` only the episodes whose target is the one scored (one refit
+per target). Each refit is paired with ``held`` and ``still``. Writes the
 per-episode end L, digests and poses with the tests to ``--out`` (JSON) and prints Markdown:
 
     python experiments/moving_camera_cost.py runs/cpu-paper-s11 --targets wrist_flexion wrist_deviation \\
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import dataclasses
 import json
 import shutil
@@ -32,16 +39,61 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from tqdm import tqdm
+
 from looking.analysis.stats import paired_t, same_episodes
 from looking.evaluation.baselines import EVAL_SEED_OFFSET, agent_end_poses
 from looking.evaluation.rollouts import evaluate_learner, evaluation_policy, load_run, milestone_at
 from looking.evaluation.still_rows import StillRow, train_still_rows
+from looking.learner import Learner
+from looking.replay import Replay
 from looking.training.checkpoint import write_atomic_text
 
 
 def _record(result: dict[str, Any], target: str) -> dict[str, Any]:
     rec = result["per_target"][target]
     return {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"]}
+
+
+def saved_replay(cfg: Any, checkpoint: Path, frame_shape: tuple[int, ...]) -> Replay:
+    """The replay saved with ``checkpoint`` (the run's last ``capacity`` transitions), sampled by
+    a generator of its own (the run's seed + 3)."""
+    path = checkpoint / "replay.npz"
+    if not path.exists():
+        raise SystemExit(f"--refit needs the replay saved with the checkpoint; {checkpoint} has none (milestones keep none: drop --milestone)")
+    replay = Replay(cfg.replay.capacity, frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed + 3)
+    replay.load(path)
+    return replay
+
+
+def target_episodes(replay: Replay, target: int, seed: int) -> Replay:
+    """A replay of ``replay``'s whole episodes whose target is ``target``, in their order (the
+    ring's oldest episode, partly overwritten, is left out)."""
+    n = replay.size
+    episode, step = replay.episode[:n], replay.step[:n]
+    ids, counts = np.unique(episode[(replay.target[:n] == target) & (episode >= 0)], return_counts=True)
+    whole = ids[counts == counts.max()] if len(ids) else ids
+    if not len(whole):
+        raise SystemExit(f"the saved replay holds no episode of target {target}")
+    length = int(counts.max())
+    sub = Replay(len(whole) * length, replay.frames.shape[1:], replay.sensors.shape[1], replay.n_step, seed=seed)
+    for i in whole:
+        slots = np.flatnonzero(episode == i)
+        slots = slots[np.argsort(step[slots])]
+        sub.add_episodes(replay.frames[slots][None], replay.sensors[slots][None], replay.actions[slots[:-1]][None], [target], int(replay.version[slots[0]]))
+    return sub
+
+
+def refit(learner: Learner, replay: Replay, at: list[int], batch_size: int, label: str) -> dict[int, Learner]:
+    """Copies of ``learner`` whose predictor has taken each of ``at`` more updates alone on
+    ``replay`` (one continued fit, copied at each count)."""
+    fit, out = copy.deepcopy(learner), {}
+    for u in tqdm(range(1, max(at) + 1), desc=f"refit {label}", unit="upd", mininterval=2.0):
+        fit.predictor_step(replay.sample(batch_size))
+        if u in at:
+            out[u] = copy.deepcopy(fit)
+    return out
 
 
 def moving_camera_cost(
@@ -53,17 +105,22 @@ def moving_camera_cost(
     seed: int | None = None,
     state_dir: Path | None = None,
     milestone: int | None = None,
+    refit_at: tuple[int, ...] = (),
+    refit_data: tuple[str, ...] = ("all",),
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
     ``still_updates`` 0: no still-trained predictor; ``state_dir``: where its collection and fit
     are kept, so that an interrupted call continues (default: a temporary directory);
     ``milestone``: the run's milestone at or after that many env steps instead of its latest
-    checkpoint."""
+    checkpoint; ``refit_at``, ``refit_data``: the refits of the module's docstring."""
     checkpoint = None if milestone is None else milestone_at(run_dir, milestone)
     cfg, learner, state, checkpoint, env = load_run(run_dir, checkpoint=checkpoint)
+    frame_shape = env.observation_space["image"].shape
     env.close()
     chosen = tuple(targets or cfg.env.target_sensors)
+    # before any evaluation: a checkpoint without its replay fails here, not an hour in
+    replay = saved_replay(cfg, checkpoint, frame_shape) if refit_at else None
     eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
     # Each evaluation covers every chosen target, in the run's order, so that episode k of a
     # target is the same episode in all three (evaluate_policy pairs evaluations of the same
@@ -82,10 +139,20 @@ def moving_camera_cost(
         for t, row in zip(chosen, still):
             row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
             rows[t]["still"] = _record(evaluate_learner(row_cfg, learners[row.name], "zero", episodes_per_target, eval_seed, targets=chosen), t)
+    refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
+    for data in refit_data if replay is not None else ():
+        fits = {t: refit(learner, replay, list(refit_at), cfg.replay.batch_size, "all") for t in chosen[:1]} if data == "all" else {
+            t: refit(learner, target_episodes(replay, cfg.env.target_sensors.index(t), cfg.seed + 4), list(refit_at), cfg.replay.batch_size, t) for t in chosen
+        }
+        for t in chosen:
+            held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
+            for u, fit in fits[t if data == "target" else chosen[0]].items():
+                rows[t][f"refit-{data}-{u}"] = _record(evaluate_learner(held_cfg, fit, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
     steps: dict[str, Any] = {}
     for t, rec in rows.items():
         names = [n for n in ("agent", "held", "still") if n in rec]
-        for a, b in zip(names, names[1:]):
+        pairs = list(zip(names, names[1:])) + [(a, r) for r in refits for a in ("held", "still") if a in rec]
+        for a, b in pairs:
             if not same_episodes(rec[a]["hand_digest"], rec[b]["hand_digest"]):
                 raise SystemExit(f"{t}: {a} and {b} did not see the same episodes (a bug: the hand does not depend on the camera)")
             steps[f"{t}: {a} - {b}"] = paired_t(rec[a]["end_L"], rec[b]["end_L"])
@@ -98,6 +165,7 @@ def moving_camera_cost(
         "eval_seed": eval_seed,
         "episodes_per_target": episodes_per_target,
         "still_budget": {"episodes": still_episodes, "updates": still_updates} if still_updates else None,
+        "refits": refits,
         "targets": rows,
         "steps": steps,
     }
@@ -105,11 +173,14 @@ def moving_camera_cost(
 
 def markdown(result: dict[str, Any]) -> str:
     """Per target: the pose, each evaluation's mean end L, then the paired steps."""
-    lines = ["| target | end view (az, el, dist, yaw) | agent | held (its predictor, still) | still-trained |", "|---|---|---|---|---|"]
+    refits = result.get("refits", [])
+    names = ["agent", "held", "still", *refits]
+    lines = ["| target | end view (az, el, dist, yaw) | agent | held (its predictor, still) | still-trained |" + "".join(f" {r} |" for r in refits)]
+    lines.append("|---" * (2 + len(names)) + "|")
     for t, rec in result["targets"].items():
-        mean = {n: f"{sum(rec[n]['end_L']) / len(rec[n]['end_L']):.3f}" if n in rec else "-" for n in ("agent", "held", "still")}
+        mean = {n: f"{sum(rec[n]['end_L']) / len(rec[n]['end_L']):.3f}" if n in rec else "-" for n in names}
         pose = ", ".join(f"{x:.2f}" for x in rec["pose"])
-        lines.append(f"| {t} | ({pose}) | {mean['agent']} | {mean['held']} | {mean['still']} |")
+        lines.append(f"| {t} | ({pose}) | " + " | ".join(mean[n] for n in names) + " |")
     lines.append("")
     lines += [f"- {key}: {test['mean_diff']:+.3f} ± {test['se']:.3f} (p = {test['p']:.2g}, n = {test['n']})" for key, test in result["steps"].items()]
     return "\n".join(lines) + "\n"
@@ -125,6 +196,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--episodes", type=int, default=800, help="still episodes of the still-trained predictor (one collection for all targets' views)")
     ap.add_argument("--updates", type=int, default=6000, help="its predictor updates")
     ap.add_argument("--no-still", action="store_true", help="skip the still-trained predictor (agent - held only)")
+    ap.add_argument("--refit", type=int, nargs="+", default=[], metavar="U", help="continue the run's predictor alone on its saved replay and score it held still after each U updates")
+    ap.add_argument("--refit-data", nargs="+", choices=("all", "target"), default=["all"], help="refit on the whole replay, or only on each scored target's episodes")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     args = ap.parse_args(argv)
@@ -132,7 +205,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"{args.run_dir} is not a run directory (no config.json)")
     result = moving_camera_cost(
         args.run_dir, tuple(args.targets) if args.targets else None, args.episodes_per_target, args.episodes, 0 if args.no_still else args.updates,
-        args.seed, args.state_dir, args.milestone,
+        args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
