@@ -149,6 +149,35 @@ def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still
     assert proc.returncode != 0 and "is not a run directory" in proc.stderr
 
 
+def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, tmp_path):
+    """A refit continues the run's predictor on the checkpoint's replay (whole, or one target's
+    episodes), is scored held still on the same episodes and paired with held; the policy and
+    the run's own checkpoint are untouched; a milestone, which keeps no replay, is refused."""
+    import json
+
+    state = short_run / "checkpoints" / "step_0000000240" / "state.pt"
+    before = state.read_bytes()
+    out = tmp_path / "refit.json"
+    text = _run(
+        "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
+        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "--out", str(out),
+    )
+    result = json.loads(out.read_text())
+    names = ["refit-all-1", "refit-all-3", "refit-target-1", "refit-target-3"]
+    assert result["refits"] == names and "refit-target-3 |" in text
+    for t in ("wrist_flexion", "wrist_deviation"):
+        rec = result["targets"][t]
+        assert all(rec[n]["hand_digest"] == rec["held"]["hand_digest"] for n in names)
+        assert rec["refit-all-3"]["end_L"] != rec["held"]["end_L"]  # three updates moved the predictor
+        assert {f"{t}: held - {n}" for n in names} <= set(result["steps"])
+    assert state.read_bytes() == before  # the run is not written to
+    proc = subprocess.run(
+        [sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(short_run), "--milestone", "100", "--refit", "1", "--no-still"],
+        capture_output=True, text=True, cwd=ROOT,
+    )
+    assert proc.returncode != 0 and "needs the replay saved with the checkpoint" in proc.stderr
+
+
 def test_subject_in_view_measures_every_subject_and_its_targets():
     import json
 
