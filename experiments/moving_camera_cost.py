@@ -19,7 +19,8 @@ cost it (the agent's replay, which moves, against still episodes at that view).
 its optimizer's state, continues alone on the replay saved with the checkpoint (the policy is not
 touched) for U updates, scored as ``held`` at each U; ``--refit-data all`` samples the whole
 replay as training did, ``target`` only the episodes whose target is the one scored (one refit
-per target). Each refit is paired with ``held`` and ``still``. Writes the
+per target), ``target-late`` only their second halves (from action 30 of 60 on, where the
+camera has mostly arrived). Each refit is paired with ``held`` and ``still``. Writes the
 per-episode end L, digests and poses with the tests to ``--out`` (JSON) and prints Markdown:
 
     python experiments/moving_camera_cost.py runs/cpu-paper-s11 --targets wrist_flexion wrist_deviation \\
@@ -67,20 +68,22 @@ def saved_replay(cfg: Any, checkpoint: Path, frame_shape: tuple[int, ...]) -> Re
     return replay
 
 
-def target_episodes(replay: Replay, target: int, seed: int) -> Replay:
+def target_episodes(replay: Replay, target: int, seed: int, second_half: bool = False) -> Replay:
     """A replay of ``replay``'s whole episodes whose target is ``target``, in their order (the
-    ring's oldest episode, partly overwritten, is left out)."""
+    ring's oldest episode, partly overwritten, is left out); ``second_half``: each one's windows
+    from its middle action on only (kept from the frame before, as an episode of its own)."""
     n = replay.size
     episode, step = replay.episode[:n], replay.step[:n]
     ids, counts = np.unique(episode[(replay.target[:n] == target) & (episode >= 0)], return_counts=True)
     whole = ids[counts == counts.max()] if len(ids) else ids
     if not len(whole):
         raise SystemExit(f"the saved replay holds no episode of target {target}")
-    length = int(counts.max())
+    keep = max(0, (int(counts.max()) - 1) // 2 - 1) if second_half else 0
+    length = int(counts.max()) - keep
     sub = Replay(len(whole) * length, replay.frames.shape[1:], replay.sensors.shape[1], replay.n_step, seed=seed)
     for i in whole:
         slots = np.flatnonzero(episode == i)
-        slots = slots[np.argsort(step[slots])]
+        slots = slots[np.argsort(step[slots])][keep:]
         sub.add_episodes(replay.frames[slots][None], replay.sensors[slots][None], replay.actions[slots[:-1]][None], [target], int(replay.version[slots[0]]))
     return sub
 
@@ -142,11 +145,12 @@ def moving_camera_cost(
     refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
     for data in refit_data if replay is not None else ():
         fits = {t: refit(learner, replay, list(refit_at), cfg.replay.batch_size, "all") for t in chosen[:1]} if data == "all" else {
-            t: refit(learner, target_episodes(replay, cfg.env.target_sensors.index(t), cfg.seed + 4), list(refit_at), cfg.replay.batch_size, t) for t in chosen
+            t: refit(learner, target_episodes(replay, cfg.env.target_sensors.index(t), cfg.seed + 4, data == "target-late"), list(refit_at), cfg.replay.batch_size, t)
+            for t in chosen
         }
         for t in chosen:
             held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
-            for u, fit in fits[t if data == "target" else chosen[0]].items():
+            for u, fit in fits[chosen[0] if data == "all" else t].items():
                 rows[t][f"refit-{data}-{u}"] = _record(evaluate_learner(held_cfg, fit, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
     steps: dict[str, Any] = {}
     for t, rec in rows.items():
@@ -197,7 +201,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--updates", type=int, default=6000, help="its predictor updates")
     ap.add_argument("--no-still", action="store_true", help="skip the still-trained predictor (agent - held only)")
     ap.add_argument("--refit", type=int, nargs="+", default=[], metavar="U", help="continue the run's predictor alone on its saved replay and score it held still after each U updates")
-    ap.add_argument("--refit-data", nargs="+", choices=("all", "target"), default=["all"], help="refit on the whole replay, or only on each scored target's episodes")
+    ap.add_argument("--refit-data", nargs="+", choices=("all", "target", "target-late"), default=["all"],
+                    help="refit on the whole replay, only on each scored target's episodes, or only on their second halves")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     args = ap.parse_args(argv)

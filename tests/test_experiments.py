@@ -160,11 +160,11 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
     out = tmp_path / "refit.json"
     text = _run(
         "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
-        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "--out", str(out),
+        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "target-late", "--out", str(out),
     )
     result = json.loads(out.read_text())
-    names = ["refit-all-1", "refit-all-3", "refit-target-1", "refit-target-3"]
-    assert result["refits"] == names and "refit-target-3 |" in text
+    names = [f"refit-{d}-{u}" for d in ("all", "target", "target-late") for u in (1, 3)]
+    assert result["refits"] == names and "refit-target-late-3 |" in text
     for t in ("wrist_flexion", "wrist_deviation"):
         rec = result["targets"][t]
         assert all(rec[n]["hand_digest"] == rec["held"]["hand_digest"] for n in names)
