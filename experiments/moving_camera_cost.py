@@ -20,7 +20,9 @@ its optimizer's state, continues alone on the replay saved with the checkpoint (
 touched) for U updates, scored as ``held`` at each U; ``--refit-data all`` samples the whole
 replay as training did, ``target`` only the episodes whose target is the one scored (one refit
 per target), ``target-late`` only their second halves (from action 30 of 60 on, where the
-camera has mostly arrived). Each refit is paired with ``held`` and ``still``. Writes the
+camera has mostly arrived), ``policy`` fresh episodes of the wrist played by the run's evaluation
+policy without exploration noise (``--refit-episodes`` per target, resets seeded apart from the
+held-out ones): the agent's own views, as it takes them when it is scored. Each refit is paired with ``held`` and ``still``. Writes the
 per-episode end L, digests and poses with the tests to ``--out`` (JSON) and prints Markdown:
 
     python experiments/moving_camera_cost.py runs/cpu-paper-s11 --targets wrist_flexion wrist_deviation \\
@@ -41,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from looking.analysis.stats import paired_t, same_episodes
@@ -55,6 +58,9 @@ from looking.training.checkpoint import write_atomic_text
 def _record(result: dict[str, Any], target: str) -> dict[str, Any]:
     rec = result["per_target"][target]
     return {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"]}
+
+
+POLICY_SEED_OFFSET = 20_000  # ``--refit-data policy``'s resets: apart from the held-out episodes' (+10,000)
 
 
 def saved_replay(cfg: Any, checkpoint: Path, frame_shape: tuple[int, ...]) -> Replay:
@@ -88,6 +94,33 @@ def target_episodes(replay: Replay, target: int, seed: int, second_half: bool = 
     return sub
 
 
+def policy_episodes(cfg: Any, learner: Learner, target: int, episodes: int, seed: int) -> Replay:
+    """A replay of ``episodes`` episodes of ``target``, played by the run's evaluation policy
+    without exploration noise from the environment's resets under ``seed``."""
+    from looking.env.gym import LookAtEnv
+    from looking.evaluation.rollouts import acting_net
+    from looking.training.actor import Actor, run_episode
+
+    env = LookAtEnv(cfg.env)
+    net, acting = acting_net(learner, evaluation_policy(cfg))
+    actor = Actor(net, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=acting)
+    replay = Replay(episodes * (cfg.env.steps_per_episode + 1), env.observation_space["image"].shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=seed)
+    env.reset(seed=seed)
+    with torch.no_grad():
+        for _ in tqdm(range(episodes), desc=f"policy episodes of target {target}", unit="episode"):
+            replay.add_episode(run_episode(env, actor, explore=False, options={"target_index": target})[0])
+    env.close()
+    return replay
+
+
+def refit_replay(data: str, cfg: Any, learner: Learner, replay: Replay, target: str, episodes: int) -> Replay:
+    """What a per-target refit (``data`` ``target``, ``target-late`` or ``policy``) trains on."""
+    index = cfg.env.target_sensors.index(target)
+    if data == "policy":
+        return policy_episodes(cfg, learner, index, episodes, cfg.seed + POLICY_SEED_OFFSET + index)
+    return target_episodes(replay, index, cfg.seed + 4, data == "target-late")
+
+
 def refit(learner: Learner, replay: Replay, at: list[int], batch_size: int, label: str) -> dict[int, Learner]:
     """Copies of ``learner`` whose predictor has taken each of ``at`` more updates alone on
     ``replay`` (one continued fit, copied at each count)."""
@@ -110,6 +143,7 @@ def moving_camera_cost(
     milestone: int | None = None,
     refit_at: tuple[int, ...] = (),
     refit_data: tuple[str, ...] = ("all",),
+    refit_episodes: int = 200,
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
@@ -145,8 +179,7 @@ def moving_camera_cost(
     refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
     for data in refit_data if replay is not None else ():
         fits = {t: refit(learner, replay, list(refit_at), cfg.replay.batch_size, "all") for t in chosen[:1]} if data == "all" else {
-            t: refit(learner, target_episodes(replay, cfg.env.target_sensors.index(t), cfg.seed + 4, data == "target-late"), list(refit_at), cfg.replay.batch_size, t)
-            for t in chosen
+            t: refit(learner, refit_replay(data, cfg, learner, replay, t, refit_episodes), list(refit_at), cfg.replay.batch_size, t) for t in chosen
         }
         for t in chosen:
             held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
@@ -201,8 +234,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--updates", type=int, default=6000, help="its predictor updates")
     ap.add_argument("--no-still", action="store_true", help="skip the still-trained predictor (agent - held only)")
     ap.add_argument("--refit", type=int, nargs="+", default=[], metavar="U", help="continue the run's predictor alone on its saved replay and score it held still after each U updates")
-    ap.add_argument("--refit-data", nargs="+", choices=("all", "target", "target-late"), default=["all"],
-                    help="refit on the whole replay, only on each scored target's episodes, or only on their second halves")
+    ap.add_argument("--refit-data", nargs="+", choices=("all", "target", "target-late", "policy"), default=["all"],
+                    help="refit on the whole replay, only on each scored target's episodes, only on their second halves, or on fresh noise-free episodes of the policy")
+    ap.add_argument("--refit-episodes", type=int, default=200, help="--refit-data policy: episodes per target")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     args = ap.parse_args(argv)
@@ -211,6 +245,7 @@ def main(argv: list[str] | None = None) -> None:
     result = moving_camera_cost(
         args.run_dir, tuple(args.targets) if args.targets else None, args.episodes_per_target, args.episodes, 0 if args.no_still else args.updates,
         args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
+        args.refit_episodes,
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
