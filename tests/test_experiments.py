@@ -150,9 +150,10 @@ def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still
 
 
 def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, tmp_path):
-    """A refit continues the run's predictor on the checkpoint's replay (whole, or one target's
-    episodes), is scored held still on the same episodes and paired with held; the policy and
-    the run's own checkpoint are untouched; a milestone, which keeps no replay, is refused."""
+    """A refit continues the run's predictor on the checkpoint's replay (whole, one target's
+    episodes or their second halves) or on fresh episodes of the policy, is scored held still on
+    the same episodes and paired with held; the run's own checkpoint is untouched; a milestone,
+    which keeps no replay, is refused."""
     import json
 
     state = short_run / "checkpoints" / "step_0000000240" / "state.pt"
@@ -160,11 +161,11 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
     out = tmp_path / "refit.json"
     text = _run(
         "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
-        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "target-late", "--out", str(out),
+        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "target-late", "policy", "--refit-episodes", "1", "--out", str(out),
     )
     result = json.loads(out.read_text())
-    names = [f"refit-{d}-{u}" for d in ("all", "target", "target-late") for u in (1, 3)]
-    assert result["refits"] == names and "refit-target-late-3 |" in text
+    names = [f"refit-{d}-{u}" for d in ("all", "target", "target-late", "policy") for u in (1, 3)]
+    assert result["refits"] == names and "refit-policy-3 |" in text
     for t in ("wrist_flexion", "wrist_deviation"):
         rec = result["targets"][t]
         assert all(rec[n]["hand_digest"] == rec["held"]["hand_digest"] for n in names)
