@@ -22,7 +22,9 @@ replay as training did, ``target`` only the episodes whose target is the one sco
 per target), ``target-late`` only their second halves (from action 30 of 60 on, where the
 camera has mostly arrived), ``policy`` fresh episodes of the wrist played by the run's evaluation
 policy without exploration noise (``--refit-episodes`` per target, resets seeded apart from the
-held-out ones): the agent's own views, as it takes them when it is scored. Each refit is paired with ``held`` and ``still``. Writes the
+held-out ones): the agent's own views, as it takes them when it is scored. ``--refit-agent``
+also scores the policy itself, moving, with each refitted predictor (``NAME-agent``, paired
+with ``agent``). Each refit is paired with ``held`` and ``still``. Writes the
 per-episode end L, digests and poses with the tests to ``--out`` (JSON) and prints Markdown:
 
     python experiments/moving_camera_cost.py runs/cpu-paper-s11 --targets wrist_flexion wrist_deviation \\
@@ -144,6 +146,7 @@ def moving_camera_cost(
     refit_at: tuple[int, ...] = (),
     refit_data: tuple[str, ...] = ("all",),
     refit_episodes: int = 200,
+    refit_agent: bool = False,
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
@@ -185,10 +188,14 @@ def moving_camera_cost(
             held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
             for u, fit in fits[chosen[0] if data == "all" else t].items():
                 rows[t][f"refit-{data}-{u}"] = _record(evaluate_learner(held_cfg, fit, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
+                if refit_agent:  # the policy, which the refit did not touch, scored by the refitted predictor
+                    moving = evaluate_learner(cfg, fit, evaluation_policy(cfg), episodes_per_target, eval_seed, targets=chosen, progress=True)
+                    rows[t][f"refit-{data}-{u}-agent"] = _record(moving, t)
     steps: dict[str, Any] = {}
     for t, rec in rows.items():
         names = [n for n in ("agent", "held", "still") if n in rec]
         pairs = list(zip(names, names[1:])) + [(a, r) for r in refits for a in ("held", "still") if a in rec]
+        pairs += [("agent", f"{r}-agent") for r in refits if f"{r}-agent" in rec]
         for a, b in pairs:
             if not same_episodes(rec[a]["hand_digest"], rec[b]["hand_digest"]):
                 raise SystemExit(f"{t}: {a} and {b} did not see the same episodes (a bug: the hand does not depend on the camera)")
@@ -236,6 +243,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--refit", type=int, nargs="+", default=[], metavar="U", help="continue the run's predictor alone on its saved replay and score it held still after each U updates")
     ap.add_argument("--refit-data", nargs="+", choices=("all", "target", "target-late", "policy"), default=["all"],
                     help="refit on the whole replay, only on each scored target's episodes, only on their second halves, or on fresh noise-free episodes of the policy")
+    ap.add_argument("--refit-agent", action="store_true", help="also score the run's policy, moving as it does, with each refitted predictor (paired with agent)")
     ap.add_argument("--refit-episodes", type=int, default=200, help="--refit-data policy: episodes per target")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
@@ -245,7 +253,7 @@ def main(argv: list[str] | None = None) -> None:
     result = moving_camera_cost(
         args.run_dir, tuple(args.targets) if args.targets else None, args.episodes_per_target, args.episodes, 0 if args.no_still else args.updates,
         args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
-        args.refit_episodes,
+        args.refit_episodes, args.refit_agent,
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -161,7 +161,7 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
     out = tmp_path / "refit.json"
     text = _run(
         "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
-        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "target-late", "policy", "--refit-episodes", "1", "--out", str(out),
+        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "target-late", "policy", "--refit-episodes", "1", "--refit-agent", "--out", str(out),
     )
     result = json.loads(out.read_text())
     names = [f"refit-{d}-{u}" for d in ("all", "target", "target-late", "policy") for u in (1, 3)]
@@ -170,7 +170,8 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
         rec = result["targets"][t]
         assert all(rec[n]["hand_digest"] == rec["held"]["hand_digest"] for n in names)
         assert rec["refit-all-3"]["end_L"] != rec["held"]["end_L"]  # three updates moved the predictor
-        assert {f"{t}: held - {n}" for n in names} <= set(result["steps"])
+        assert {f"{t}: held - {n}" for n in names} | {f"{t}: agent - {n}-agent" for n in names} <= set(result["steps"])
+        assert rec["refit-policy-3-agent"]["hand_digest"] == rec["agent"]["hand_digest"]
     assert state.read_bytes() == before  # the run is not written to
     proc = subprocess.run(
         [sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(short_run), "--milestone", "100", "--refit", "1", "--no-still"],
