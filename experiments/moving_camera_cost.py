@@ -127,6 +127,9 @@ def refit(learner: Learner, replay: Replay, at: list[int], batch_size: int, labe
     """Copies of ``learner`` whose predictor has taken each of ``at`` more updates alone on
     ``replay`` (one continued fit, copied at each count)."""
     fit, out = copy.deepcopy(learner), {}
+    # The predictor's random shift draws from torch's global generator: seeded per refit, so a
+    # refit repeats (unseeded before 2026-12-24's last probe, whose two policy refits differ).
+    torch.manual_seed(replay.rng.integers(2**31))
     for u in tqdm(range(1, max(at) + 1), desc=f"refit {label}", unit="upd", mininterval=2.0):
         fit.predictor_step(replay.sample(batch_size))
         if u in at:
