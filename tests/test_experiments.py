@@ -187,3 +187,26 @@ def test_subject_in_view_measures_every_subject_and_its_targets():
     assert set(result) == {"fetch_gripper", "humanoid"}
     assert set(result["humanoid"]["targets"]) == {"right_elbow", "left_knee", "right_hip"}
     assert 0.0 <= result["fetch_gripper"]["any_key_body"]["fraction"] <= 1.0
+
+
+def test_a_refit_repeats_under_its_seeds(short_run):
+    """Two refits of the same run on the same saved replay give the same predictor (the random
+    shift's generator is seeded per refit)."""
+    sys.path.insert(0, str(EXPERIMENTS))
+    try:
+        import moving_camera_cost as mcc
+    finally:
+        sys.path.remove(str(EXPERIMENTS))
+    import torch
+
+    from looking.evaluation.rollouts import load_run
+
+    cfg, learner, _, checkpoint, env = load_run(short_run)
+    shape = env.observation_space["image"].shape
+    env.close()
+    # a random shift to draw (the smoke preset's predictor has none)
+    learner.cfg = dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, augment_shift=2))
+    fits = [mcc.refit(learner, mcc.saved_replay(cfg, checkpoint, shape), [2], cfg.replay.batch_size, "test")[2] for _ in range(2)]
+    a, b = (f.predictor.state_dict() for f in fits)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], learner.predictor.state_dict()[k]) for k in a)  # it did update
