@@ -49,12 +49,14 @@ import torch
 from tqdm import tqdm
 
 from looking.analysis.stats import paired_t, same_episodes
+from looking.env.gym import LookAtEnv
 from looking.evaluation.baselines import EVAL_SEED_OFFSET, agent_end_poses
-from looking.evaluation.rollouts import evaluate_learner, evaluation_policy, load_run, milestone_at
+from looking.evaluation.rollouts import acting_net, evaluate_learner, evaluation_policy, load_run, milestone_at
 from looking.evaluation.still_rows import StillRow, train_still_rows
 from looking.learner import Learner
 from looking.replay import Replay
-from looking.training.checkpoint import write_atomic_text
+from looking.training.actor import Actor, run_episode
+from looking.training.checkpoint import load_replay, write_atomic_text
 
 
 def _record(result: dict[str, Any], target: str) -> dict[str, Any]:
@@ -72,7 +74,7 @@ def saved_replay(cfg: Any, checkpoint: Path, frame_shape: tuple[int, ...]) -> Re
     if not path.exists():
         raise SystemExit(f"--refit needs the replay saved with the checkpoint; {checkpoint} has none (milestones keep none: drop --milestone)")
     replay = Replay(cfg.replay.capacity, frame_shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=cfg.seed + 3)
-    replay.load(path)
+    load_replay(replay, path)
     return replay
 
 
@@ -99,10 +101,6 @@ def target_episodes(replay: Replay, target: int, seed: int, second_half: bool = 
 def policy_episodes(cfg: Any, learner: Learner, target: int, episodes: int, seed: int) -> Replay:
     """A replay of ``episodes`` episodes of ``target``, played by the run's evaluation policy
     without exploration noise from the environment's resets under ``seed``."""
-    from looking.env.gym import LookAtEnv
-    from looking.evaluation.rollouts import acting_net
-    from looking.training.actor import Actor, run_episode
-
     env = LookAtEnv(cfg.env)
     net, acting = acting_net(learner, evaluation_policy(cfg))
     actor = Actor(net, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=acting)
@@ -115,8 +113,10 @@ def policy_episodes(cfg: Any, learner: Learner, target: int, episodes: int, seed
     return replay
 
 
-def refit_replay(data: str, cfg: Any, learner: Learner, replay: Replay, target: str, episodes: int) -> Replay:
-    """What a per-target refit (``data`` ``target``, ``target-late`` or ``policy``) trains on."""
+def refit_replay(data: str, cfg: Any, learner: Learner, replay: Replay | None, target: str, episodes: int) -> Replay:
+    """What a refit of ``data`` for ``target`` trains on (``all``: the saved replay itself)."""
+    if data == "all":
+        return replay
     index = cfg.env.target_sensors.index(target)
     if data == "policy":
         return policy_episodes(cfg, learner, index, episodes, cfg.seed + POLICY_SEED_OFFSET + index)
@@ -156,14 +156,15 @@ def moving_camera_cost(
     ``still_updates`` 0: no still-trained predictor; ``state_dir``: where its collection and fit
     are kept, so that an interrupted call continues (default: a temporary directory);
     ``milestone``: the run's milestone at or after that many env steps instead of its latest
-    checkpoint; ``refit_at``, ``refit_data``: the refits of the module's docstring."""
+    checkpoint; ``refit_at``, ``refit_data``, ``refit_episodes``, ``refit_agent``: the refits of
+    the module's docstring."""
     checkpoint = None if milestone is None else milestone_at(run_dir, milestone)
     cfg, learner, state, checkpoint, env = load_run(run_dir, checkpoint=checkpoint)
     frame_shape = env.observation_space["image"].shape
     env.close()
     chosen = tuple(targets or cfg.env.target_sensors)
     # before any evaluation: a checkpoint without its replay fails here, not an hour in
-    replay = saved_replay(cfg, checkpoint, frame_shape) if refit_at else None
+    replay = saved_replay(cfg, checkpoint, frame_shape) if refit_at and set(refit_data) - {"policy"} else None
     eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
     # Each evaluation covers every chosen target, in the run's order, so that episode k of a
     # target is the same episode in all three (evaluate_policy pairs evaluations of the same
@@ -183,17 +184,20 @@ def moving_camera_cost(
             row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
             rows[t]["still"] = _record(evaluate_learner(row_cfg, learners[row.name], "zero", episodes_per_target, eval_seed, targets=chosen), t)
     refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
-    for data in refit_data if replay is not None else ():
-        fits = {t: refit(learner, replay, list(refit_at), cfg.replay.batch_size, "all") for t in chosen[:1]} if data == "all" else {
-            t: refit(learner, refit_replay(data, cfg, learner, replay, t, refit_episodes), list(refit_at), cfg.replay.batch_size, t) for t in chosen
-        }
+    for data in refit_data if refit_at else ():
+        # ``all``: one fit serves every target; otherwise one fit per target, on its own data
+        fitted_for = chosen[:1] if data == "all" else chosen
+        fits = {t: refit(learner, refit_replay(data, cfg, learner, replay, t, refit_episodes), list(refit_at), cfg.replay.batch_size, t) for t in fitted_for}
         for t in chosen:
             held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
-            for u, fit in fits[chosen[0] if data == "all" else t].items():
+            for u, fit in fits[t if t in fits else chosen[0]].items():
                 rows[t][f"refit-{data}-{u}"] = _record(evaluate_learner(held_cfg, fit, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
-                if refit_agent:  # the policy, which the refit did not touch, scored by the refitted predictor
+        if refit_agent:  # the policy, which the refit did not touch, scored moving by each refitted predictor: once per fit
+            for ft, by_u in fits.items():
+                for u, fit in by_u.items():
                     moving = evaluate_learner(cfg, fit, evaluation_policy(cfg), episodes_per_target, eval_seed, targets=chosen, progress=True)
-                    rows[t][f"refit-{data}-{u}-agent"] = _record(moving, t)
+                    for t in chosen if data == "all" else (ft,):
+                        rows[t][f"refit-{data}-{u}-agent"] = _record(moving, t)
     steps: dict[str, Any] = {}
     for t, rec in rows.items():
         names = [n for n in ("agent", "held", "still") if n in rec]
