@@ -13,7 +13,10 @@ per target:
 
 The paired steps split the gap: ``agent - held`` is what the moving camera costs the same
 predictor at the view the agent ends in; ``held - still`` is what the predictor's training data
-cost it (the agent's replay, which moves, against still episodes at that view).
+cost it (the agent's replay, which moves, against still episodes at that view). Whether the
+agent's camera is still where its end L is read: per episode, its camera-made image motion of
+the target and its camera speed over the last frame pairs (:func:`late_motion`), and their rank
+correlation across episodes with ``agent - held`` (``late_motion`` in the output).
 
 ``--refit U [U ...]`` asks whether more updates close ``held - still``: the run's predictor, with
 its optimizer's state, continues alone on the replay saved with the checkpoint (the policy is not
@@ -51,6 +54,7 @@ from tqdm import tqdm
 from looking.analysis.stats import paired_t, same_episodes
 from looking.env.gym import LookAtEnv
 from looking.evaluation.baselines import EVAL_SEED_OFFSET, agent_end_poses
+from looking.evaluation.metrics import EDGE_STEPS
 from looking.evaluation.rollouts import acting_net, evaluate_learner, evaluation_policy, load_run, milestone_at
 from looking.evaluation.still_rows import StillRow, train_still_rows
 from looking.learner import Learner
@@ -59,9 +63,42 @@ from looking.training.actor import Actor, run_episode
 from looking.training.checkpoint import load_replay, write_atomic_text
 
 
+def late_motion(rec: dict[str, Any], k: int, steps: int = EDGE_STEPS) -> tuple[float, float]:
+    """Episode k's camera motion between the frames its end L reads (the last ``steps`` frame
+    pairs): the mean camera-made image motion of the target, |uv_{t+1} - uv_t - o_t| with o_t
+    its own motion (widest scale, image units; pairs with the target in view at t and t+1,
+    NaN if none), and the mean camera speed in metres per step. A camera held still gives 0."""
+    uv = np.asarray(rec["uv_track"][k], float)[-steps - 1 :]
+    own = np.asarray(rec["own_motion"][k], float)[-steps:]
+    seen = np.asarray(rec["visible"][k], bool)[-steps - 1 :]
+    pos = np.asarray(rec["trajectories"][k], float)[-steps - 1 :]
+    both = seen[:-1] & seen[1:]
+    image = np.linalg.norm(uv[1:] - uv[:-1] - own, axis=1)[both]
+    return (float(image.mean()) if len(image) else float("nan")), float(np.linalg.norm(pos[1:] - pos[:-1], axis=1).mean())
+
+
 def _record(result: dict[str, Any], target: str) -> dict[str, Any]:
     rec = result["per_target"][target]
-    return {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"]}
+    motion = [late_motion(rec, k) for k in range(len(rec["end_L"]))]
+    return {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"],
+            "late_image_motion": [m[0] for m in motion], "late_camera_speed": [m[1] for m in motion]}  # fmt: skip
+
+
+def motion_link(rec: dict[str, Any]) -> dict[str, Any]:
+    """Does the agent's late camera motion go with what the motion costs it? Across episodes,
+    Spearman's rank correlation of ``agent - held`` (end L) with the agent's late image motion
+    and with its late camera speed, and the agent's mean of each (episodes with the target in
+    view at the end for the image motion)."""
+    from scipy import stats
+
+    gap = np.asarray(rec["agent"]["end_L"], float) - np.asarray(rec["held"]["end_L"], float)
+    out: dict[str, Any] = {}
+    for key in ("late_image_motion", "late_camera_speed"):
+        x = np.asarray(rec["agent"][key], float)
+        keep = np.isfinite(x)
+        rho, p = stats.spearmanr(x[keep], gap[keep]) if keep.sum() >= 3 else (float("nan"), float("nan"))
+        out[key] = {"agent_mean": float(x[keep].mean()) if keep.any() else None, "episodes": int(keep.sum()), "rho_with_gap": float(rho), "p": float(p)}
+    return out
 
 
 POLICY_SEED_OFFSET = 20_000  # ``--refit-data policy``'s resets: apart from the held-out episodes' (+10,000)
@@ -207,6 +244,7 @@ def moving_camera_cost(
             if not same_episodes(rec[a]["hand_digest"], rec[b]["hand_digest"]):
                 raise SystemExit(f"{t}: {a} and {b} did not see the same episodes (a bug: the hand does not depend on the camera)")
             steps[f"{t}: {a} - {b}"] = paired_t(rec[a]["end_L"], rec[b]["end_L"])
+    motion = {t: motion_link(rec) for t, rec in rows.items()}
     return {
         "run_dir": str(run_dir),
         "preset": cfg.preset,
@@ -219,6 +257,7 @@ def moving_camera_cost(
         "refits": refits,
         "targets": rows,
         "steps": steps,
+        "late_motion": motion,
     }
 
 
@@ -234,6 +273,10 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append(f"| {t} | ({pose}) | " + " | ".join(mean[n] for n in names) + " |")
     lines.append("")
     lines += [f"- {key}: {test['mean_diff']:+.3f} ± {test['se']:.3f} (p = {test['p']:.2g}, n = {test['n']})" for key, test in result["steps"].items()]
+    for t, m in result.get("late_motion", {}).items():
+        im, sp = m["late_image_motion"], m["late_camera_speed"]
+        lines.append(f"- {t}: agent's late camera motion: image {im['agent_mean'] or float('nan'):.4f}/step (rho with agent - held {im['rho_with_gap']:+.2f}, "
+                     f"p = {im['p']:.2g}, n = {im['episodes']}), camera {sp['agent_mean']:.4f} m/step (rho {sp['rho_with_gap']:+.2f}, p = {sp['p']:.2g})")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
