@@ -16,6 +16,7 @@ from looking.presets import PRESETS
         (lambda: AgentConfig(gamma=1.5), "gamma"),
         (lambda: AgentConfig(n_step=0), "n_step"),
         (lambda: AgentConfig(sigma=-1.0), "sigma"),
+        (lambda: AgentConfig(epsilon=1.5), "epsilon"),
         (lambda: AgentConfig(v_min=1.0), "v_min"),
         (lambda: AgentConfig(target_tau=0.0), "target_tau"),
         (lambda: PredictorConfig(num_atoms=1), "num_atoms"),

@@ -209,6 +209,51 @@ def test_hand_motion_does_not_depend_on_the_camera():
             np.testing.assert_array_equal(still[1], other[1])
 
 
+def test_epsilon_greedy_replaces_a_share_of_exploring_actions_with_uniform_ones():
+    """AgentConfig.epsilon: with probability epsilon an exploring action is uniform in
+    [-1, 1]^4, otherwise the policy's own; evaluation (explore=False) never is; epsilon 0 draws
+    nothing (runs without it are unchanged); single and batched actors alike, repeatable."""
+    from looking.nets.heads import Agent
+    from looking.training.actor import Actor, BatchedActor
+
+    torch.manual_seed(0)
+    agent = Agent(in_channels=6, resolution=21, num_targets=5, num_atoms=11, torso_channels=(8, 8), policy_hidden=(16,), critic_hidden=(16,))
+    torch.nn.init.normal_(agent.policy.net[-1].weight, std=0.5)
+    frame = np.random.default_rng(0).integers(0, 255, (1, 21, 21, 3), dtype=np.uint8)
+    obs = {"image": frame, "target": np.eye(5, dtype=np.float32)[1]}
+
+    def play(epsilon: float, explore: bool, n: int = 3000) -> tuple[np.ndarray, np.ndarray, np.random.Generator]:
+        rng = np.random.default_rng(7)
+        actor = Actor(agent, 5, 0.0, rng, epsilon=epsilon)
+        actor.begin_episode(obs)
+        return np.array([actor.act(obs, explore=explore) for _ in range(n)]), actor.act(obs, explore=False), rng
+
+    acts, greedy, _ = play(0.3, explore=True)
+    replaced = ~np.all(np.isclose(acts, greedy, atol=1e-6), axis=1)
+    assert 0.26 < replaced.mean() < 0.34
+    uniform = acts[replaced]
+    assert np.all(np.abs(uniform) <= 1.0) and abs(np.abs(uniform).mean() - 0.5) < 0.03  # E|U(-1, 1)| = 0.5
+    np.testing.assert_array_equal(play(0.3, explore=True)[0], acts)  # repeats under its generator
+    acts, greedy, _ = play(1.0, explore=False, n=50)
+    assert np.allclose(acts, greedy)
+    acts, greedy, rng = play(0.0, explore=True, n=50)
+    assert np.allclose(acts, greedy) and rng.random() == np.random.default_rng(7).random()  # nothing drawn
+
+    worlds = 2000
+    images = np.repeat(frame[None], worlds, axis=0)
+    targets = np.tile(obs["target"], (worlds, 1))
+
+    def play_batched(seed: int) -> torch.Tensor:
+        actor = BatchedActor(agent, sigma=0.0, generator=torch.Generator().manual_seed(seed), epsilon=0.3)
+        actor.begin_episode({"image": images})
+        return actor.act({"image": images, "target": targets})
+
+    batched = play_batched(0)
+    share = (~torch.isclose(batched, torch.as_tensor(greedy).float(), atol=1e-5).all(dim=1)).float().mean().item()
+    assert 0.26 < share < 0.34
+    assert torch.equal(play_batched(0), batched)
+
+
 def test_inertia_not_a_dead_band_keeps_brownian_and_untrained_actions_small():
     """Paper 4.2.1: Brownian actions hardly move the high-inertia camera bot. Over an episode,
     an untrained agent's deterministic policy and N(0, 0.3) actions move each joint much

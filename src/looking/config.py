@@ -305,6 +305,10 @@ class AgentConfig:
     """Highest critic atom (rewards are never positive)."""
     sigma: float = 0.3
     """Std of the Gaussian exploration noise added to actions while training (none in evaluation)."""
+    epsilon: float = 0.0
+    """Probability in [0, 1] that a training action is instead uniform in [-1, 1]^4: the
+    epsilon-greedy exploration the paper names (section 4, no value given); set sigma = 0 for
+    it alone. 0: off (Gaussian noise on every action, the inference our presets use)."""
     policy_lr: float = 1e-5
     """Adam learning rate of the policy head (0 freezes the policy: the Random baseline)."""
     critic_lr: float = 1e-4
@@ -341,6 +345,7 @@ class AgentConfig:
         if not isinstance(self.num_atoms, int) or not 2 <= self.num_atoms <= 1001:
             raise ConfigError(f"AgentConfig.num_atoms={self.num_atoms!r} is out of range; allowed [2, 1001]")
         _check_range(self, "sigma", 0.0, 10.0)
+        _check_range(self, "epsilon", 0.0, 1.0)
         _check_range(self, "policy_lr", 0.0, 1.0)
         _check_range(self, "critic_lr", 0.0, 1.0)
         _check_range(self, "target_tau", 0.0, 1.0, lo_open=True)

@@ -34,6 +34,8 @@ class Actor:
         num_targets: size of the one-hot target input.
         sigma: std of the Gaussian exploration noise (0 for evaluation).
         rng: generator of the noise.
+        epsilon: probability that an exploring action is instead uniform in [-1, 1]^4
+            (epsilon-greedy, ``AgentConfig.epsilon``); 0 draws nothing from ``rng``.
         policy: one of :data:`POLICIES`: ``"agent"`` (the network), ``"swapped"`` (the
             network told the next target's one-hot, i -> i + 1 mod S: the swapped-target
             test of paper section 4.6), ``"zero"`` (hold still) or ``"random"`` (uniform in
@@ -41,10 +43,11 @@ class Actor:
     """
 
     def __init__(
-        self, agent: Agent, num_targets: int, sigma: float, rng: np.random.Generator, policy: str = "agent"
+        self, agent: Agent, num_targets: int, sigma: float, rng: np.random.Generator, policy: str = "agent", epsilon: float = 0.0
     ) -> None:
         _check_policy(policy)
         self.agent, self.num_targets, self.sigma, self.rng, self.policy = agent, num_targets, sigma, rng, policy
+        self.epsilon = epsilon
         self._prev: np.ndarray | None = None
 
     def begin_episode(self, obs: dict[str, np.ndarray]) -> None:
@@ -70,29 +73,32 @@ class Actor:
                 action = self.agent.act(x, target)[0].cpu().numpy().astype(np.float64)
             if explore and self.sigma > 0:
                 action = action + self.rng.normal(0.0, self.sigma, 4)
+            if explore and self.epsilon > 0 and self.rng.random() < self.epsilon:
+                action = self.rng.uniform(-1.0, 1.0, 4)
         self._prev = image
         return np.clip(action, -1.0, 1.0).astype(np.float32)
 
 
 def training_actor(agent: Agent, cfg: RunConfig, rng: np.random.Generator) -> Actor:
     """The :class:`Actor` that a run's training episodes are played with: ``cfg``'s targets and
-    exploration noise (``AgentConfig.sigma``), noise drawn from ``rng``."""
-    return Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, rng)
+    exploration (``AgentConfig.sigma`` and ``epsilon``), drawn from ``rng``."""
+    return Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, rng, epsilon=cfg.agent.epsilon)
 
 
 class BatchedActor:
     """:class:`Actor` for W worlds at once, in torch on the agent's device: one policy
-    forward per step for every world, Gaussian noise per world from ``generator``.
+    forward per step for every world, Gaussian noise (and epsilon-greedy uniform actions) per
+    world from ``generator``.
 
     Observations are a vector environment's (``image`` [W, N, H, W, 3] uint8 and
     ``target`` [W, S], torch tensors or numpy arrays); actions come back as a [W, 4] tensor.
     """
 
     def __init__(
-        self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent"
+        self, agent: Agent, sigma: float, generator: torch.Generator, policy: str = "agent", epsilon: float = 0.0
     ) -> None:
         _check_policy(policy)
-        self.agent, self.sigma, self.generator, self.policy = agent, sigma, generator, policy
+        self.agent, self.sigma, self.generator, self.policy, self.epsilon = agent, sigma, generator, policy, epsilon
         self.device = next(agent.parameters()).device
         self._prev: torch.Tensor | None = None
 
@@ -119,6 +125,10 @@ class BatchedActor:
                 action = self.agent.act(x, one_hot).float()
             if explore and self.sigma > 0:
                 action = action + torch.randn(shape, generator=self.generator, device=self.device) * self.sigma
+            if explore and self.epsilon > 0:
+                pick = torch.rand(shape[:1], generator=self.generator, device=self.device) < self.epsilon
+                uniform = torch.rand(shape, generator=self.generator, device=self.device) * 2.0 - 1.0
+                action = torch.where(pick[:, None], uniform, action)
         self._prev = image
         return action.clamp(-1.0, 1.0)
 

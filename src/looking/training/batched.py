@@ -47,7 +47,7 @@ class BatchedWorlds(LocalReplay):
         log.info("warp backend: %d worlds on %s; replay %.2f GB on %s", cfg.num_worlds, self.env.device, self.replay_buffer.nbytes / 1e9, device)
 
     def start(self, run: Run, resumed: bool) -> None:
-        self.actor = BatchedActor(run.learner.agent, self.cfg.agent.sigma, self.actor_generator)
+        self.actor = BatchedActor(run.learner.agent, self.cfg.agent.sigma, self.actor_generator, epsilon=self.cfg.agent.epsilon)
 
     def act(self, run: Run) -> Acted:
         if not self.acting_allowed():
