@@ -17,6 +17,9 @@ cost it (the agent's replay, which moves, against still episodes at that view). 
 agent's camera is still where its end L is read: per episode, its camera-made image motion of
 the target and its camera speed over the last frame pairs (:func:`late_motion`), and their rank
 correlation across episodes with ``agent - held`` (``late_motion`` in the output).
+``--against FILE`` pairs the agent with another run's agent from an earlier output of this
+script on the same held-out episodes (a variant against its base, ``agent - against``; digests
+checked, so the other run must have been scored with the same seed and episode count).
 
 ``--refit U [U ...]`` asks whether more updates close ``held - still``: the run's predictor, with
 its optimizer's state, continues alone on the replay saved with the checkpoint (the policy is not
@@ -187,6 +190,7 @@ def moving_camera_cost(
     refit_data: tuple[str, ...] = ("all",),
     refit_episodes: int = 200,
     refit_agent: bool = False,
+    against: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
@@ -194,15 +198,22 @@ def moving_camera_cost(
     are kept, so that an interrupted call continues (default: a temporary directory);
     ``milestone``: the run's milestone at or after that many env steps instead of its latest
     checkpoint; ``refit_at``, ``refit_data``, ``refit_episodes``, ``refit_agent``: the refits of
-    the module's docstring."""
+    the module's docstring; ``against``: an earlier result of this function whose agents are
+    paired with this one's (``--against``)."""
     checkpoint = None if milestone is None else milestone_at(run_dir, milestone)
     cfg, learner, state, checkpoint, env = load_run(run_dir, checkpoint=checkpoint)
     frame_shape = env.observation_space["image"].shape
     env.close()
     chosen = tuple(targets or cfg.env.target_sensors)
+    eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
+    if against is not None:  # refused before any work, as far as the file tells
+        missing = [t for t in chosen if t not in against.get("targets", {})]
+        if missing or against.get("eval_seed") != eval_seed or against.get("episodes_per_target") != episodes_per_target:
+            raise SystemExit(f"--against {against.get('run_dir')}: it must score {', '.join(chosen)} on {episodes_per_target} episodes per target "
+                             f"at seed {eval_seed}; it has {', '.join(against.get('targets', {})) or 'no targets'}, "
+                             f"{against.get('episodes_per_target')} at seed {against.get('eval_seed')}")  # fmt: skip
     # before any evaluation: a checkpoint without its replay fails here, not an hour in
     replay = saved_replay(cfg, checkpoint, frame_shape) if refit_at and set(refit_data) - {"policy"} else None
-    eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
     # Each evaluation covers every chosen target, in the run's order, so that episode k of a
     # target is the same episode in all three (evaluate_policy pairs evaluations of the same
     # targets). The agent as `looking evaluate` scores it: the run's evaluation policy.
@@ -235,11 +246,17 @@ def moving_camera_cost(
                     moving = evaluate_learner(cfg, fit, evaluation_policy(cfg), episodes_per_target, eval_seed, targets=chosen, progress=True)
                     for t in chosen if data == "all" else (ft,):
                         rows[t][f"refit-{data}-{u}-agent"] = _record(moving, t)
+    if against is not None:
+        for t in chosen:
+            rows[t]["against"] = {**against["targets"][t]["agent"], "run_dir": against["run_dir"]}
+            if not same_episodes(rows[t]["agent"]["hand_digest"], rows[t]["against"]["hand_digest"]):
+                raise SystemExit(f"{t}: the episodes of --against {against['run_dir']} differ from this run's (hand digests); score both with the same --seed")
     steps: dict[str, Any] = {}
     for t, rec in rows.items():
         names = [n for n in ("agent", "held", "still") if n in rec]
         pairs = list(zip(names, names[1:])) + [(a, r) for r in refits for a in ("held", "still") if a in rec]
         pairs += [("agent", f"{r}-agent") for r in refits if f"{r}-agent" in rec]
+        pairs += [("agent", "against")] if "against" in rec else []
         for a, b in pairs:
             if not same_episodes(rec[a]["hand_digest"], rec[b]["hand_digest"]):
                 raise SystemExit(f"{t}: {a} and {b} did not see the same episodes (a bug: the hand does not depend on the camera)")
@@ -295,15 +312,22 @@ def main(argv: list[str] | None = None) -> None:
                     help="refit on the whole replay, only on each scored target's episodes, only on their second halves, or on fresh noise-free episodes of the policy")
     ap.add_argument("--refit-agent", action="store_true", help="also score the run's policy, moving as it does, with each refitted predictor (paired with agent)")
     ap.add_argument("--refit-episodes", type=int, default=200, help="--refit-data policy: episodes per target")
+    ap.add_argument("--against", type=Path, default=None, metavar="FILE", help="an earlier --out of this script for another run: pair its agent with this one's (agent - against)")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     args = ap.parse_args(argv)
     if not (args.run_dir / "config.json").exists():
         raise SystemExit(f"{args.run_dir} is not a run directory (no config.json)")
+    against = None
+    if args.against is not None:
+        try:
+            against = json.loads(args.against.read_text())
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"--against {args.against}: cannot read it as this script's JSON ({e})") from None
     result = moving_camera_cost(
         args.run_dir, tuple(args.targets) if args.targets else None, args.episodes_per_target, args.episodes, 0 if args.no_still else args.updates,
         args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
-        args.refit_episodes, args.refit_agent,
+        args.refit_episodes, args.refit_agent, against,
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -180,6 +180,32 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
     assert proc.returncode != 0 and "needs the replay saved with the checkpoint" in proc.stderr
 
 
+def test_moving_camera_cost_measures_late_motion_and_pairs_a_run_against_another(short_run, tmp_path):
+    """The agent's late camera motion is measured per episode (zero for the camera held
+    still); ``--against`` pairs the agent with an earlier output's on the same episodes, and
+    refuses a file whose episodes differ (digests) or that scored others (seed, count)."""
+    import json
+
+    base = tmp_path / "base.json"
+    args = ("moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2", "--no-still")
+    _run(*args, "--out", str(base))
+    result = json.loads(base.read_text())
+    for t in ("wrist_flexion", "wrist_deviation"):
+        rec = result["targets"][t]
+        assert len(rec["agent"]["late_camera_speed"]) == 2 and all(v == 0.0 for v in rec["held"]["late_camera_speed"])
+        assert set(result["late_motion"][t]) == {"late_image_motion", "late_camera_speed"}
+    paired = tmp_path / "paired.json"
+    text = _run(*args, "--against", str(base), "--out", str(paired))
+    steps = json.loads(paired.read_text())["steps"]
+    assert steps["wrist_flexion: agent - against"]["mean_diff"] == 0.0 and "agent - against" in text  # the same run against itself
+    result["targets"]["wrist_deviation"]["agent"]["hand_digest"][1] += 1.0
+    (tmp_path / "other.json").write_text(json.dumps(result))
+    for name, why in (("other.json", "differ from this run's"), ("base.json", "must score")):
+        extra = ("--episodes-per-target", "3") if name == "base.json" else ()
+        proc = subprocess.run([sys.executable, str(EXPERIMENTS / args[0]), *args[1:], *extra, "--against", str(tmp_path / name)], capture_output=True, text=True, cwd=ROOT)
+        assert proc.returncode != 0 and why in proc.stderr, proc.stderr[-2000:]
+
+
 def test_subject_in_view_measures_every_subject_and_its_targets():
     import json
 
