@@ -17,6 +17,11 @@ cost it (the agent's replay, which moves, against still episodes at that view). 
 agent's camera is still where its end L is read: per episode, its camera-made image motion of
 the target and its camera speed over the last frame pairs (:func:`late_motion`), and their rank
 correlation across episodes with ``agent - held`` (``late_motion`` in the output).
+``--spread`` adds a still predictor over the agent's own spread of end views (``spread``): each
+of its still episodes draws its camera pose from the box of the agent's end poses for that
+target (each joint's 10 % to 90 % quantile), trained as ``still`` is and scored, as ``still``
+is, at the typical end view; ``held - spread`` and ``spread - still`` split ``held - still`` into
+what is left beyond the views' spread and what the spread costs a still predictor.
 ``--against FILE`` pairs the agent with another run's agent from an earlier output of this
 script on the same held-out episodes (a variant against its base, ``agent - against``; digests
 checked, so the other run must have been scored with the same seed and episode count).
@@ -55,6 +60,7 @@ import torch
 from tqdm import tqdm
 
 from looking.analysis.stats import paired_t, same_episodes
+from looking.config import CAMBOT_RANGES
 from looking.env.gym import LookAtEnv
 from looking.evaluation.baselines import EVAL_SEED_OFFSET, agent_end_poses
 from looking.evaluation.metrics import EDGE_STEPS
@@ -85,6 +91,21 @@ def _record(result: dict[str, Any], target: str) -> dict[str, Any]:
     motion = [late_motion(rec, k) for k in range(len(rec["end_L"]))]
     return {"end_L": rec["end_L"], "hand_digest": rec["hand_digest"],
             "late_image_motion": [m[0] for m in motion], "late_camera_speed": [m[1] for m in motion]}  # fmt: skip
+
+
+def end_view_box(agent: dict[str, Any], target: str, low: float = 0.1, high: float = 0.9) -> tuple[tuple[float, float], ...]:
+    """Per camera-bot joint (azimuth, elevation, distance, yaw), the ``low`` to ``high``
+    quantiles of the agent's end poses for ``target``: reset ranges that hold the agent's
+    typical end views (clipped to the bot's range; a zero-width range is widened by 1e-6 so
+    that it stays a range)."""
+    poses = np.asarray(agent["per_target"][target]["end_pose"], float)
+    box = []
+    for j, (lo, hi) in enumerate(CAMBOT_RANGES):
+        a, b = (min(max(float(np.quantile(poses[:, j], q)), lo), hi) for q in (low, high))
+        if b - a < 1e-6:
+            a, b = max(lo, a - 1e-6), min(hi, b + 1e-6)
+        box.append((a, b))
+    return tuple(box)
 
 
 def motion_link(rec: dict[str, Any]) -> dict[str, Any]:
@@ -191,6 +212,7 @@ def moving_camera_cost(
     refit_episodes: int = 200,
     refit_agent: bool = False,
     against: dict[str, Any] | None = None,
+    spread: bool = False,
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
@@ -199,7 +221,8 @@ def moving_camera_cost(
     ``milestone``: the run's milestone at or after that many env steps instead of its latest
     checkpoint; ``refit_at``, ``refit_data``, ``refit_episodes``, ``refit_agent``: the refits of
     the module's docstring; ``against``: an earlier result of this function whose agents are
-    paired with this one's (``--against``)."""
+    paired with this one's (``--against``); ``spread``: the still predictor over the agent's
+    spread of end views (``--spread``; needs ``still_updates``)."""
     checkpoint = None if milestone is None else milestone_at(run_dir, milestone)
     cfg, learner, state, checkpoint, env = load_run(run_dir, checkpoint=checkpoint)
     frame_shape = env.observation_space["image"].shape
@@ -231,6 +254,16 @@ def moving_camera_cost(
         for t, row in zip(chosen, still):
             row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
             rows[t]["still"] = _record(evaluate_learner(row_cfg, learners[row.name], "zero", episodes_per_target, eval_seed, targets=chosen), t)
+    for t in chosen if spread and still_updates else ():
+        # one collection per target: its still views are drawn from that target's box
+        box = end_view_box(agent, t)
+        rows[t]["spread_box"] = [list(r) for r in box]
+        box_cfg = dataclasses.replace(cfg, env=cfg.env.replace(reset_azimuth=box[0], reset_elevation=box[1], reset_distance=box[2], reset_yaw=box[3]))
+        keep = tempfile.TemporaryDirectory(prefix="moving-camera-cost-") if state_dir is None else contextlib.nullcontext(state_dir / f"spread-{t}")
+        with keep as directory:
+            fitted = train_still_rows(box_cfg, [StillRow(f"spread-{t}")], still_episodes, still_updates, cfg.seed, Path(directory), progress=True)
+        held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
+        rows[t]["spread"] = _record(evaluate_learner(held_cfg, fitted[f"spread-{t}"], "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
     refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
     for data in refit_data if refit_at else ():
         # ``all``: one fit serves every target; otherwise one fit per target, on its own data
@@ -257,6 +290,7 @@ def moving_camera_cost(
         pairs = list(zip(names, names[1:])) + [(a, r) for r in refits for a in ("held", "still") if a in rec]
         pairs += [("agent", f"{r}-agent") for r in refits if f"{r}-agent" in rec]
         pairs += [("agent", "against")] if "against" in rec else []
+        pairs += [("held", "spread"), ("spread", "still")] if "spread" in rec else []
         for a, b in pairs:
             if not same_episodes(rec[a]["hand_digest"], rec[b]["hand_digest"]):
                 raise SystemExit(f"{t}: {a} and {b} did not see the same episodes (a bug: the hand does not depend on the camera)")
@@ -281,8 +315,8 @@ def moving_camera_cost(
 def markdown(result: dict[str, Any]) -> str:
     """Per target: the pose, each evaluation's mean end L, then the paired steps."""
     refits = result.get("refits", [])
-    names = ["agent", "held", "still", *refits]
-    lines = ["| target | end view (az, el, dist, yaw) | agent | held (its predictor, still) | still-trained |" + "".join(f" {r} |" for r in refits)]
+    names = ["agent", "held", "still", *refits, *(["spread"] if any("spread" in r for r in result["targets"].values()) else [])]
+    lines = ["| target | end view (az, el, dist, yaw) | agent | held (its predictor, still) | still-trained |" + "".join(f" {r} |" for r in names[3:])]
     lines.append("|---" * (2 + len(names)) + "|")
     for t, rec in result["targets"].items():
         mean = {n: f"{sum(rec[n]['end_L']) / len(rec[n]['end_L']):.3f}" if n in rec else "-" for n in names}
@@ -312,12 +346,15 @@ def main(argv: list[str] | None = None) -> None:
                     help="refit on the whole replay, only on each scored target's episodes, only on their second halves, or on fresh noise-free episodes of the policy")
     ap.add_argument("--refit-agent", action="store_true", help="also score the run's policy, moving as it does, with each refitted predictor (paired with agent)")
     ap.add_argument("--refit-episodes", type=int, default=200, help="--refit-data policy: episodes per target")
+    ap.add_argument("--spread", action="store_true", help="also a still predictor over the agent's spread of end views (needs the still predictor: not with --no-still)")
     ap.add_argument("--against", type=Path, default=None, metavar="FILE", help="an earlier --out of this script for another run: pair its agent with this one's (agent - against)")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     args = ap.parse_args(argv)
     if not (args.run_dir / "config.json").exists():
         raise SystemExit(f"{args.run_dir} is not a run directory (no config.json)")
+    if args.spread and args.no_still:
+        raise SystemExit("--spread is scored against the still-trained predictor; drop --no-still")
     against = None
     if args.against is not None:
         try:
@@ -327,7 +364,7 @@ def main(argv: list[str] | None = None) -> None:
     result = moving_camera_cost(
         args.run_dir, tuple(args.targets) if args.targets else None, args.episodes_per_target, args.episodes, 0 if args.no_still else args.updates,
         args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
-        args.refit_episodes, args.refit_agent, against,
+        args.refit_episodes, args.refit_agent, against, args.spread,
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -129,21 +129,27 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
 
 
 def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still_trained_one(short_run, tmp_path):
-    """The three evaluations see the same held-out episodes (the script checks every digest),
-    at the agent's own end view per target, and give the two steps per target."""
+    """The three evaluations (and --spread's still predictor over the agent's box of end views)
+    see the same held-out episodes (the script checks every digest), at the agent's own end view
+    per target, and give their steps per target."""
     import json
 
     out = tmp_path / "cost.json"
     text = _run(
         "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
-        "--episodes", "1", "--updates", "2", "--milestone", "100", "--out", str(out), "--state-dir", str(tmp_path / "state"),
+        "--episodes", "1", "--updates", "2", "--milestone", "100", "--spread", "--out", str(out), "--state-dir", str(tmp_path / "state"),
     )
     result = json.loads(out.read_text())
     assert set(result["targets"]) == {"wrist_flexion", "wrist_deviation"} and result["eval_seed"] == result["seed"] + 10_000
     assert result["checkpoint"] == "step_0000000100" and result["env_steps"] == 100  # the milestone asked for, not the latest
     flexion = result["targets"]["wrist_flexion"]
     assert len(flexion["pose"]) == 4 and flexion["agent"]["hand_digest"] == flexion["held"]["hand_digest"] == flexion["still"]["hand_digest"]
-    assert set(result["steps"]) == {f"{t}: {a}" for t in ("wrist_flexion", "wrist_deviation") for a in ("agent - held", "held - still")}
+    assert flexion["spread"]["hand_digest"] == flexion["held"]["hand_digest"]  # --spread: scored at the end view too
+    from looking.config import CAMBOT_RANGES
+
+    assert all(lo <= a < b <= hi for (a, b), (lo, hi) in zip(flexion["spread_box"], CAMBOT_RANGES))
+    pairs = ("agent - held", "held - still", "held - spread", "spread - still")
+    assert set(result["steps"]) == {f"{t}: {a}" for t in ("wrist_flexion", "wrist_deviation") for a in pairs}
     assert "| wrist_flexion |" in text and not (tmp_path / "state").exists()  # its collection goes once the result is written
     proc = subprocess.run([sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode != 0 and "is not a run directory" in proc.stderr
