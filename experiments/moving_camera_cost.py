@@ -212,7 +212,8 @@ def moving_camera_cost(
     refit_episodes: int = 200,
     refit_agent: bool = False,
     against: dict[str, Any] | None = None,
-    spread: bool = False,
+    spread_updates: int = 0,
+    spread: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
@@ -221,14 +222,17 @@ def moving_camera_cost(
     ``milestone``: the run's milestone at or after that many env steps instead of its latest
     checkpoint; ``refit_at``, ``refit_data``, ``refit_episodes``, ``refit_agent``: the refits of
     the module's docstring; ``against``: an earlier result of this function whose agents are
-    paired with this one's (``--against``); ``spread``: the still predictor over the agent's
-    spread of end views (``--spread``; needs ``still_updates``)."""
+    paired with this one's (``--against``); ``spread``: the targets given the still predictor
+    over the agent's spread of end views (``--spread``; empty: every chosen target), fitted for
+    ``still_updates`` updates, or ``spread_updates`` where no ``still`` is trained."""
     checkpoint = None if milestone is None else milestone_at(run_dir, milestone)
     cfg, learner, state, checkpoint, env = load_run(run_dir, checkpoint=checkpoint)
     frame_shape = env.observation_space["image"].shape
     env.close()
     chosen = tuple(targets or cfg.env.target_sensors)
     eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
+    if spread is not None and set(spread) - set(chosen):
+        raise SystemExit(f"--spread {' '.join(spread)}: only the evaluated targets ({', '.join(chosen)}) can be given")
     if against is not None:  # refused before any work, as far as the file tells
         missing = [t for t in chosen if t not in against.get("targets", {})]
         if missing or against.get("eval_seed") != eval_seed or against.get("episodes_per_target") != episodes_per_target:
@@ -254,14 +258,14 @@ def moving_camera_cost(
         for t, row in zip(chosen, still):
             row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
             rows[t]["still"] = _record(evaluate_learner(row_cfg, learners[row.name], "zero", episodes_per_target, eval_seed, targets=chosen), t)
-    for t in chosen if spread and still_updates else ():
+    for t in (spread or chosen) if spread is not None else ():
         # one collection per target: its still views are drawn from that target's box
         box = end_view_box(agent, t)
         rows[t]["spread_box"] = [list(r) for r in box]
         box_cfg = dataclasses.replace(cfg, env=cfg.env.replace(reset_azimuth=box[0], reset_elevation=box[1], reset_distance=box[2], reset_yaw=box[3]))
         keep = tempfile.TemporaryDirectory(prefix="moving-camera-cost-") if state_dir is None else contextlib.nullcontext(state_dir / f"spread-{t}")
         with keep as directory:
-            fitted = train_still_rows(box_cfg, [StillRow(f"spread-{t}")], still_episodes, still_updates, cfg.seed, Path(directory), progress=True)
+            fitted = train_still_rows(box_cfg, [StillRow(f"spread-{t}")], still_episodes, still_updates or spread_updates, cfg.seed, Path(directory), progress=True)
         held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
         rows[t]["spread"] = _record(evaluate_learner(held_cfg, fitted[f"spread-{t}"], "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
     refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
@@ -290,7 +294,7 @@ def moving_camera_cost(
         pairs = list(zip(names, names[1:])) + [(a, r) for r in refits for a in ("held", "still") if a in rec]
         pairs += [("agent", f"{r}-agent") for r in refits if f"{r}-agent" in rec]
         pairs += [("agent", "against")] if "against" in rec else []
-        pairs += [("held", "spread"), ("spread", "still")] if "spread" in rec else []
+        pairs += [(a, b) for a, b in (("held", "spread"), ("spread", "still")) if a in rec and b in rec]
         for a, b in pairs:
             if not same_episodes(rec[a]["hand_digest"], rec[b]["hand_digest"]):
                 raise SystemExit(f"{t}: {a} and {b} did not see the same episodes (a bug: the hand does not depend on the camera)")
@@ -346,15 +350,14 @@ def main(argv: list[str] | None = None) -> None:
                     help="refit on the whole replay, only on each scored target's episodes, only on their second halves, or on fresh noise-free episodes of the policy")
     ap.add_argument("--refit-agent", action="store_true", help="also score the run's policy, moving as it does, with each refitted predictor (paired with agent)")
     ap.add_argument("--refit-episodes", type=int, default=200, help="--refit-data policy: episodes per target")
-    ap.add_argument("--spread", action="store_true", help="also a still predictor over the agent's spread of end views (needs the still predictor: not with --no-still)")
+    ap.add_argument("--spread", nargs="*", default=None, metavar="TARGET",
+                    help="also a still predictor over the agent's spread of end views, for these targets (none named: every evaluated target); --episodes and --updates as the still predictor's")
     ap.add_argument("--against", type=Path, default=None, metavar="FILE", help="an earlier --out of this script for another run: pair its agent with this one's (agent - against)")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
     args = ap.parse_args(argv)
     if not (args.run_dir / "config.json").exists():
         raise SystemExit(f"{args.run_dir} is not a run directory (no config.json)")
-    if args.spread and args.no_still:
-        raise SystemExit("--spread is scored against the still-trained predictor; drop --no-still")
     against = None
     if args.against is not None:
         try:
@@ -364,7 +367,7 @@ def main(argv: list[str] | None = None) -> None:
     result = moving_camera_cost(
         args.run_dir, tuple(args.targets) if args.targets else None, args.episodes_per_target, args.episodes, 0 if args.no_still else args.updates,
         args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
-        args.refit_episodes, args.refit_agent, against, args.spread,
+        args.refit_episodes, args.refit_agent, against, spread_updates=args.updates, spread=None if args.spread is None else tuple(args.spread),
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

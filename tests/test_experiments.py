@@ -153,6 +153,9 @@ def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still
     assert "| wrist_flexion |" in text and not (tmp_path / "state").exists()  # its collection goes once the result is written
     proc = subprocess.run([sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode != 0 and "is not a run directory" in proc.stderr
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(short_run), "--targets", "wrist_flexion", "--spread", "wrist_deviation"],
+                          capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    assert proc.returncode != 0 and "only the evaluated targets" in proc.stderr
 
 
 def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, tmp_path):
