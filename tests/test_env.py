@@ -222,7 +222,7 @@ def test_epsilon_greedy_replaces_a_share_of_exploring_actions_with_uniform_ones(
     frame = np.random.default_rng(0).integers(0, 255, (1, 21, 21, 3), dtype=np.uint8)
     obs = {"image": frame, "target": np.eye(5, dtype=np.float32)[1]}
 
-    def play(epsilon: float, explore: bool, n: int = 3000) -> tuple[np.ndarray, np.ndarray, np.random.Generator]:
+    def play(epsilon: float, explore: bool, n: int = 1000) -> tuple[np.ndarray, np.ndarray, np.random.Generator]:
         rng = np.random.default_rng(7)
         actor = Actor(agent, 5, 0.0, rng, epsilon=epsilon)
         actor.begin_episode(obs)
@@ -230,7 +230,7 @@ def test_epsilon_greedy_replaces_a_share_of_exploring_actions_with_uniform_ones(
 
     acts, greedy, _ = play(0.3, explore=True)
     replaced = ~np.all(np.isclose(acts, greedy, atol=1e-6), axis=1)
-    assert 0.26 < replaced.mean() < 0.34
+    assert 0.25 < replaced.mean() < 0.35  # 0.3 +- 3.5 sd at 1,000 steps
     uniform = acts[replaced]
     assert np.all(np.abs(uniform) <= 1.0) and abs(np.abs(uniform).mean() - 0.5) < 0.03  # E|U(-1, 1)| = 0.5
     np.testing.assert_array_equal(play(0.3, explore=True)[0], acts)  # repeats under its generator

@@ -131,7 +131,8 @@ def test_still_rows_curve_evaluates_every_row_at_every_count_on_the_same_episode
 def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still_trained_one(short_run, tmp_path):
     """The three evaluations (and --spread's still predictor over the agent's box of end views)
     see the same held-out episodes (the script checks every digest), at the agent's own end view
-    per target, and give their steps per target."""
+    per target, and give their steps per target; the agent's late motion is measured, and
+    --against pairs it with an earlier output's agent, refusing other episodes."""
     import json
 
     out = tmp_path / "cost.json"
@@ -156,6 +157,19 @@ def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still
     proc = subprocess.run([sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(short_run), "--targets", "wrist_flexion", "--spread", "wrist_deviation"],
                           capture_output=True, text=True, cwd=ROOT)  # fmt: skip
     assert proc.returncode != 0 and "only the evaluated targets" in proc.stderr
+    # the agent's late camera motion per episode: none for the camera held still
+    assert len(flexion["agent"]["late_camera_speed"]) == 2 and all(v == 0.0 for v in flexion["held"]["late_camera_speed"])
+    assert set(result["late_motion"]["wrist_flexion"]) == {"late_image_motion", "late_camera_speed"}
+    # --against: the same run against itself on the same episodes gives 0; a file whose episodes
+    # differ (digests) or that scored another count is refused
+    args = ("moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2", "--milestone", "100", "--no-still")
+    text = _run(*args, "--against", str(out), "--out", str(tmp_path / "paired.json"))
+    assert json.loads((tmp_path / "paired.json").read_text())["steps"]["wrist_flexion: agent - against"]["mean_diff"] == 0.0 and "agent - against" in text
+    result["targets"]["wrist_deviation"]["agent"]["hand_digest"][1] += 1.0
+    (tmp_path / "other.json").write_text(json.dumps(result))
+    for name, extra, why in (("other.json", (), "differ from this run's"), ("cost.json", ("--episodes-per-target", "3"), "must score")):
+        proc = subprocess.run([sys.executable, str(EXPERIMENTS / args[0]), *args[1:], *extra, "--against", str(tmp_path / name)], capture_output=True, text=True, cwd=ROOT)
+        assert proc.returncode != 0 and why in proc.stderr, proc.stderr[-2000:]
 
 
 def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, tmp_path):
@@ -187,32 +201,6 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
         capture_output=True, text=True, cwd=ROOT,
     )
     assert proc.returncode != 0 and "needs the replay saved with the checkpoint" in proc.stderr
-
-
-def test_moving_camera_cost_measures_late_motion_and_pairs_a_run_against_another(short_run, tmp_path):
-    """The agent's late camera motion is measured per episode (zero for the camera held
-    still); ``--against`` pairs the agent with an earlier output's on the same episodes, and
-    refuses a file whose episodes differ (digests) or that scored others (seed, count)."""
-    import json
-
-    base = tmp_path / "base.json"
-    args = ("moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2", "--no-still")
-    _run(*args, "--out", str(base))
-    result = json.loads(base.read_text())
-    for t in ("wrist_flexion", "wrist_deviation"):
-        rec = result["targets"][t]
-        assert len(rec["agent"]["late_camera_speed"]) == 2 and all(v == 0.0 for v in rec["held"]["late_camera_speed"])
-        assert set(result["late_motion"][t]) == {"late_image_motion", "late_camera_speed"}
-    paired = tmp_path / "paired.json"
-    text = _run(*args, "--against", str(base), "--out", str(paired))
-    steps = json.loads(paired.read_text())["steps"]
-    assert steps["wrist_flexion: agent - against"]["mean_diff"] == 0.0 and "agent - against" in text  # the same run against itself
-    result["targets"]["wrist_deviation"]["agent"]["hand_digest"][1] += 1.0
-    (tmp_path / "other.json").write_text(json.dumps(result))
-    for name, why in (("other.json", "differ from this run's"), ("base.json", "must score")):
-        extra = ("--episodes-per-target", "3") if name == "base.json" else ()
-        proc = subprocess.run([sys.executable, str(EXPERIMENTS / args[0]), *args[1:], *extra, "--against", str(tmp_path / name)], capture_output=True, text=True, cwd=ROOT)
-        assert proc.returncode != 0 and why in proc.stderr, proc.stderr[-2000:]
 
 
 def test_subject_in_view_measures_every_subject_and_its_targets():
