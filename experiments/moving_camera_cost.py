@@ -247,13 +247,21 @@ def moving_camera_cost(
     agent = evaluate_learner(cfg, learner, evaluation_policy(cfg), episodes_per_target, eval_seed, targets=chosen, progress=True)
     poses = agent_end_poses(agent, chosen)
     rows: dict[str, Any] = {t: {"pose": list(poses[t]), "agent": _record(agent, t)} for t in chosen}
+    held_cfgs = {t: dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t])) for t in chosen}
+
+    def at_end_view(t: str, fitted: Learner) -> dict[str, Any]:
+        """``fitted``'s predictor scored with the camera held still at target t's end view."""
+        return _record(evaluate_learner(held_cfgs[t], fitted, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
+
+    def kept(name: str) -> Any:
+        """Where a still fit keeps its collection: under ``state_dir``, or a temporary directory."""
+        return tempfile.TemporaryDirectory(prefix="moving-camera-cost-") if state_dir is None else contextlib.nullcontext(state_dir / name if name else state_dir)
+
     for t in chosen:
-        held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
-        rows[t]["held"] = _record(evaluate_learner(held_cfg, learner, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
+        rows[t]["held"] = at_end_view(t, learner)
     if still_updates:
         still = [StillRow(f"agent-{t}", poses[t]) for t in chosen]
-        keep = tempfile.TemporaryDirectory(prefix="moving-camera-cost-") if state_dir is None else contextlib.nullcontext(state_dir)
-        with keep as directory:
+        with kept("") as directory:
             learners = train_still_rows(cfg, still, still_episodes, still_updates, cfg.seed, Path(directory), progress=True)
         for t, row in zip(chosen, still):
             row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
@@ -263,20 +271,17 @@ def moving_camera_cost(
         box = end_view_box(agent, t)
         rows[t]["spread_box"] = [list(r) for r in box]
         box_cfg = dataclasses.replace(cfg, env=cfg.env.replace(reset_azimuth=box[0], reset_elevation=box[1], reset_distance=box[2], reset_yaw=box[3]))
-        keep = tempfile.TemporaryDirectory(prefix="moving-camera-cost-") if state_dir is None else contextlib.nullcontext(state_dir / f"spread-{t}")
-        with keep as directory:
+        with kept(f"spread-{t}") as directory:
             fitted = train_still_rows(box_cfg, [StillRow(f"spread-{t}")], still_episodes, still_updates or spread_updates, cfg.seed, Path(directory), progress=True)
-        held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
-        rows[t]["spread"] = _record(evaluate_learner(held_cfg, fitted[f"spread-{t}"], "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
+        rows[t]["spread"] = at_end_view(t, fitted[f"spread-{t}"])
     refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
     for data in refit_data if refit_at else ():
         # ``all``: one fit serves every target; otherwise one fit per target, on its own data
         fitted_for = chosen[:1] if data == "all" else chosen
         fits = {t: refit(learner, refit_replay(data, cfg, learner, replay, t, refit_episodes), list(refit_at), cfg.replay.batch_size, t) for t in fitted_for}
         for t in chosen:
-            held_cfg = dataclasses.replace(cfg, env=cfg.env.replace(camera_pose=poses[t]))
             for u, fit in fits[t if t in fits else chosen[0]].items():
-                rows[t][f"refit-{data}-{u}"] = _record(evaluate_learner(held_cfg, fit, "zero", episodes_per_target, eval_seed, targets=chosen, progress=True), t)
+                rows[t][f"refit-{data}-{u}"] = at_end_view(t, fit)
         if refit_agent:  # the policy, which the refit did not touch, scored moving by each refitted predictor: once per fit
             for ft, by_u in fits.items():
                 for u, fit in by_u.items():
