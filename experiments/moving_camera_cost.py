@@ -19,7 +19,9 @@ the target and its camera speed over the last frame pairs (:func:`late_motion`),
 correlation across episodes with ``agent - held`` (``late_motion`` in the output).
 ``--spread`` adds a still predictor over the agent's own spread of end views (``spread``): each
 of its still episodes draws its camera pose from the box of the agent's end poses for that
-target (each joint's 10 % to 90 % quantile), trained as ``still`` is and scored, as ``still``
+target (each joint's 10 % to 90 % quantile), or with ``--spread-from poses`` takes the agent's
+end poses themselves in turn (a target whose end poses sit far apart, at two poles, has a box
+that holds views the agent never ends in), trained as ``still`` is and scored, as ``still``
 is, at the typical end view; ``held - spread`` and ``spread - still`` split ``held - still`` into
 what is left beyond the views' spread and what the spread costs a still predictor.
 ``--against FILE`` pairs the agent with another run's agent from an earlier output of this
@@ -214,6 +216,7 @@ def moving_camera_cost(
     against: dict[str, Any] | None = None,
     spread_updates: int = 0,
     spread: tuple[str, ...] | None = None,
+    spread_from: str = "box",
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
@@ -224,13 +227,17 @@ def moving_camera_cost(
     the module's docstring; ``against``: an earlier result of this function whose agents are
     paired with this one's (``--against``); ``spread``: the targets given the still predictor
     over the agent's spread of end views (``--spread``; empty: every chosen target), fitted for
-    ``still_updates`` updates, or ``spread_updates`` where no ``still`` is trained."""
+    ``still_updates`` updates, or ``spread_updates`` where no ``still`` is trained;
+    ``spread_from``: its poses drawn from the ``box`` of the end poses, or the end ``poses``
+    themselves in turn (``--spread-from``)."""
     checkpoint = None if milestone is None else milestone_at(run_dir, milestone)
     cfg, learner, state, checkpoint, env = load_run(run_dir, checkpoint=checkpoint)
     frame_shape = env.observation_space["image"].shape
     env.close()
     chosen = tuple(targets or cfg.env.target_sensors)
     eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
+    if spread_from not in ("box", "poses"):
+        raise SystemExit(f"--spread-from {spread_from}: allowed box, poses")
     if spread is not None and set(spread) - set(chosen):
         raise SystemExit(f"--spread {' '.join(spread)}: only the evaluated targets ({', '.join(chosen)}) can be given")
     if against is not None:  # refused before any work, as far as the file tells
@@ -267,13 +274,20 @@ def moving_camera_cost(
             row_cfg = dataclasses.replace(row.config(cfg), seed=cfg.seed)
             rows[t]["still"] = _record(evaluate_learner(row_cfg, learners[row.name], "zero", episodes_per_target, eval_seed, targets=chosen), t)
     for t in (spread or chosen) if spread is not None else ():
-        # one collection per target: its still views are drawn from that target's box
-        box = end_view_box(agent, t)
-        rows[t]["spread_box"] = [list(r) for r in box]
-        box_cfg = dataclasses.replace(cfg, env=cfg.env.replace(reset_azimuth=box[0], reset_elevation=box[1], reset_distance=box[2], reset_yaw=box[3]))
-        with kept(f"spread-{t}") as directory:
-            fitted = train_still_rows(box_cfg, [StillRow(f"spread-{t}")], still_episodes, still_updates or spread_updates, cfg.seed, Path(directory), progress=True)
-        rows[t]["spread"] = at_end_view(t, fitted[f"spread-{t}"])
+        # one collection per target: its still views are drawn from that target's box, or are its end poses in turn
+        if spread_from == "box":
+            box = end_view_box(agent, t)
+            rows[t]["spread_box"] = [list(r) for r in box]
+            spread_cfg = dataclasses.replace(cfg, env=cfg.env.replace(reset_azimuth=box[0], reset_elevation=box[1], reset_distance=box[2], reset_yaw=box[3]))
+            row = StillRow(f"spread-{t}")
+        else:
+            # in the camera bot's ranges, as agent_end_poses takes the typical one
+            ends = tuple(tuple(min(max(float(x), lo), hi) for x, (lo, hi) in zip(p, CAMBOT_RANGES)) for p in agent["per_target"][t]["end_pose"])
+            rows[t]["spread_poses"] = [list(p) for p in ends]
+            spread_cfg, row = cfg, StillRow(f"spread-poses-{t}", poses=ends)
+        with kept(row.name) as directory:
+            fitted = train_still_rows(spread_cfg, [row], still_episodes, still_updates or spread_updates, cfg.seed, Path(directory), progress=True)
+        rows[t]["spread"] = at_end_view(t, fitted[row.name])
     refits = [f"refit-{d}-{u}" for d in refit_data for u in sorted(refit_at)]
     for data in refit_data if refit_at else ():
         # ``all``: one fit serves every target; otherwise one fit per target, on its own data
@@ -314,6 +328,7 @@ def moving_camera_cost(
         "eval_seed": eval_seed,
         "episodes_per_target": episodes_per_target,
         "still_budget": {"episodes": still_episodes, "updates": still_updates} if still_updates else None,
+        "spread_from": spread_from if spread is not None else None,
         "refits": refits,
         "targets": rows,
         "steps": steps,
@@ -357,6 +372,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--refit-episodes", type=int, default=200, help="--refit-data policy: episodes per target")
     ap.add_argument("--spread", nargs="*", default=None, metavar="TARGET",
                     help="also a still predictor over the agent's spread of end views, for these targets (none named: every evaluated target); --episodes and --updates as the still predictor's")
+    ap.add_argument("--spread-from", choices=("box", "poses"), default="box",
+                    help="--spread's poses: drawn from the box of the agent's end poses (each joint's 10 %% to 90 %% quantile), or those end poses themselves in turn")
     ap.add_argument("--against", type=Path, default=None, metavar="FILE", help="an earlier --out of this script for another run: pair its agent with this one's (agent - against)")
     ap.add_argument("--state-dir", type=Path, default=None, help="keep its collection and fit here, so that an interrupted call resumes; removed once --out is written")
     ap.add_argument("--out", type=Path, default=None, help="JSON with the per-episode values and the tests")
@@ -373,6 +390,7 @@ def main(argv: list[str] | None = None) -> None:
         args.run_dir, tuple(args.targets) if args.targets else None, args.episodes_per_target, args.episodes, 0 if args.no_still else args.updates,
         args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
         args.refit_episodes, args.refit_agent, against, spread_updates=args.updates, spread=None if args.spread is None else tuple(args.spread),
+        spread_from=args.spread_from,
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

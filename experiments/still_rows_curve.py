@@ -410,7 +410,7 @@ def main(argv: list[str] | None = None) -> None:
         if base_name not in ROWS:
             raise SystemExit(f"--shift: {base_name!r} is not one of {', '.join(ROWS)}")
         base = ROWS[base_name]
-        extra[f"{base_name}-s{pixels}"] = VariantRow(f"{base_name}-s{pixels}", base.pose, base.look_at_hand, (("augment_shift", int(pixels)),))
+        extra[f"{base_name}-s{pixels}"] = VariantRow(f"{base_name}-s{pixels}", base.pose, base.look_at_hand, predictor=(("augment_shift", int(pixels)),))
     for variant in args.variant:
         if len(variant) < 3:
             ap.error("--variant NAME ROW FIELD=VALUE [FIELD=VALUE ...]")
@@ -418,7 +418,7 @@ def main(argv: list[str] | None = None) -> None:
         if base_name not in ROWS:
             raise SystemExit(f"--variant: {base_name!r} is not one of {', '.join(ROWS)}")
         base = ROWS[base_name]
-        extra[name] = VariantRow(name, base.pose, base.look_at_hand, tuple(predictor_setting(t) for t in settings))
+        extra[name] = VariantRow(name, base.pose, base.look_at_hand, predictor=tuple(predictor_setting(t) for t in settings))
     targets = tuple(args.targets) if args.targets else None
     if args.reference is not None and len(args.reference) < 2:
         ap.error("--reference JSON ROW [ROW ...]")

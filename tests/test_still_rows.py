@@ -59,19 +59,39 @@ def test_every_row_in_the_group_is_the_row_trained_alone(tmp_path):
     assert all(np.array_equal(sensors[0], s) for s in sensors[1:])  # of the same hand
 
 
+# a probe's row whose episodes take a list's poses in turn (experiments/moving_camera_cost.py --spread-from poses)
+TURNS = StillRow("turns", poses=(tuple(ORACLE_POSES[0]), tuple(BLIND_POSE)))
+
+
+def test_a_row_of_poses_in_turn_sees_each_pose_as_that_pose_s_row(tmp_path):
+    """Episode k of a list row is the row of the list's pose k % len, frame for frame: the
+    episodes of one hand, the views of the poses taken in turn."""
+    cfg, rows = dataclasses.replace(_cfg(), seed=2), [*ROWS[:2], TURNS]
+    arrays = {name: _arrays(path) for name, path in collect_still_rows(cfg, rows, 3, tmp_path / "rows").items()}
+    frames, per = arrays["turns"]["frames"], len(arrays["turns"]["frames"]) // 3
+    for k, pose_row in enumerate(("oracle-0", "blind", "oracle-0")):
+        episode = slice(k * per, (k + 1) * per)
+        np.testing.assert_array_equal(frames[episode], arrays[pose_row]["frames"][episode], err_msg=f"episode {k}")
+    np.testing.assert_array_equal(arrays["turns"]["sensors"], arrays["blind"]["sensors"])
+    with pytest.raises(ConfigError, match="poses gives each episode its pose"):
+        StillRow("both", pose=BLIND_POSE, poses=(tuple(BLIND_POSE),))
+    with pytest.raises(ConfigError, match=r"\(azimuth, elevation, distance, yaw\)"):
+        StillRow("short", poses=((0.0, 1.0),))
+
+
 def test_an_interrupted_collection_continues_to_the_same_replays(tmp_path, monkeypatch):
     """Ctrl-C during the collection saves it; the same call continues it to the replays of
-    an uninterrupted one."""
+    an uninterrupted one (a list row at the pose its next episode takes)."""
     import looking.evaluation.still_rows as still_rows
 
-    cfg, rows = dataclasses.replace(_cfg(), seed=2), ROWS[:2]
+    cfg, rows = dataclasses.replace(_cfg(), seed=2), [*ROWS[:2], TURNS]
     whole = collect_still_rows(cfg, rows, 4, tmp_path / "whole")
     calls = {"n": 0}
     real = still_rows.RowViews.render
 
     def interrupting(self):
         calls["n"] += 1
-        if calls["n"] == 10:  # in the second episode (an episode is 6 renders)
+        if calls["n"] == 10:  # in the second episode (an episode is 6 renders): the list row's second pose
             raise KeyboardInterrupt
         return real(self)
 

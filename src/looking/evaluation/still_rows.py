@@ -62,15 +62,23 @@ class StillRow:
     pose); None: the episode's reset draw (a random still view, the Random row's). With
     ``look_at_hand`` the draw's position, with the yaw pointed at the hand at every step
     (``EnvConfig.yaw_control = "look_at_hand"``, the Geometric row's); it needs ``pose=None``.
+    ``poses``: a probe's row, not a Table 1 row: episode k of the collection holds the camera
+    at ``poses[k % len(poses)]`` (the views of a list, such as a trained agent's end poses, in
+    equal shares); it needs ``pose=None``, and its own job is this collection only.
     """
 
     name: str
     pose: tuple[float, float, float, float] | None = None
     look_at_hand: bool = False
+    poses: tuple[tuple[float, float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.look_at_hand and self.pose is not None:
             raise ConfigError(f"still row {self.name!r}: look_at_hand takes its position from the reset draw; give pose=None")
+        if self.poses and (self.pose is not None or self.look_at_hand):
+            raise ConfigError(f"still row {self.name!r}: poses gives each episode its pose; give pose=None and no look_at_hand")
+        if any(len(p) != 4 for p in self.poses):
+            raise ConfigError(f"still row {self.name!r}: each of poses is (azimuth, elevation, distance, yaw)")
         if not self.name or "/" in self.name or self.name.startswith("."):
             raise ConfigError(f"still row name {self.name!r} is not a directory name")
 
@@ -93,31 +101,40 @@ class RowViews:
     """The rows' views of one world's current state, each as its row's own world would render it.
 
     A fixed pose's camera frame is computed once (it depends on the camera bot's joints
-    only) and swapped into the world's data for its render; the world's own camera is the
+    only) and swapped into the world's data for its render (a list's poses: each frame once,
+    the episode's own swapped in); the world's own camera is the
     reset draw (the Random row's view); a Geometric view is rendered from a copy of the
     state with the yaw set as :meth:`~looking.env.task.LookAtTask._point_at_hand` sets it.
     """
 
     def __init__(self, env: LookAtEnv, rows: list[StillRow]) -> None:
         self.task, self.rows = env.task, rows
-        m, ids = self.task.model, self.task.ids
+        m = self.task.model
         self._scratch = mujoco.MjData(m)
-        self._cam = ids.camera
-        self._fixed: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        for row in rows:
-            if row.pose is not None:
-                self._scratch.qpos[ids.cambot_qpos] = row.pose
-                mujoco.mj_kinematics(m, self._scratch)
-                mujoco.mj_camlight(m, self._scratch)
-                self._fixed[row.name] = (self._scratch.cam_xpos[self._cam].copy(), self._scratch.cam_xmat[self._cam].copy())
+        self._cam = self.task.ids.camera
+        # each row's camera frames: one for a fixed pose, one per pose of a list
+        self._frames = {row.name: [self._frame(p) for p in ((row.pose,) if row.pose is not None else row.poses)] for row in rows}
         self._yaw_parent = m.body_parentid[m.joint("cambot:yaw").bodyid[0]]
+        self.start_episode(0)
+
+    def _frame(self, pose: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's position and orientation at a camera-bot pose (its joints alone set them)."""
+        m, s = self.task.model, self._scratch
+        s.qpos[self.task.ids.cambot_qpos] = pose
+        mujoco.mj_kinematics(m, s)
+        mujoco.mj_camlight(m, s)
+        return s.cam_xpos[self._cam].copy(), s.cam_xmat[self._cam].copy()
+
+    def start_episode(self, index: int) -> None:
+        """Place every row's camera for episode ``index`` of the collection (a list's pose in turn)."""
+        self._fixed: dict[str, tuple[np.ndarray, np.ndarray]] = {name: frames[index % len(frames)] for name, frames in self._frames.items() if frames}
 
     def render(self) -> list[np.ndarray]:
         """Each row's (N, R, R, 3) view, in row order."""
         task, d = self.task, self.task.data
         views = []
         for row in self.rows:
-            if row.pose is not None:
+            if row.name in self._fixed:
                 pos, mat = d.cam_xpos[self._cam].copy(), d.cam_xmat[self._cam].copy()
                 d.cam_xpos[self._cam], d.cam_xmat[self._cam] = self._fixed[row.name]
                 try:
@@ -130,8 +147,10 @@ class RowViews:
                 views.append(task.render_agent())
         return views
 
-    def play_episode(self, env: LookAtEnv) -> list[Episode]:
-        """One episode of ``env`` (this world) with the camera still, as each row's episode."""
+    def play_episode(self, env: LookAtEnv, index: int = 0) -> list[Episode]:
+        """Episode ``index`` of the collection in ``env`` (this world) with the camera still, as
+        each row's episode."""
+        self.start_episode(index)
         zeros = np.zeros(4, dtype=np.float32)
         _, info = env.reset()
         frames, sensors = [self.render()], [info["sensors"]]
@@ -212,7 +231,7 @@ def collect_still_rows(
     try:
         while collected < episodes:
             episode_start_rng = env.np_random.bit_generator.state
-            for row, episode in zip(rows, views.play_episode(env)):
+            for row, episode in zip(rows, views.play_episode(env, collected)):
                 replays[row.name].add_episode(episode)
             collected += 1
             bar.update(1)
@@ -257,7 +276,8 @@ def train_still_rows(
     learners = {}
     with RunLock(state_dir):
         for row in rows:  # the same job.json as the row's own job, checked before any work
-            claim(state_dir / row.name, {"config": config_to_dict(row.config(cfg)), "episodes": episodes, "updates": updates, "seed": seed, "camera_policy": "zero"})
+            job = {"config": config_to_dict(row.config(cfg)), "episodes": episodes, "updates": updates, "seed": seed, "camera_policy": "zero"}
+            claim(state_dir / row.name, {**job, "poses": [list(map(float, p)) for p in row.poses]} if row.poses else job)
         collect_still_rows(dataclasses.replace(cfg, seed=seed), rows, episodes, state_dir, progress)
         for k, row in enumerate(rows):
             job_cfg = dataclasses.replace(job_cfgs[row.name], milestone_every_steps=0, checkpoint_every_s=checkpoint_every_s, checkpoint_replay=True)
