@@ -1,10 +1,16 @@
 """Every script under experiments/ runs on what looking writes and gives its output (the committed
-results and a short run serve as inputs; no value of theirs is checked)."""
+results and a short run serve as inputs; no value of theirs is checked).
+
+Each script runs as ``python experiments/SCRIPT ARGS`` would run it (``runpy`` as ``__main__``,
+with that ``sys.argv``), but in the test's process: a fresh interpreter per call would spend
+seconds importing torch and MuJoCo again, most of these scripts' time at the tests' sizes."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import subprocess
+import io
+import runpy
 import sys
 from pathlib import Path
 
@@ -15,10 +21,36 @@ EXPERIMENTS = ROOT / "experiments"
 RESULTS = ROOT / "docs" / "results"
 
 
+def _script(script: str, *args: str) -> tuple[object, str, str]:
+    """Run ``experiments/script`` with ``args`` as its command line; its exit code (None: it
+    returned), standard output and standard error (where a ``SystemExit`` message goes)."""
+    out, err, code = io.StringIO(), io.StringIO(), None
+    argv = sys.argv
+    sys.argv = [str(EXPERIMENTS / script), *args]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            runpy.run_path(str(EXPERIMENTS / script), run_name="__main__")
+    except SystemExit as exc:
+        code = exc.code
+        if not isinstance(code, int | None):  # SystemExit("message"): the interpreter prints it and exits 1
+            err.write(f"{code}\n")
+    finally:
+        sys.argv = argv
+    return code, out.getvalue(), err.getvalue()
+
+
 def _run(script: str, *args: str) -> str:
-    proc = subprocess.run([sys.executable, str(EXPERIMENTS / script), *args], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return proc.stdout
+    """The script's standard output; it must succeed."""
+    code, out, err = _script(script, *args)
+    assert code in (None, 0), err[-3000:]
+    return out
+
+
+def _fails(script: str, *args: str) -> str:
+    """The script's standard error; it must fail."""
+    code, _, err = _script(script, *args)
+    assert code not in (None, 0), "the script succeeded"
+    return err
 
 
 def test_oracle_sweep_table_on_the_committed_sweep():
@@ -152,24 +184,29 @@ def test_moving_camera_cost_pairs_the_agent_its_predictor_held_still_and_a_still
     pairs = ("agent - held", "held - still", "held - spread", "spread - still")
     assert set(result["steps"]) == {f"{t}: {a}" for t in ("wrist_flexion", "wrist_deviation") for a in pairs}
     assert "| wrist_flexion |" in text and not (tmp_path / "state").exists()  # its collection goes once the result is written
-    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode != 0 and "is not a run directory" in proc.stderr
-    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(short_run), "--targets", "wrist_flexion", "--spread", "wrist_deviation"],
-                          capture_output=True, text=True, cwd=ROOT)  # fmt: skip
-    assert proc.returncode != 0 and "only the evaluated targets" in proc.stderr
+    assert "is not a run directory" in _fails("moving_camera_cost.py", str(tmp_path))
+    assert "only the evaluated targets" in _fails("moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "--spread", "wrist_deviation")
     # the agent's late camera motion per episode: none for the camera held still
     assert len(flexion["agent"]["late_camera_speed"]) == 2 and all(v == 0.0 for v in flexion["held"]["late_camera_speed"])
     assert set(result["late_motion"]["wrist_flexion"]) == {"late_image_motion", "late_camera_speed"}
     # --against: the same run against itself on the same episodes gives 0; a file whose episodes
     # differ (digests) or that scored another count is refused
     args = ("moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2", "--milestone", "100", "--no-still")
-    text = _run(*args, "--against", str(out), "--out", str(tmp_path / "paired.json"))
-    assert json.loads((tmp_path / "paired.json").read_text())["steps"]["wrist_flexion: agent - against"]["mean_diff"] == 0.0 and "agent - against" in text
+    # (with --spread-from poses: the spread predictor's still episodes take the agent's own end poses in turn)
+    spread = ("--spread", "wrist_flexion", "--spread-from", "poses", "--episodes", "1", "--updates", "2")
+    text = _run(*args, *spread, "--against", str(out), "--out", str(tmp_path / "paired.json"))
+    paired = json.loads((tmp_path / "paired.json").read_text())
+    assert paired["steps"]["wrist_flexion: agent - against"]["mean_diff"] == 0.0 and "agent - against" in text
+    flexion = paired["targets"]["wrist_flexion"]
+    assert paired["spread_from"] == "poses" and "spread_box" not in flexion and "spread" not in paired["targets"]["wrist_deviation"]
+    assert len(flexion["spread_poses"]) == 2  # one per held-out episode, the medoid (the typical end view) among them
+    assert any(p == pytest.approx(flexion["pose"], abs=1e-4) for p in flexion["spread_poses"])
+    assert flexion["spread"]["hand_digest"] == flexion["held"]["hand_digest"]
     result["targets"]["wrist_deviation"]["agent"]["hand_digest"][1] += 1.0
     (tmp_path / "other.json").write_text(json.dumps(result))
     for name, extra, why in (("other.json", (), "differ from this run's"), ("cost.json", ("--episodes-per-target", "3"), "must score")):
-        proc = subprocess.run([sys.executable, str(EXPERIMENTS / args[0]), *args[1:], *extra, "--against", str(tmp_path / name)], capture_output=True, text=True, cwd=ROOT)
-        assert proc.returncode != 0 and why in proc.stderr, proc.stderr[-2000:]
+        err = _fails(*args, *extra, "--against", str(tmp_path / name))
+        assert why in err, err[-2000:]
 
 
 def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, tmp_path):
@@ -184,23 +221,19 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
     out = tmp_path / "refit.json"
     text = _run(
         "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
-        "--no-still", "--refit", "1", "3", "--refit-data", "all", "target", "target-late", "policy", "--refit-episodes", "1", "--refit-agent", "--out", str(out),
+        "--no-still", "--refit", "2", "--refit-data", "all", "target", "target-late", "policy", "--refit-episodes", "1", "--refit-agent", "--out", str(out),
     )
     result = json.loads(out.read_text())
-    names = [f"refit-{d}-{u}" for d in ("all", "target", "target-late", "policy") for u in (1, 3)]
-    assert result["refits"] == names and "refit-policy-3 |" in text
+    names = [f"refit-{d}-2" for d in ("all", "target", "target-late", "policy")]  # (more counts than one: the next test)
+    assert result["refits"] == names and "refit-policy-2 |" in text
     for t in ("wrist_flexion", "wrist_deviation"):
         rec = result["targets"][t]
         assert all(rec[n]["hand_digest"] == rec["held"]["hand_digest"] for n in names)
-        assert rec["refit-all-3"]["end_L"] != rec["held"]["end_L"]  # three updates moved the predictor
+        assert rec["refit-all-2"]["end_L"] != rec["held"]["end_L"]  # two updates moved the predictor
         assert {f"{t}: held - {n}" for n in names} | {f"{t}: agent - {n}-agent" for n in names} <= set(result["steps"])
-        assert rec["refit-policy-3-agent"]["hand_digest"] == rec["agent"]["hand_digest"]
+        assert rec["refit-policy-2-agent"]["hand_digest"] == rec["agent"]["hand_digest"]
     assert state.read_bytes() == before  # the run is not written to
-    proc = subprocess.run(
-        [sys.executable, str(EXPERIMENTS / "moving_camera_cost.py"), str(short_run), "--milestone", "100", "--refit", "1", "--no-still"],
-        capture_output=True, text=True, cwd=ROOT,
-    )
-    assert proc.returncode != 0 and "needs the replay saved with the checkpoint" in proc.stderr
+    assert "needs the replay saved with the checkpoint" in _fails("moving_camera_cost.py", str(short_run), "--milestone", "100", "--refit", "1", "--no-still")
 
 
 def test_subject_in_view_measures_every_subject_and_its_targets():
@@ -214,7 +247,7 @@ def test_subject_in_view_measures_every_subject_and_its_targets():
 
 def test_a_refit_repeats_under_its_seeds(short_run):
     """Two refits of the same run on the same saved replay give the same predictor (the random
-    shift's generator is seeded per refit)."""
+    shift's generator is seeded per refit); one refit gives a copy at each count asked for."""
     sys.path.insert(0, str(EXPERIMENTS))
     try:
         import moving_camera_cost as mcc
@@ -229,7 +262,10 @@ def test_a_refit_repeats_under_its_seeds(short_run):
     env.close()
     # a random shift to draw (the smoke preset's predictor has none)
     learner.cfg = dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, augment_shift=2))
-    fits = [mcc.refit(learner, mcc.saved_replay(cfg, checkpoint, shape), [2], cfg.replay.batch_size, "test")[2] for _ in range(2)]
-    a, b = (f.predictor.state_dict() for f in fits)
+    counts = [mcc.refit(learner, mcc.saved_replay(cfg, checkpoint, shape), [1, 2], cfg.replay.batch_size, "test") for _ in range(2)]
+    assert all(set(c) == {1, 2} and c[1].predictor is not c[2].predictor for c in counts)
+    a, b = (c[2].predictor.state_dict() for c in counts)
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert not all(torch.equal(a[k], learner.predictor.state_dict()[k]) for k in a)  # it did update
+    one = counts[0][1].predictor.state_dict()
+    assert not all(torch.equal(one[k], a[k]) for k in a)  # the copy at one update is not the one at two
