@@ -288,40 +288,29 @@ def _warp_train(run, *args):
     return [*cmd, "--checkpoint-every-s", "0", "--log-every-updates", "1", "--run-dir", str(run), *args]
 
 
-def test_warp_training_run_survives_kill_9_and_resumes(tmp_path):
-    """looking train --backend warp on warp's CPU device: killed with SIGKILL after a
-    checkpoint, resumed, finished; the artifacts are the in-process run's."""
+def test_warp_training_run_resumes_from_its_checkpoint(tmp_path):
+    """looking train --backend warp on warp's CPU device, stopped after a checkpoint, resumed,
+    finished; the artifacts are a run's. (A SIGKILL mid-write is test_loop's kill -9 test: the
+    checkpoint code is both backends'. Here the run stays in this process, where warp and its
+    kernels are loaded already: a fresh interpreter would spend most of a minute on them.)"""
     import json
-    import signal
-    import time
 
+    from looking.cli import main
     from looking.training.checkpoint import latest_checkpoint
     from looking.training.logger import read_metrics
 
     pytest.importorskip("mujoco_warp")
     run = tmp_path / "run"
-    proc = subprocess.Popen(_warp_train(run, "--total-env-steps", "600"), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and proc.poll() is None:
-            ckpt = latest_checkpoint(run) if run.exists() else None
-            if ckpt is not None and int(ckpt.name.split("_")[1]) >= 24:
-                break
-            time.sleep(0.5)
-        assert proc.poll() is None, proc.stderr.read()[-3000:]
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=60)
-    finally:
-        proc.kill()
-    killed_at = int(latest_checkpoint(run).name.split("_")[1])
-    # resumed and evaluated in this process (warp is loaded here already: no subprocess to pay for)
+    main(_warp_train(run, "--total-env-steps", "24")[3:])
+    stopped_at = int(latest_checkpoint(run).name.split("_")[1])
+    assert stopped_at >= 24
     from looking.evaluation.rollouts import write_evaluation
     from looking.training import train
 
-    train(None, run, resume=True, progress=False, total_env_steps=killed_at + 12)
+    train(None, run, resume=True, progress=False, total_env_steps=stopped_at + 12)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["backend"] == "warp" and summary["num_worlds"] == 2 and summary["replay_device"] == "cpu"
-    assert summary["env_steps"] >= killed_at + 12 and summary["updates"] > 0
+    assert summary["env_steps"] >= stopped_at + 12 and summary["updates"] > 0
     assert (run / "curves.png").is_file() and list((run / "tb").glob("events.out.tfevents.*"))
     records = read_metrics(run)
     assert {"update", "episode"} <= {r["kind"] for r in records}
