@@ -78,7 +78,9 @@ def plot_run(run_dir: Path, path: Path | None = None) -> Path:
         if series:
             ax.legend(fontsize=7)
     fig.suptitle(f"{run_dir.name}: {len(updates)} update records, {sum(r.get('kind') == 'episode' for r in records)} episodes")
-    fig.tight_layout()
+    # fixed margins, not tight_layout: it draws the figure once more to measure it, a third of
+    # this plot's cost, which every run (every tiny test run too) pays at its end
+    fig.subplots_adjust(left=0.045, right=0.96, bottom=0.065, top=0.92, wspace=0.28, hspace=0.32)
     out = Path(path) if path else run_dir / "curves.png"
     tmp = out.with_name(out.name + ".tmp.png")
     fig.savefig(tmp, dpi=90)
