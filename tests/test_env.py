@@ -254,6 +254,49 @@ def test_epsilon_greedy_replaces_a_share_of_exploring_actions_with_uniform_ones(
     assert torch.equal(play_batched(0), batched)
 
 
+def test_annealed_exploration_noise_follows_the_policy_s_learner_update():
+    """AgentConfig.sigma_final: the noise's std goes linearly from sigma to sigma_final between
+    the anneal's two learner updates (known values), and a run's training actor takes each
+    episode's std from the update of the policy playing it: at sigma_final 0 an exploring
+    episode from the anneal's end on acts as the noise-free policy, and draws nothing."""
+    from looking.config import AgentConfig, RunConfig
+    from looking.nets.heads import Agent
+    from looking.training.actor import training_actor
+
+    cfg = AgentConfig(sigma=0.3, sigma_final=0.1, sigma_anneal_from_updates=100, sigma_anneal_until_updates=300)
+    assert [cfg.sigma_at(u) for u in (0, 100, 200, 300, 10_000)] == pytest.approx([0.3, 0.3, 0.2, 0.1, 0.1])
+    assert AgentConfig(sigma=0.3).sigma_at(10_000) == 0.3  # no anneal: D4PG's constant noise
+
+    torch.manual_seed(0)
+    agent = Agent(in_channels=6, resolution=21, num_targets=5, num_atoms=11, torso_channels=(8, 8), policy_hidden=(16,), critic_hidden=(16,))
+    frame = np.random.default_rng(0).integers(0, 255, (1, 21, 21, 3), dtype=np.uint8)
+    obs = {"image": frame, "target": np.eye(5, dtype=np.float32)[1]}
+    run = RunConfig(agent=AgentConfig(sigma=0.3, sigma_final=0.0, sigma_anneal_from_updates=0, sigma_anneal_until_updates=10))
+    rng = np.random.default_rng(3)
+    actor = training_actor(agent, run, rng)
+    actor.begin_episode(obs, version=5)
+    assert actor.sigma == pytest.approx(0.15)
+    noisy = actor.act(obs, explore=True)
+    actor.begin_episode(obs, version=10)
+    assert actor.sigma == 0.0
+    state = rng.bit_generator.state
+    np.testing.assert_array_equal(actor.act(obs, explore=True), actor.act(obs, explore=False))
+    assert rng.bit_generator.state == state and not np.array_equal(noisy, actor.act(obs, explore=False))
+    # a training episode sets it from its version
+    from looking.presets import PRESETS
+    from looking.training.actor import run_episode
+
+    smoke = PRESETS["smoke"]
+    env = LookAtEnv(smoke.env.replace(camera=CameraConfig(kind="conventional", resolution=21), episode_seconds=0.4))  # the agent's input
+    try:
+        env.reset(seed=0)
+        actor = training_actor(agent, dataclasses.replace(smoke, agent=run.agent), np.random.default_rng(3))
+        run_episode(env, actor, explore=True, version=5)
+        assert actor.sigma == pytest.approx(0.15)
+    finally:
+        env.close()
+
+
 def test_inertia_not_a_dead_band_keeps_brownian_and_untrained_actions_small():
     """Paper 4.2.1: Brownian actions hardly move the high-inertia camera bot. Over an episode,
     an untrained agent's deterministic policy and N(0, 0.3) actions move each joint much

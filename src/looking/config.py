@@ -305,6 +305,15 @@ class AgentConfig:
     """Highest critic atom (rewards are never positive)."""
     sigma: float = 0.3
     """Std of the Gaussian exploration noise added to actions while training (none in evaluation)."""
+    sigma_final: float | None = None
+    """Std of the exploration noise from ``sigma_anneal_until_updates`` on, reached linearly
+    from ``sigma`` after ``sigma_anneal_from_updates`` (by the learner update of the policy
+    playing the episode, as the reset curriculum widens). None: ``sigma`` throughout (every
+    preset: D4PG's constant noise)."""
+    sigma_anneal_from_updates: int = 0
+    """Learner update at which the noise starts to move from ``sigma`` to ``sigma_final``."""
+    sigma_anneal_until_updates: int = 0
+    """Learner update at which it reaches ``sigma_final`` (must exceed the start when annealing)."""
     epsilon: float = 0.0
     """Probability in [0, 1] that a training action is instead uniform in [-1, 1]^4: the
     epsilon-greedy exploration the paper names (section 4, no value given); set sigma = 0 for
@@ -345,6 +354,17 @@ class AgentConfig:
         if not isinstance(self.num_atoms, int) or not 2 <= self.num_atoms <= 1001:
             raise ConfigError(f"AgentConfig.num_atoms={self.num_atoms!r} is out of range; allowed [2, 1001]")
         _check_range(self, "sigma", 0.0, 10.0)
+        for name in ("sigma_anneal_from_updates", "sigma_anneal_until_updates"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ConfigError(f"AgentConfig.{name}={value!r} is out of range; allowed integers >= 0")
+        if self.sigma_final is not None:
+            _check_range(self, "sigma_final", 0.0, 10.0)
+            if self.sigma_anneal_until_updates <= self.sigma_anneal_from_updates:
+                raise ConfigError(
+                    f"AgentConfig.sigma_anneal_until_updates={self.sigma_anneal_until_updates} must exceed "
+                    f"sigma_anneal_from_updates={self.sigma_anneal_from_updates} when sigma_final is set"
+                )
         _check_range(self, "epsilon", 0.0, 1.0)
         _check_range(self, "policy_lr", 0.0, 1.0)
         _check_range(self, "critic_lr", 0.0, 1.0)
@@ -363,6 +383,15 @@ class AgentConfig:
             _check_range(self, "grad_clip", 0.0, 1e9, lo_open=True)
         if self.v_min is not None and not self.v_min < self.v_max:
             raise ConfigError(f"AgentConfig.v_min={self.v_min} must be below v_max={self.v_max}")
+
+    def sigma_at(self, updates: int) -> float:
+        """The exploration noise's std for an episode played by the policy of learner update
+        ``updates``: ``sigma``, moved linearly to ``sigma_final`` between the anneal's two updates."""
+        if self.sigma_final is None:
+            return self.sigma
+        span = self.sigma_anneal_until_updates - self.sigma_anneal_from_updates
+        w = min(1.0, max(0.0, (updates - self.sigma_anneal_from_updates) / span))
+        return self.sigma + w * (self.sigma_final - self.sigma)
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -36,6 +37,8 @@ class Actor:
         rng: generator of the noise.
         epsilon: probability that an exploring action is instead uniform in [-1, 1]^4
             (epsilon-greedy, ``AgentConfig.epsilon``); 0 draws nothing from ``rng``.
+        sigma_at: the noise's std by the learner update of the policy playing an episode
+            (``AgentConfig.sigma_at``, an annealed noise); None: ``sigma`` throughout.
         policy: one of :data:`POLICIES`: ``"agent"`` (the network), ``"swapped"`` (the
             network told the next target's one-hot, i -> i + 1 mod S: the swapped-target
             test of paper section 4.6), ``"zero"`` (hold still) or ``"random"`` (uniform in
@@ -43,16 +46,26 @@ class Actor:
     """
 
     def __init__(
-        self, agent: Agent, num_targets: int, sigma: float, rng: np.random.Generator, policy: str = "agent", epsilon: float = 0.0
+        self,
+        agent: Agent,
+        num_targets: int,
+        sigma: float,
+        rng: np.random.Generator,
+        policy: str = "agent",
+        epsilon: float = 0.0,
+        sigma_at: Callable[[int], float] | None = None,
     ) -> None:
         _check_policy(policy)
         self.agent, self.num_targets, self.sigma, self.rng, self.policy = agent, num_targets, sigma, rng, policy
-        self.epsilon = epsilon
+        self.epsilon, self.sigma_at = epsilon, sigma_at
         self._prev: np.ndarray | None = None
 
-    def begin_episode(self, obs: dict[str, np.ndarray]) -> None:
-        """Start pairing frames from an episode's first observation."""
+    def begin_episode(self, obs: dict[str, np.ndarray], version: int = 0) -> None:
+        """Start pairing frames from an episode's first observation; ``version``: the learner
+        update of the policy playing it (the annealed noise's std follows it)."""
         self._prev = obs["image"]
+        if self.sigma_at is not None:
+            self.sigma = self.sigma_at(version)
 
     def act(self, obs: dict[str, np.ndarray], explore: bool = True) -> np.ndarray:
         """Action in [-1, 1]^4 for the current observation (noise added when exploring)."""
@@ -81,8 +94,9 @@ class Actor:
 
 def training_actor(agent: Agent, cfg: RunConfig, rng: np.random.Generator) -> Actor:
     """The :class:`Actor` that a run's training episodes are played with: ``cfg``'s targets and
-    exploration (``AgentConfig.sigma`` and ``epsilon``), drawn from ``rng``."""
-    return Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, rng, epsilon=cfg.agent.epsilon)
+    exploration (``AgentConfig.sigma``, its anneal, and ``epsilon``), drawn from ``rng``."""
+    sigma_at = cfg.agent.sigma_at if cfg.agent.sigma_final is not None else None
+    return Actor(agent, len(cfg.env.target_sensors), cfg.agent.sigma, rng, epsilon=cfg.agent.epsilon, sigma_at=sigma_at)
 
 
 class BatchedActor:
@@ -221,7 +235,7 @@ def run_episode(
 ) -> tuple[Episode, Trajectory]:
     """Play one episode to its time limit; returns it for replay and its trajectory."""
     obs, info = env.reset(options=options)
-    actor.begin_episode(obs)
+    actor.begin_episode(obs, version)
     frames, sensors, actions = [obs["image"]], [info["sensors"]], []
     traj = Trajectory()
     traj.add(info)

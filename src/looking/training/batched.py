@@ -54,6 +54,7 @@ class BatchedWorlds(LocalReplay):
             return Acted()
         t0 = time.perf_counter()
         version = run.learner.updates
+        self.actor.sigma = self.cfg.agent.sigma_at(version)  # the annealed noise, if any (else sigma)
         batch = run_vector_episodes(self.env, self.actor, explore=True)
         acting_s = time.perf_counter() - t0
         self.replay_buffer.add_episodes(batch.frames, batch.sensors, batch.actions, batch.targets, version)
