@@ -35,7 +35,8 @@ replay as training did, ``target`` only the episodes whose target is the one sco
 per target), ``target-late`` only their second halves (from action 30 of 60 on, where the
 camera has mostly arrived), ``policy`` fresh episodes of the wrist played by the run's evaluation
 policy without exploration noise (``--refit-episodes`` per target, resets seeded apart from the
-held-out ones): the agent's own views, as it takes them when it is scored. ``--refit-agent``
+held-out ones): the agent's own views, as it takes them when it is scored (``--refit-sigma``:
+with that much Gaussian noise on its actions instead, as a run with a smaller noise would play). ``--refit-agent``
 also scores the policy itself, moving, with each refitted predictor (``NAME-agent``, paired
 with ``agent``). Each refit is paired with ``held`` and ``still``. Writes the
 per-episode end L, digests and poses with the tests to ``--out`` (JSON) and prints Markdown:
@@ -161,28 +162,30 @@ def target_episodes(replay: Replay, target: int, seed: int, second_half: bool = 
     return sub
 
 
-def policy_episodes(cfg: Any, learner: Learner, target: int, episodes: int, seed: int) -> Replay:
+def policy_episodes(cfg: Any, learner: Learner, target: int, episodes: int, seed: int, sigma: float = 0.0) -> Replay:
     """A replay of ``episodes`` episodes of ``target``, played by the run's evaluation policy
-    without exploration noise from the environment's resets under ``seed``."""
+    from the environment's resets under ``seed``, without exploration noise (``sigma`` > 0:
+    with Gaussian noise of that std on every action, drawn from a generator of ``seed``)."""
     env = LookAtEnv(cfg.env)
     net, acting = acting_net(learner, evaluation_policy(cfg))
-    actor = Actor(net, len(cfg.env.target_sensors), 0.0, np.random.default_rng(seed), policy=acting)
+    actor = Actor(net, len(cfg.env.target_sensors), sigma, np.random.default_rng(seed), policy=acting)
     replay = Replay(episodes * (cfg.env.steps_per_episode + 1), env.observation_space["image"].shape, len(cfg.env.target_sensors), cfg.agent.n_step, seed=seed)
     env.reset(seed=seed)
     with torch.no_grad():
         for _ in tqdm(range(episodes), desc=f"policy episodes of target {target}", unit="episode"):
-            replay.add_episode(run_episode(env, actor, explore=False, options={"target_index": target})[0])
+            replay.add_episode(run_episode(env, actor, explore=sigma > 0, options={"target_index": target})[0])
     env.close()
     return replay
 
 
-def refit_replay(data: str, cfg: Any, learner: Learner, replay: Replay | None, target: str, episodes: int) -> Replay:
-    """What a refit of ``data`` for ``target`` trains on (``all``: the saved replay itself)."""
+def refit_replay(data: str, cfg: Any, learner: Learner, replay: Replay | None, target: str, episodes: int, sigma: float = 0.0) -> Replay:
+    """What a refit of ``data`` for ``target`` trains on (``all``: the saved replay itself;
+    ``sigma``: the exploration noise of ``policy``'s episodes)."""
     if data == "all":
         return replay
     index = cfg.env.target_sensors.index(target)
     if data == "policy":
-        return policy_episodes(cfg, learner, index, episodes, cfg.seed + POLICY_SEED_OFFSET + index)
+        return policy_episodes(cfg, learner, index, episodes, cfg.seed + POLICY_SEED_OFFSET + index, sigma)
     return target_episodes(replay, index, cfg.seed + 4, data == "target-late")
 
 
@@ -217,6 +220,7 @@ def moving_camera_cost(
     spread_updates: int = 0,
     spread: tuple[str, ...] | None = None,
     spread_from: str = "box",
+    refit_sigma: float = 0.0,
 ) -> dict[str, Any]:
     """The three evaluations and their paired steps, per target (see the module's docstring).
     ``seed``: the held-out environment seed (default: the run's seed + 10,000, Table 1's);
@@ -229,13 +233,16 @@ def moving_camera_cost(
     over the agent's spread of end views (``--spread``; empty: every chosen target), fitted for
     ``still_updates`` updates, or ``spread_updates`` where no ``still`` is trained;
     ``spread_from``: its poses drawn from the ``box`` of the end poses, or the end ``poses``
-    themselves in turn (``--spread-from``)."""
+    themselves in turn (``--spread-from``); ``refit_sigma``: the exploration noise's std of
+    the ``policy`` refit's episodes (``--refit-sigma``; 0: noise-free)."""
     checkpoint = None if milestone is None else milestone_at(run_dir, milestone)
     cfg, learner, state, checkpoint, env = load_run(run_dir, checkpoint=checkpoint)
     frame_shape = env.observation_space["image"].shape
     env.close()
     chosen = tuple(targets or cfg.env.target_sensors)
     eval_seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
+    if not refit_sigma >= 0.0:
+        raise SystemExit(f"--refit-sigma {refit_sigma}: allowed >= 0")
     if spread_from not in ("box", "poses"):
         raise SystemExit(f"--spread-from {spread_from}: allowed box, poses")
     if spread is not None and set(spread) - set(chosen):
@@ -292,7 +299,7 @@ def moving_camera_cost(
     for data in refit_data if refit_at else ():
         # ``all``: one fit serves every target; otherwise one fit per target, on its own data
         fitted_for = chosen[:1] if data == "all" else chosen
-        fits = {t: refit(learner, refit_replay(data, cfg, learner, replay, t, refit_episodes), list(refit_at), cfg.replay.batch_size, t) for t in fitted_for}
+        fits = {t: refit(learner, refit_replay(data, cfg, learner, replay, t, refit_episodes, refit_sigma), list(refit_at), cfg.replay.batch_size, t) for t in fitted_for}
         for t in chosen:
             for u, fit in fits[t if t in fits else chosen[0]].items():
                 rows[t][f"refit-{data}-{u}"] = at_end_view(t, fit)
@@ -329,6 +336,7 @@ def moving_camera_cost(
         "episodes_per_target": episodes_per_target,
         "still_budget": {"episodes": still_episodes, "updates": still_updates} if still_updates else None,
         "spread_from": spread_from if spread is not None else None,
+        "refit_sigma": refit_sigma if "policy" in refit_data and refit_at else None,
         "refits": refits,
         "targets": rows,
         "steps": steps,
@@ -370,6 +378,7 @@ def main(argv: list[str] | None = None) -> None:
                     help="refit on the whole replay, only on each scored target's episodes, only on their second halves, or on fresh noise-free episodes of the policy")
     ap.add_argument("--refit-agent", action="store_true", help="also score the run's policy, moving as it does, with each refitted predictor (paired with agent)")
     ap.add_argument("--refit-episodes", type=int, default=200, help="--refit-data policy: episodes per target")
+    ap.add_argument("--refit-sigma", type=float, default=0.0, help="--refit-data policy: the std of Gaussian exploration noise on its episodes' actions (0: noise-free)")
     ap.add_argument("--spread", nargs="*", default=None, metavar="TARGET",
                     help="also a still predictor over the agent's spread of end views, for these targets (none named: every evaluated target); --episodes and --updates as the still predictor's")
     ap.add_argument("--spread-from", choices=("box", "poses"), default="box",
@@ -391,6 +400,7 @@ def main(argv: list[str] | None = None) -> None:
         args.seed, args.state_dir, args.milestone, tuple(args.refit), tuple(args.refit_data),
         args.refit_episodes, args.refit_agent, against, spread_updates=args.updates, spread=None if args.spread is None else tuple(args.spread),
         spread_from=args.spread_from,
+        refit_sigma=args.refit_sigma,
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

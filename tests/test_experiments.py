@@ -14,6 +14,7 @@ import runpy
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,11 +222,11 @@ def test_moving_camera_cost_refits_the_predictor_on_the_saved_replay(short_run, 
     out = tmp_path / "refit.json"
     text = _run(
         "moving_camera_cost.py", str(short_run), "--targets", "wrist_flexion", "wrist_deviation", "--episodes-per-target", "2",
-        "--no-still", "--refit", "2", "--refit-data", "all", "target", "target-late", "policy", "--refit-episodes", "1", "--refit-agent", "--out", str(out),
+        "--no-still", "--refit", "2", "--refit-data", "all", "target", "target-late", "policy", "--refit-episodes", "1", "--refit-sigma", "0.3", "--refit-agent", "--out", str(out),
     )
     result = json.loads(out.read_text())
     names = [f"refit-{d}-2" for d in ("all", "target", "target-late", "policy")]  # (more counts than one: the next test)
-    assert result["refits"] == names and "refit-policy-2 |" in text
+    assert result["refits"] == names and "refit-policy-2 |" in text and result["refit_sigma"] == 0.3
     for t in ("wrist_flexion", "wrist_deviation"):
         rec = result["targets"][t]
         assert all(rec[n]["hand_digest"] == rec["held"]["hand_digest"] for n in names)
@@ -269,3 +270,6 @@ def test_a_refit_repeats_under_its_seeds(short_run):
     assert not all(torch.equal(a[k], learner.predictor.state_dict()[k]) for k in a)  # it did update
     one = counts[0][1].predictor.state_dict()
     assert not all(torch.equal(one[k], a[k]) for k in a)  # the copy at one update is not the one at two
+    # the policy's episodes for a refit: noise-free ones repeat; with --refit-sigma its actions are noisy
+    still, again, noisy = (mcc.policy_episodes(cfg, learner, 0, 1, 5, sigma) for sigma in (0.0, 0.0, 0.3))
+    assert np.array_equal(still.actions, again.actions) and not np.array_equal(still.actions, noisy.actions)
