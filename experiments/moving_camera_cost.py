@@ -65,7 +65,7 @@ from tqdm import tqdm
 from looking.analysis.stats import paired_t, same_episodes
 from looking.config import CAMBOT_RANGES
 from looking.env.gym import LookAtEnv
-from looking.evaluation.baselines import EVAL_SEED_OFFSET, agent_end_poses
+from looking.evaluation.baselines import EVAL_SEED_OFFSET, agent_end_poses, recorded_pose
 from looking.evaluation.metrics import EDGE_STEPS
 from looking.evaluation.rollouts import acting_net, evaluate_learner, evaluation_policy, load_run, milestone_at
 from looking.evaluation.still_rows import StillRow, train_still_rows
@@ -288,8 +288,7 @@ def moving_camera_cost(
             spread_cfg = dataclasses.replace(cfg, env=cfg.env.replace(reset_azimuth=box[0], reset_elevation=box[1], reset_distance=box[2], reset_yaw=box[3]))
             row = StillRow(f"spread-{t}")
         else:
-            # in the camera bot's ranges, as agent_end_poses takes the typical one
-            ends = tuple(tuple(min(max(float(x), lo), hi) for x, (lo, hi) in zip(p, CAMBOT_RANGES)) for p in agent["per_target"][t]["end_pose"])
+            ends = tuple(recorded_pose(p) for p in agent["per_target"][t]["end_pose"])
             rows[t]["spread_poses"] = [list(p) for p in ends]
             spread_cfg, row = cfg, StillRow(f"spread-poses-{t}", poses=ends)
         with kept(row.name) as directory:

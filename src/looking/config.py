@@ -60,6 +60,20 @@ def _check_interval(obj: object, name: str, lo: float, hi: float) -> None:
         raise ConfigError(f"{type(obj).__name__}.{name}={tuple(value)!r} is invalid; expected (min, max) with {lo} <= min <= max <= {hi}")
 
 
+def _check_count(obj: object, name: str, lo: int = 0) -> None:
+    """Raise ConfigError unless ``obj.name`` is an integer (not a bool) >= ``lo``."""
+    value = getattr(obj, name)
+    if not isinstance(value, int) or isinstance(value, bool) or value < lo:
+        raise ConfigError(f"{type(obj).__name__}.{name}={value!r} is out of range; allowed integers >= {lo}")
+
+
+def linear_ramp(updates: int, start: int, until: int) -> float:
+    """0 before learner update ``start``, 1 from ``until``, linear between (``until > start``):
+    how far a schedule that follows the policy's learner update has moved (the reset
+    curriculum's widening, the exploration noise's anneal)."""
+    return min(1.0, max(0.0, (updates - start) / (until - start)))
+
+
 def _check_shift(obj: object) -> None:
     """Raise ConfigError unless ``obj.augment_shift`` is an integer in [0, 8] pixels."""
     value = obj.augment_shift
@@ -354,10 +368,8 @@ class AgentConfig:
         if not isinstance(self.num_atoms, int) or not 2 <= self.num_atoms <= 1001:
             raise ConfigError(f"AgentConfig.num_atoms={self.num_atoms!r} is out of range; allowed [2, 1001]")
         _check_range(self, "sigma", 0.0, 10.0)
-        for name in ("sigma_anneal_from_updates", "sigma_anneal_until_updates"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ConfigError(f"AgentConfig.{name}={value!r} is out of range; allowed integers >= 0")
+        _check_count(self, "sigma_anneal_from_updates")
+        _check_count(self, "sigma_anneal_until_updates")
         if self.sigma_final is not None:
             _check_range(self, "sigma_final", 0.0, 10.0)
             if self.sigma_anneal_until_updates <= self.sigma_anneal_from_updates:
@@ -389,8 +401,7 @@ class AgentConfig:
         ``updates``: ``sigma``, moved linearly to ``sigma_final`` between the anneal's two updates."""
         if self.sigma_final is None:
             return self.sigma
-        span = self.sigma_anneal_until_updates - self.sigma_anneal_from_updates
-        w = min(1.0, max(0.0, (updates - self.sigma_anneal_from_updates) / span))
+        w = linear_ramp(updates, self.sigma_anneal_from_updates, self.sigma_anneal_until_updates)
         return self.sigma + w * (self.sigma_final - self.sigma)
 
 
@@ -453,10 +464,8 @@ class CurriculumConfig:
     """Reset yaw range at the start, rad."""
 
     def __post_init__(self) -> None:
-        for name in ("widen_from_updates", "widen_until_updates"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ConfigError(f"CurriculumConfig.{name}={value!r} is out of range; allowed integers >= 0")
+        _check_count(self, "widen_from_updates")
+        _check_count(self, "widen_until_updates")
         if self.widen_until_updates and self.widen_until_updates <= self.widen_from_updates:
             raise ConfigError(
                 f"CurriculumConfig.widen_until_updates={self.widen_until_updates} must exceed "
@@ -560,9 +569,7 @@ class RunConfig:
         if self.precision not in ("fp32", "bf16"):
             raise ConfigError(f"RunConfig.precision={self.precision!r} is invalid; allowed 'fp32' or 'bf16'")
         for name, lo in (("actors", 0), ("weights_every_updates", 1), ("episodes_per_push", 1), ("max_actor_restarts", 0)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < lo:
-                raise ConfigError(f"RunConfig.{name}={value!r} is out of range; allowed integers >= {lo}")
+            _check_count(self, name, lo)
         _check_range(self, "eval_every_s", 0.0, 1e9)
         if self.backend not in ("mujoco", "warp"):
             raise ConfigError(f"RunConfig.backend={self.backend!r} is invalid; allowed 'mujoco' or 'warp'")

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from looking.config import CurriculumConfig, RunConfig
+from looking.config import CurriculumConfig, RunConfig, linear_ramp
 
 
 def reset_pose(
@@ -61,10 +61,7 @@ def batched_reset_pose(
 def widening(cfg: CurriculumConfig, version: int) -> float:
     """w in [0, 1] at learner update ``version``: 0 before ``widen_from_updates``, 1 from
     ``widen_until_updates`` (and always 1 without a curriculum)."""
-    if not cfg.enabled:
-        return 1.0
-    span = cfg.widen_until_updates - cfg.widen_from_updates
-    return min(1.0, max(0.0, (version - cfg.widen_from_updates) / span))
+    return linear_ramp(version, cfg.widen_from_updates, cfg.widen_until_updates) if cfg.enabled else 1.0
 
 
 def reset_ranges(cfg: RunConfig, version: int) -> tuple[tuple[float, float], ...]:

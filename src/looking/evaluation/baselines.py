@@ -57,6 +57,14 @@ ORACLE_POSES: tuple[tuple[float, float, float, float], ...] = (
 )
 
 
+def recorded_pose(pose: list[float] | tuple[float, ...]) -> tuple[float, float, float, float]:
+    """A camera-bot pose as an evaluation recorded it (``end_pose``), clipped back into the
+    bot's ranges: recorded to 6 decimals, a pose at an end of a range (azimuth pi, a corner the
+    agent drives to) can lie 1e-6 outside it; clipped back, it is the pose the bot held."""
+    azimuth, elevation, distance, yaw = (min(max(float(x), lo), hi) for x, (lo, hi) in zip(pose, CAMBOT_RANGES))
+    return azimuth, elevation, distance, yaw
+
+
 def agent_end_poses(ours: dict[str, Any], targets: tuple[str, ...] | None = None) -> dict[str, tuple[float, float, float, float]]:
     """Per target of an Ours evaluation (its ``eval/agent.json``), the camera bot's pose at the
     end of its most typical episode: the medoid of the episodes' end camera positions (the one
@@ -76,10 +84,7 @@ def agent_end_poses(ours: dict[str, Any], targets: tuple[str, ...] | None = None
             )
         pos = np.asarray(rec["end_camera_pos"], dtype=float)
         k = int(np.argmin(np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1).sum(axis=1)))
-        # Recorded to 6 decimals, a pose at an end of the bot's range (azimuth pi, a corner the
-        # agent drives to) can lie 1e-6 outside it; clipped back, it is the pose the bot held.
-        azimuth, elevation, distance, yaw = (min(max(float(x), lo), hi) for x, (lo, hi) in zip(rec["end_pose"][k], CAMBOT_RANGES))
-        poses[name] = (azimuth, elevation, distance, yaw)
+        poses[name] = recorded_pose(rec["end_pose"][k])
     return poses
 
 
